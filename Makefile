@@ -1,0 +1,28 @@
+# Quick start targets: each sets up a local .venv (once) and runs its job.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[test]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/lmicoop example ch2 --out out/ch2
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check lmicoop tests bench examples
+
+bench: $(STAMP)
+	$(BIN)/python bench/bench_verify.py
+
+clean:
+	rm -rf out .pytest_cache

@@ -1,0 +1,43 @@
+"""lmicoop: certified LMI/SDP designs for cooperative output regulation of multi-agent systems.
+
+Public API (see README)::
+
+    import lmicoop as lc
+    problem = lc.CORP(lc.Exosystem(S), agents, lc.Digraph.from_edges(N, edges))
+    report = lc.check(problem)
+    design = lc.design_corp(problem, feedback="state")
+    design.certificate.save("cert.json")
+    lc.Certificate.load("cert.json").verify().ok
+    traj = lc.simulate(design, t_final=30.0)
+"""
+
+from . import examples
+from .certificate import Certificate
+from .checks import CheckItem, CheckReport, check
+from .claims import Claim, Constraint
+from .design import Design, design_corp
+from .errors import (
+    AssumptionError,
+    CertificateError,
+    CertificateFormatError,
+    DimensionError,
+    InfeasibleError,
+    InputValueError,
+    LmicoopError,
+    SolverError,
+    VerificationError,
+)
+from .model import CORP, Agent, Digraph, Exosystem
+from .model.io import load_problem_file
+from .simulation.static import Trajectory, simulate
+from .verify import VerificationReport, verify
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Agent", "AssumptionError", "CORP", "Certificate", "CertificateError",
+    "CertificateFormatError", "CheckItem", "CheckReport", "Claim", "Constraint", "Design",
+    "Digraph", "DimensionError", "Exosystem", "InfeasibleError", "InputValueError",
+    "LmicoopError", "SolverError", "Trajectory", "VerificationError", "VerificationReport",
+    "check", "design_corp", "examples", "load_problem_file", "simulate", "verify",
+]

@@ -1,0 +1,127 @@
+"""Claims and constraints: what a certificate asserts, in plain data.
+
+A :class:`Claim` is a statement (with its thesis reference) backed by one or
+more :class:`Constraint` objects.  Each constraint is a symmetric matrix
+expression over named matrices of the certificate (an expression tree, see
+:mod:`lmicoop.verification.expr`), a sense and a claimed margin:
+
+===========  ==========================================================
+sense        meaning proved by :mod:`lmicoop.verify`
+===========  ==========================================================
+``"<"``      ``expr <= -margin * I`` with ``margin > 0`` (negative definite)
+``">"``      ``expr >= margin * I`` with ``margin > 0`` (positive definite)
+``"<="``     ``expr`` negative semidefinite (margin 0)
+``">="``     ``expr`` positive semidefinite (margin 0)
+``"norm<="`` ``||expr||_F <= margin`` (e.g. a residual of the regulator equations)
+===========  ==========================================================
+
+Claims are built by the synthesis modules and never talk about solver variables.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+from .errors import InputValueError
+
+__all__ = ["Constraint", "Claim", "SENSES", "number_str"]
+
+SENSES = ("<", ">", "<=", ">=", "norm<=")
+
+
+def number_str(x) -> str:
+    """Exact string for a number stored in a certificate (float -> ``float.hex``)."""
+    if isinstance(x, str):
+        return x
+    if isinstance(x, Fraction):
+        return f"{x.numerator}/{x.denominator}" if x.denominator != 1 else str(x.numerator)
+    if isinstance(x, bool):
+        raise InputValueError("a boolean is not a number")
+    if isinstance(x, int):
+        return str(x)
+    x = float(x)
+    if x != x or x in (float("inf"), float("-inf")):
+        raise InputValueError(f"cannot store the non-finite number {x} in a certificate")
+    return x.hex()
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """One matrix inequality (or norm bound) of a claim.
+
+    Parameters
+    ----------
+    name : str
+        Short identifier, unique within the claim.
+    expr : dict
+        Expression tree over the certificate's named matrices.
+    sense : str
+        One of :data:`SENSES`.
+    margin : str
+        Claimed margin as an exact number string (see :func:`number_str`).
+    """
+
+    name: str
+    expr: dict
+    sense: str
+    margin: str = "0"
+
+    def __post_init__(self):
+        if self.sense not in SENSES:
+            raise InputValueError(f"constraint {self.name}: unknown sense {self.sense!r}")
+        object.__setattr__(self, "margin", number_str(self.margin))
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "expr": self.expr, "sense": self.sense, "margin": self.margin}
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A statement a certificate makes, with its evidence constraints.
+
+    Parameters
+    ----------
+    name : str
+        Identifier, unique in the certificate (e.g. ``"closed_loop_hurwitz"``).
+    reference : str
+        Thesis reference, e.g. ``"Lemma 2.4.3, eq. (2.11)"``.
+    statement : str
+        What is claimed, in words a control engineer reads.
+    constraints : tuple of Constraint
+        All must hold for the claim to hold.
+    kind : str
+        ``"lmi"``, ``"hurwitz"``, ``"residual"``, ``"bound"``, ... (for reports).
+    values : dict
+        Named numbers the claim asserts (e.g. ``{"decay_rate": "0x1.0p-3"}``), as strings.
+    informative : bool
+        True for claims reported honestly but not required for the design to be
+        valid (e.g. the thesis's non-strict Lemma 2.4.3 inequalities): a failure is
+        reported, not fatal.
+    """
+
+    name: str
+    reference: str
+    statement: str
+    constraints: tuple = ()
+    kind: str = "lmi"
+    values: dict = field(default_factory=dict)
+    informative: bool = False
+
+    def __post_init__(self):
+        object.__setattr__(self, "constraints", tuple(self.constraints))
+        object.__setattr__(self, "values", {k: number_str(v) for k, v in self.values.items()})
+        names = [c.name for c in self.constraints]
+        if len(set(names)) != len(names):
+            raise InputValueError(f"claim {self.name}: duplicate constraint names {names}")
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "reference": self.reference,
+            "statement": self.statement,
+            "kind": self.kind,
+            "informative": self.informative,
+            "values": dict(self.values),
+            "constraints": [c.to_dict() for c in self.constraints],
+        }

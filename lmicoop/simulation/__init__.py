@@ -1,0 +1,1 @@
+"""Simulators: static-graph closed loops (static.py) and delay systems (delay.py)."""

@@ -1,0 +1,1 @@
+"""Synthesis: regulator equations, stabilizing gains, distributed observer gains."""

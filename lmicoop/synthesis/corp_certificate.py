@@ -1,0 +1,288 @@
+"""Claims and evidence of a CORP design (Chapter 2) for its certificate.
+
+Every claim is an inequality over matrices stored in the certificate, written
+as an expression tree over the *problem data and gains* (never over derived
+numbers), so editing a gain or a data entry changes what is checked.
+
+Claims (names as in the certificate):
+
+``K1_<i>_stabilizes``
+    ``A_i + B_i K1_i`` Hurwitz (Remark 2.4.3): ``X > 0``, ``sym(X (A + B K1)) < 0``.
+``H_<i>_stabilizes``
+    ``A_i + H_i Cx_i`` Hurwitz (eq. (2.24)), output feedback only.
+``regulator_<i>``
+    Regulator equations (2.3) and ``K2_i = U_i - K1_i X_i`` (2.9) hold to ``tol``.
+``lemma_2_4_3_agent_<i>`` (informative)
+    ``P rho_i + rho_i^T P <= 0`` — non-strict; decided exactly, reported honestly.
+``R_hurwitz``
+    Corrected ``R = S - mu sum zeta_i a_i0 G_i Cw_i`` Hurwitz, ``P R + R^T P < 0``.
+``observer_lyapunov`` (informative)
+    ``(Sigma kron P) M_a + M_a^T (Sigma kron P) < 0``: the Lyapunov function of the
+    proof of Lemma 2.4.3 decreases strictly for the active observer error (2.10).
+``closed_loop_hurwitz``
+    The full closed loop (2.16) is Hurwitz with decay rate ``alpha``:
+    ``gamma I < X_c < beta I``, ``X_c A_c + A_c^T X_c + 2 alpha X_c < 0``,
+    ``kappa^2 gamma >= beta``; hence ``|x_e(t)| <= kappa e^{-alpha t} |x_e(0)|``.
+    This is the claim that proves ``e_i(t) -> 0``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import solve_continuous_lyapunov
+
+from ..claims import Claim, Constraint, number_str
+
+__all__ = ["corp_claims", "lyapunov_evidence"]
+
+
+class _LazyExpr:
+    """Defers importing the expression builders until a claim is built."""
+
+    def __getattr__(self, name):
+        from ..verification import expr
+
+        return getattr(expr, name)
+
+
+E = _LazyExpr()
+
+REG_TOL = 1e-9
+
+
+def _sel(name: str, rows, cols) -> dict:
+    return {"op": "select", "arg": E.mat(name), "rows": list(rows), "cols": list(cols)}
+
+
+def _lap(tree: dict) -> dict:
+    return {"op": "laplacian", "arg": tree}
+
+
+def _a0(i: int) -> dict:
+    """1x1 tree holding the leader weight ``a_i0`` read from the adjacency matrix."""
+    return _sel("Adj", [i], [0])
+
+
+def _margin_lt(F: np.ndarray) -> float:
+    lam = float(np.max(np.linalg.eigvalsh((F + F.T) / 2)))
+    return 0.5 * -lam if lam < 0 else 0.0
+
+
+def _margin_gt(F: np.ndarray) -> float:
+    lam = float(np.min(np.linalg.eigvalsh((F + F.T) / 2)))
+    return 0.5 * lam if lam > 0 else 0.0
+
+
+def lyapunov_evidence(A: np.ndarray, alpha: float = 0.0) -> np.ndarray:
+    """``X`` solving ``(A + alpha I)^T X + X (A + alpha I) = -I``, scaled to ``lambda_max = 1``."""
+    n = A.shape[0]
+    As = A + alpha * np.eye(n)
+    X = solve_continuous_lyapunov(As.T, -np.eye(n))
+    X = (X + X.T) / 2
+    return X / float(np.max(np.linalg.eigvalsh(X)))
+
+
+def _hurwitz_claim(name, ref, statement, Xname, Atree, Afloat, X, matrices) -> Claim:
+    lyap = E.sym(E.matmul(E.mat(Xname), Atree))
+    F = X @ Afloat + Afloat.T @ X
+    return Claim(
+        name=name, reference=ref, statement=statement, kind="hurwitz",
+        constraints=(
+            Constraint("lyapunov_pos", E.mat(Xname), ">", number_str(_margin_gt(X))),
+            Constraint("lyapunov_decrease", lyap, "<", number_str(_margin_lt(F))),
+        ),
+    )
+
+
+def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5):
+    """Build ``(matrices, claims, values)`` for a CORP design.
+
+    Parameters
+    ----------
+    problem : CORP
+    gains : list of dict with K1, K2, G (and H)
+    P : ndarray, Lyapunov matrix of Lemma 2.4.3
+    reg : list of RegulatorSolution
+    mu : float
+    feedback : {"state", "output"}
+    Acl : ndarray, closed loop (2.16) as computed by the design (used for margins only;
+        the claim's tree rebuilds it from the stored data)
+    decay_fraction : float in (0, 1): certified decay = fraction x true decay of ``Acl``
+    """
+    N, q = problem.N, problem.q
+    S = problem.S
+    mats: dict = {"S": S, "Adj": problem.graph.adjacency, "mu": np.array([[mu]]), "P": P}
+    claims = []
+    for i, (ag, g, rs) in enumerate(zip(problem.agents, gains, reg), start=1):
+        mats.update({f"A_{i}": ag.A, f"B_{i}": ag.B, f"C_{i}": ag.C, f"D_{i}": ag.D,
+                     f"E_{i}": ag.E, f"F_{i}": ag.F, f"K1_{i}": g["K1"], f"K2_{i}": g["K2"],
+                     f"X_{i}": rs.X, f"U_{i}": rs.U})
+        if ag.measures_leader:
+            mats[f"Cw_{i}"] = ag.Cw
+            mats[f"G_{i}"] = g["G"]
+        # K1 stabilizes
+        Acl_i = ag.A + ag.B @ g["K1"]
+        Xl = lyapunov_evidence(Acl_i)
+        mats[f"XK_{i}"] = Xl
+        tree = E.add(E.mat(f"A_{i}"), E.matmul(E.mat(f"B_{i}"), E.mat(f"K1_{i}")))
+        claims.append(_hurwitz_claim(
+            f"K1_{i}_stabilizes", "Remark 2.4.3 / eq. (2.8)",
+            f"A_{i} + B_{i} K1_{i} is Hurwitz (Lyapunov matrix XK_{i})", f"XK_{i}", tree,
+            Acl_i, Xl, mats))
+        if feedback == "output":
+            mats[f"Cx_{i}"] = ag.Cx
+            mats[f"H_{i}"] = g["H"]
+            Ao = ag.A + g["H"] @ ag.Cx
+            Xo = lyapunov_evidence(Ao)
+            mats[f"XH_{i}"] = Xo
+            tree = E.add(E.mat(f"A_{i}"), E.matmul(E.mat(f"H_{i}"), E.mat(f"Cx_{i}")))
+            claims.append(_hurwitz_claim(
+                f"H_{i}_stabilizes", "Section 2.5, eq. (2.24)",
+                f"A_{i} + H_{i} Cx_{i} is Hurwitz (Lyapunov matrix XH_{i})", f"XH_{i}", tree,
+                Ao, Xo, mats))
+        # regulator equations and K2
+        r_state = E.sub(E.matmul(E.mat(f"X_{i}"), E.mat("S")), E.add(
+            E.matmul(E.mat(f"A_{i}"), E.mat(f"X_{i}")), E.matmul(E.mat(f"B_{i}"), E.mat(f"U_{i}")),
+            E.mat(f"E_{i}")))
+        r_out = E.add(E.matmul(E.mat(f"C_{i}"), E.mat(f"X_{i}")),
+                      E.matmul(E.mat(f"D_{i}"), E.mat(f"U_{i}")), E.mat(f"F_{i}"))
+        r_k2 = E.sub(E.mat(f"K2_{i}"), E.sub(E.mat(f"U_{i}"),
+                                              E.matmul(E.mat(f"K1_{i}"), E.mat(f"X_{i}"))))
+        tol = number_str(REG_TOL)
+        claims.append(Claim(
+            name=f"regulator_{i}", reference="eqs. (2.3), (2.9)", kind="residual",
+            statement=(f"X_{i} S = A_{i} X_{i} + B_{i} U_{i} + E_{i}, 0 = C_{i} X_{i} + D_{i} U_{i}"
+                       f" + F_{i} and K2_{i} = U_{i} - K1_{i} X_{i}, each to Frobenius norm "
+                       f"<= {REG_TOL:g}"),
+            constraints=(Constraint("state_equation", r_state, "norm<=", tol),
+                         Constraint("output_equation", r_out, "norm<=", tol),
+                         Constraint("feedforward_gain", r_k2, "norm<=", tol)),
+        ))
+    # Lemma 2.4.3 per-agent (non-strict, informative)
+    active = problem.active
+    a0 = problem.graph.leader_weights
+
+    def rho_tree(i):
+        if problem.agent(i).measures_leader:
+            lead = E.kron(E.mat("mu"), E.kron(_a0(i), E.matmul(E.mat(f"G_{i}"), E.mat(f"Cw_{i}"))))
+            return E.sub(E.mat("S"), lead)
+        return E.mat("S")
+
+    def rho_float(i):
+        ag = problem.agent(i)
+        if ag.measures_leader:
+            return S - mu * a0[i - 1] * gains[i - 1]["G"] @ ag.Cw
+        return S
+
+    for i in active:
+        claims.append(Claim(
+            name=f"lemma_2_4_3_agent_{i}", reference="Lemma 2.4.3", kind="lmi", informative=True,
+            statement=(f"P rho_{i} + rho_{i}^T P <= 0 with rho_{i} = S - mu a_{i}0 G_{i} Cw_{i} "
+                       "(non-strict; decided exactly)"),
+            constraints=(Constraint("nsd", E.sym(E.matmul(E.mat("P"), rho_tree(i))), "<=", "0"),),
+        ))
+    # R Hurwitz (corrected R)
+    zeta = problem.zeta
+    mats["Sigma"] = np.diag(zeta)
+    k_of = {i: k for k, i in enumerate(active)}
+    meas_act = [i for i in active if problem.agent(i).measures_leader]
+    if meas_act:
+        lead_sum = E.add(*[
+            E.kron(_sel("Sigma", [k_of[i]], [k_of[i]]),
+                   E.kron(_a0(i), E.matmul(E.mat(f"G_{i}"), E.mat(f"Cw_{i}"))))
+            for i in meas_act])
+        R_tree = E.sub(E.mat("S"), E.kron(E.mat("mu"), lead_sum))
+    else:
+        R_tree = E.mat("S")
+    R = sum(zeta[k_of[i]] * rho_float(i) for i in active)
+    claims.append(Claim(
+        name="R_hurwitz", reference="Lemma 2.4.3, eqs. (2.11), (2.15) (R corrected: S, not l S)",
+        kind="hurwitz",
+        statement="R = S - mu sum_i zeta_i a_i0 G_i Cw_i is Hurwitz: P > 0 and P R + R^T P < 0",
+        constraints=(
+            Constraint("P_pos", E.mat("P"), ">", number_str(_margin_gt(P))),
+            Constraint("lyapunov_decrease", E.sym(E.matmul(E.mat("P"), R_tree)), "<",
+                       number_str(_margin_lt(P @ R + R.T @ P))),
+        ),
+    ))
+    # observer Lyapunov function of the proof of Lemma 2.4.3 (informative)
+    nodes = [0] + list(range(1, N + 1))
+    Lf_tree = _lap(_sel("Adj", nodes[1:], nodes[1:]))
+    La_tree = _lap(_sel("Adj", active, active))
+    l = len(active)
+    blocks = [E.kron(E.mat("mu"), E.kron(_a0(i), E.matmul(E.mat(f"G_{i}"), E.mat(f"Cw_{i}"))))
+              if problem.agent(i).measures_leader else E.zeros(q, q) for i in active]
+    Ma_tree = E.sub(E.sub(E.kron(E.eye(l), E.mat("S")), E.blkdiag(*blocks)),
+                    E.kron(E.mat("mu"), E.kron(La_tree, E.eye(q))))
+    from scipy.linalg import block_diag
+
+    La = problem.graph.follower_laplacian(active)
+    Ma = np.kron(np.eye(l), S) - block_diag(*[S - rho_float(i) for i in active]) \
+        - mu * np.kron(La, np.eye(q))
+    SP = np.kron(np.diag(zeta), P)
+    Fa = SP @ Ma + Ma.T @ SP
+    claims.append(Claim(
+        name="observer_lyapunov", reference="Lemma 2.4.3, eqs. (2.10), (2.12)-(2.13)",
+        kind="lmi", informative=True,
+        statement=("V = eta_a~^T (Sigma kron P) eta_a~ decreases strictly along the active "
+                   "observer error (2.10): (Sigma kron P) M_a + M_a^T (Sigma kron P) < 0"),
+        constraints=(
+            Constraint("weight_pos", E.kron(E.mat("Sigma"), E.mat("P")), ">",
+                       number_str(_margin_gt(SP))),
+            Constraint("decrease", E.sym(E.matmul(E.kron(E.mat("Sigma"), E.mat("P")), Ma_tree)),
+                       "<", number_str(_margin_lt(Fa))),
+        ),
+    ))
+    # full closed loop (2.16)
+    ABK = E.blkdiag(*[E.add(E.mat(f"A_{i}"), E.matmul(E.mat(f"B_{i}"), E.mat(f"K1_{i}")))
+                      for i in range(1, N + 1)])
+    BK2 = E.blkdiag(*[E.matmul(E.mat(f"B_{i}"), E.mat(f"K2_{i}")) for i in range(1, N + 1)])
+    all_blocks = [E.kron(E.mat("mu"), E.kron(_a0(i), E.matmul(E.mat(f"G_{i}"),
+                                                              E.mat(f"Cw_{i}"))))
+                  if problem.agent(i).measures_leader else E.zeros(q, q)
+                  for i in range(1, N + 1)]
+    M_tree = E.sub(E.sub(E.kron(E.eye(N), E.mat("S")), E.blkdiag(*all_blocks)),
+                   E.kron(E.mat("mu"), E.kron(Lf_tree, E.eye(q))))
+    nx = sum(a.n for a in problem.agents)
+    ne = N * q
+    if feedback == "state":
+        Acl_tree = E.block([[ABK, BK2], [E.zeros(ne, nx), M_tree]])
+    else:
+        BK1 = E.blkdiag(*[E.matmul(E.mat(f"B_{i}"), E.mat(f"K1_{i}")) for i in range(1, N + 1)])
+        AHC = E.blkdiag(*[E.add(E.mat(f"A_{i}"), E.matmul(E.mat(f"H_{i}"), E.mat(f"Cx_{i}")))
+                          for i in range(1, N + 1)])
+        Eb = E.blkdiag(*[E.mat(f"E_{i}") for i in range(1, N + 1)])
+        Acl_tree = E.block([[ABK, BK1, BK2], [E.zeros(nx, nx), AHC, Eb],
+                            [E.zeros(ne, nx), E.zeros(ne, nx), M_tree]])
+    abscissa = float(np.max(np.linalg.eigvals(Acl).real))
+    alpha = decay_fraction * -abscissa if abscissa < 0 else 0.0
+    Xc = lyapunov_evidence(Acl, alpha)
+    ev = np.linalg.eigvalsh(Xc)
+    gamma, beta = 0.5 * float(ev[0]), 1.5 * float(ev[-1])
+    kappa = math.sqrt(beta / gamma) * (1 + 1e-9)
+    n_cl = Acl.shape[0]
+    mats.update({"Xc": Xc, "alpha": np.array([[alpha]]), "beta": np.array([[beta]]),
+                 "gamma": np.array([[gamma]]), "kappa": np.array([[kappa]])})
+    Fdec = Xc @ Acl + Acl.T @ Xc + 2 * alpha * Xc
+    claims.append(Claim(
+        name="closed_loop_hurwitz", reference="Theorem 2.4.4 / Theorem 2.5.1, eq. (2.16)",
+        kind="hurwitz",
+        statement=("the closed loop (2.16) in error coordinates is Hurwitz with decay rate alpha: "
+                   "gamma I < Xc < beta I, Xc A_c + A_c^T Xc + 2 alpha Xc < 0 and kappa^2 gamma "
+                   ">= beta, so |x_e(t)| <= kappa exp(-alpha t) |x_e(0)| and e_i(t) -> 0"),
+        values={"decay_rate": alpha, "kappa": kappa},
+        constraints=(
+            Constraint("lower", E.sub(E.mat("Xc"), E.kron(E.mat("gamma"), E.eye(n_cl))), ">",
+                       number_str(0.5 * (ev[0] - gamma))),
+            Constraint("upper", E.sub(E.mat("Xc"), E.kron(E.mat("beta"), E.eye(n_cl))), "<",
+                       number_str(0.5 * (beta - ev[-1]))),
+            Constraint("decrease", E.add(E.sym(E.matmul(E.mat("Xc"), Acl_tree)),
+                                         E.kron(E.scale(2, E.mat("alpha")), E.mat("Xc"))), "<",
+                       number_str(_margin_lt(Fdec))),
+            Constraint("kappa", E.sub(E.matmul(E.mat("kappa"), E.mat("kappa"), E.mat("gamma")),
+                                      E.mat("beta")), ">=", "0"),
+        ),
+    ))
+    return mats, claims, {"decay_rate": alpha, "kappa": kappa, "abscissa": abscissa}

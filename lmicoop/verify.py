@@ -1,0 +1,207 @@
+"""Re-check every claim of a certificate from the stored data alone.
+
+No SDP solver is called and no stored eigenvalue is trusted: each constraint's
+matrix is recomputed from the certificate's exact matrices (every number read as
+the rational it spells) and its definiteness is *proved* or *refuted* by
+:mod:`lmicoop.verification.definiteness`:
+
+- ``mode="exact"``: exact rational evaluation, then a floating Cholesky with an
+  exact residual bound, or an exact decision when no margin can be shown;
+- ``mode="fast"``: floating-point evaluation with a rigorous error bound and
+  Rump's Cholesky test;
+- ``mode="auto"``: exact for blocks up to :data:`EXACT_AUTO_LIMIT` rows, else fast.
+
+A claim holds only when every constraint is proved.  Non-strict claims that
+cannot be decided exactly are reported "within tolerance", never as true.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from fractions import Fraction
+
+from .errors import CertificateFormatError, InputValueError
+
+__all__ = ["verify", "VerificationReport", "ClaimResult", "ConstraintResult", "EXACT_AUTO_LIMIT"]
+
+#: ``mode="auto"`` uses exact arithmetic for blocks with at most this many rows.
+EXACT_AUTO_LIMIT = 300
+
+EXIT_OK, EXIT_CLAIM_FAILED, EXIT_INVALID, EXIT_TAMPERED = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class ConstraintResult:
+    """Decision on one constraint: status, certified margin (exact and decimal), method."""
+
+    name: str
+    sense: str
+    claimed_margin: str
+    status: str
+    certified_margin: str | None
+    margin_decimal: str
+    method: str
+    detail: str
+    size: tuple
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__, size=list(self.size))
+
+
+@dataclass(frozen=True)
+class ClaimResult:
+    """Decision on one claim: it ``holds`` iff every constraint is ``proved``."""
+
+    name: str
+    reference: str
+    statement: str
+    informative: bool
+    status: str  # "holds" | "fails" | "within_tolerance" | "unknown"
+    constraints: tuple
+
+    @property
+    def holds(self) -> bool:
+        return self.status == "holds"
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name, "reference": self.reference, "statement": self.statement,
+            "informative": self.informative, "status": self.status,
+            "constraints": [c.to_dict() for c in self.constraints],
+        }
+
+
+@dataclass(frozen=True)
+class VerificationReport:
+    """Outcome of :func:`verify`.
+
+    ``ok`` is True iff every non-informative claim holds and the content hash matches.
+    """
+
+    mode: str
+    claims: tuple
+    hash_ok: bool
+
+    @property
+    def failed(self) -> list:
+        """Names of required (non-informative) claims that do not hold."""
+        return [c.name for c in self.claims if not c.informative and not c.holds]
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed and self.hash_ok
+
+    @property
+    def exit_code(self) -> int:
+        """0 all hold; 1 a required claim fails; 3 claims hold but the content hash mismatches."""
+        if self.failed:
+            return EXIT_CLAIM_FAILED
+        if not self.hash_ok:
+            return EXIT_TAMPERED
+        return EXIT_OK
+
+    def __getitem__(self, name: str) -> ClaimResult:
+        for c in self.claims:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def summary(self) -> str:
+        lines = []
+        for c in self.claims:
+            tag = {"holds": "OK  ", "fails": "FAIL", "within_tolerance": "TOL ",
+                   "unknown": "??? "}[c.status]
+            info = " (informative)" if c.informative else ""
+            margins = ", ".join(
+                f"{k.name}: {k.status} margin>={k.margin_decimal} [{k.method}]"
+                for k in c.constraints
+            )
+            lines.append(f"[{tag}] {c.name}{info} — {c.reference}: {margins}")
+        if not self.hash_ok:
+            lines.append("[FAIL] sha256: the content was edited after the certificate was written")
+        verdict = "VERIFIED" if self.ok else (
+            "FAILED: " + ", ".join(self.failed) if self.failed else "FAILED: content hash mismatch"
+        )
+        lines.append(f"{verdict} (mode {self.mode})")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        return {"ok": self.ok, "mode": self.mode, "hash_ok": self.hash_ok,
+                "failed": self.failed, "claims": [c.to_dict() for c in self.claims]}
+
+
+def _decide_constraint(con, env, mode: str):
+    from .verification import definiteness, expr
+    from .verification.numbers import parse_number
+
+    margin = parse_number(con.margin)
+    rows = _shape_of(con, env)[0]
+    use = mode if mode != "auto" else ("exact" if rows <= EXACT_AUTO_LIMIT else "fast")
+    if use == "exact":
+        F = expr.eval_exact(con.expr, env)
+    else:
+        F = expr.eval_float(con.expr, env)
+    if con.sense == "norm<=":
+        return definiteness.decide_norm_bound(F, margin, mode=use), use
+    return definiteness.decide(F, con.sense, margin, mode=use), use
+
+
+def _shape_of(con, env):
+    from .verification.expr import infer_shape
+
+    return infer_shape(con.expr, {k: tuple(v.shape) for k, v in env.items()})
+
+
+def _claim_status(decisions) -> str:
+    st = [d.status for d in decisions]
+    if all(s == "proved" for s in st):
+        return "holds"
+    if any(s == "refuted" for s in st):
+        return "fails"
+    if any(s == "unknown" for s in st):
+        return "unknown"
+    return "within_tolerance"
+
+
+def verify(cert, *, mode: str = "auto") -> VerificationReport:
+    """Re-check every claim of ``cert`` without any solver.
+
+    Parameters
+    ----------
+    cert : Certificate
+    mode : {"auto", "exact", "fast"}
+
+    Returns
+    -------
+    VerificationReport
+    """
+    if mode not in ("auto", "exact", "fast"):
+        raise InputValueError(f"verify mode must be 'auto', 'exact' or 'fast', got {mode!r}")
+    from .verification.numbers import decode_matrix
+
+    try:
+        env = {name: decode_matrix(enc, name) for name, enc in cert.matrices.items()}
+    except CertificateFormatError:
+        raise
+    results = []
+    for claim in cert.claims:
+        cres = []
+        for con in claim.constraints:
+            d, used = _decide_constraint(con, env, mode)
+            cm = d.certified_margin
+            cres.append(ConstraintResult(
+                name=con.name, sense=con.sense, claimed_margin=con.margin, status=d.status,
+                certified_margin=None if cm is None else _frac_str(cm),
+                margin_decimal=d.margin_decimal, method=f"{used}:{d.method}", detail=d.detail,
+                size=tuple(_shape_of(con, env)),
+            ))
+        results.append(ClaimResult(
+            name=claim.name, reference=claim.reference, statement=claim.statement,
+            informative=claim.informative, status=_claim_status(cres), constraints=tuple(cres),
+        ))
+    return VerificationReport(mode=mode, claims=tuple(results), hash_ok=cert.hash_ok)
+
+
+def _frac_str(q) -> str:
+    q = Fraction(q)
+    return f"{q.numerator}/{q.denominator}" if q.denominator != 1 else str(q.numerator)

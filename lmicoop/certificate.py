@@ -275,7 +275,8 @@ class Certificate:
         raise KeyError(name)
 
     def verify(self, *, mode: str = "auto"):
-        """Re-check every claim from the stored data alone (no solver). See :func:`lmicoop.verify.verify`."""
+        """Re-check every claim from the stored data alone (no solver); see
+        :func:`lmicoop.verify.verify`."""
         from .verify import verify
 
         return verify(self, mode=mode)

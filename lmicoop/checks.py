@@ -187,7 +187,8 @@ def _check_combined_detectability(problem: CORP) -> CheckItem:
     reason = "" if ok else (
         "no active agent detects " + "; ".join(bad) + f" (active agents {active})"
     )
-    return CheckItem("combined detectability of (S, col(Cw_active))", "Assumption 2.3.4", ok, reason)
+    return CheckItem("combined detectability of (S, col(Cw_active))", "Assumption 2.3.4", ok,
+                     reason)
 
 
 def _check_active_connectivity(problem: CORP) -> CheckItem:
@@ -227,7 +228,8 @@ def _check_spanning_tree(problem: CORP) -> CheckItem:
     un = problem.graph.unreachable()
     ok = not un
     reason = "" if ok else f"the leader cannot reach agent(s) {un}: no spanning tree rooted at 0"
-    return CheckItem("spanning tree rooted at the leader", "Theorem 2.4.4 / Lemma 2.4.1", ok, reason)
+    return CheckItem("spanning tree rooted at the leader", "Theorem 2.4.4 / Lemma 2.4.1", ok,
+                     reason)
 
 
 def _check_output_detectable(problem: CORP) -> CheckItem:

@@ -28,8 +28,27 @@ __all__ = ["Design", "design_corp"]
 
 _OPTIONS = {
     "mu", "gains", "decay_K", "decay_H", "observer_decay", "gain_bound", "decay_fraction",
-    "verify_mode", "check_assumptions",
+    "verify_mode", "check_assumptions", "round_gains",
 }
+
+
+def _round_dyadic(M: np.ndarray, rel: float = 1e-7) -> np.ndarray:
+    """Round to a multiple of a power of two ~``rel`` times the largest entry.
+
+    Designed gains come out of an SDP with noise of the order of the solver tolerance
+    (entries like ``1e-12`` that should be 0).  Rounding to a dyadic grid is exact in
+    binary floating point, so structural zeros become exact zeros and non-strict
+    conditions such as Lemma 2.4.3's can hold *exactly*; strict claims keep their margins
+    (the certificate is re-verified after rounding).
+    """
+    M = np.asarray(M, dtype=float)
+    amax = float(np.max(np.abs(M))) if M.size else 0.0
+    if amax == 0.0:
+        return M.copy()
+    k = int(np.floor(np.log2(amax * rel)))
+    step = 2.0**k
+    return np.round(M / step) * step
+
 
 
 @dataclass(frozen=True)
@@ -165,6 +184,10 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
     decay_fraction : float, default 0.5
         Certified decay rate as a fraction of the closed loop's true decay rate.
     verify_mode : {"exact", "fast", "auto"}, default "exact"
+    round_gains : bool, default True
+        Round designed gains and ``P`` to a dyadic grid (relative 1e-7), which removes
+        solver noise so structural zeros are exact (see :func:`_round_dyadic`); the
+        certificate is verified after rounding, so no claim rests on the unrounded values.
     check_assumptions : bool, default True
         Raise :class:`AssumptionError` when an assumption fails.
 
@@ -202,6 +225,7 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
     if vmode not in ("exact", "fast", "auto"):
         raise InputValueError(f"verify_mode must be 'exact', 'fast' or 'auto', got {vmode!r}")
 
+    rounding = bool(options.get("round_gains", True))
     report = check(problem, feedback=feedback)
     if options.get("check_assumptions", True) and not report.ok:
         raise AssumptionError(report.first_failure(), report)
@@ -216,11 +240,15 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
         K1 = K1s[i - 1]
         if K1 is None:
             K1 = state_feedback_gain(ag.A, ag.B, decay=decay_K, who=f"agent {i}")
+            if rounding:
+                K1 = _round_dyadic(K1)
         g = {"K1": np.asarray(K1), "K2": feedforward_gain(reg[i - 1], K1)}
         if feedback == "output":
             H = Hs[i - 1]
             if H is None:
                 H = observer_gain(ag.A, ag.Cx, decay=decay_H, who=f"agent {i}")
+                if rounding:
+                    H = _round_dyadic(H)
             g["H"] = np.asarray(H)
         gains.append(g)
     info = {}
@@ -233,6 +261,10 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
     else:
         od = design_observer(problem, mu=mu, gain_bound=gain_bound, max_decay=obs_decay)
         G, P = od.G, (given.get("P") if "P" in given else od.P)
+        if rounding:
+            G = tuple(_round_dyadic(Gi) for Gi in G)
+            if "P" not in given:
+                P = _round_dyadic(P)
         info["observer"] = {"decay_R": od.decay_R, "solver_attempts": len(od.attempts)}
         info["solver_attempts"] = list(od.attempts)[-3:]
     for g, Gi in zip(gains, G):

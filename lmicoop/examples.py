@@ -30,5 +30,5 @@ def ch2_problem() -> CORP:
 
 
 def ch2_thesis_gains() -> dict:
-    """The gains printed in Section 2.6: ``K1``, ``H``, ``G`` (transposed to 4x2) and ``P = 1.5 I``."""
+    """Gains printed in Section 2.6: ``K1``, ``H``, ``G`` (transposed, 4x2), ``P = 1.5 I``."""
     return dict(builtin_problem_file("ch2").raw["thesis_gains"])

@@ -59,7 +59,7 @@ def plot_estimates(traj, path, *, components=(0, 2),
 
 
 def plot_error_envelope(traj, path, *, title: str = "|e(t)| and the certified envelope"):
-    """``|e(t)|`` (stacked over agents) on a log scale under ``kappa |C_c| e^{-alpha t} |x_e(0)|``."""
+    """``|e(t)|`` (all agents stacked), log scale, under ``kappa |C_c| e^{-alpha t} |x_e(0)|``."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 3.8))
     e = traj.e.reshape(len(traj.t), -1)

@@ -131,19 +131,23 @@ class VerificationReport:
 
 
 def _decide_constraint(con, env, mode: str):
+    """Evaluate one constraint (exactly or with rigorous float error) and decide it."""
     from .verification import definiteness, expr
     from .verification.numbers import parse_number
 
     margin = parse_number(con.margin)
-    rows = _shape_of(con, env)[0]
+    rows, cols = _shape_of(con, env)
     use = mode if mode != "auto" else ("exact" if rows <= EXACT_AUTO_LIMIT else "fast")
-    if use == "exact":
-        F = expr.eval_exact(con.expr, env)
-    else:
-        F = expr.eval_float(con.expr, env)
+    ctx = f"constraint '{con.name}'"
     if con.sense == "norm<=":
-        return definiteness.decide_norm_bound(F, margin, mode=use), use
-    return definiteness.decide(F, con.sense, margin, mode=use), use
+        return definiteness.decide_norm_constraint(con.expr, env, margin, mode=use,
+                                                   context=ctx), use
+    if use == "exact":
+        F = expr.eval_exact(con.expr, env, context=ctx)
+        return definiteness.decide(F, con.sense, margin, mode="exact"), use
+    V, E = expr.eval_float(con.expr, env, context=ctx)
+    symmetric = rows == cols == 1 or expr.structurally_symmetric(con.expr, env, context=ctx)
+    return definiteness.decide((V, E), con.sense, margin, mode="fast", symmetric=symmetric), use
 
 
 def _shape_of(con, env):

@@ -1,7 +1,7 @@
 """Assumptions 2.3.1-2.3.5, 2.5.1 and the spanning tree, each failing with a reason."""
 
 import numpy as np
-from conftest import CW1, CW2, L_CH2, S_CH2, ch2_agents, make_agent
+from corp_data import CW1, CW2, L_CH2, S_CH2, ch2_agents, make_agent
 
 import lmicoop as lc
 

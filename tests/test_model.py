@@ -3,7 +3,7 @@
 import networkx as nx
 import numpy as np
 import pytest
-from conftest import CW1, L_CH2, S_CH2, ch2_agents, make_agent
+from corp_data import CW1, L_CH2, S_CH2, ch2_agents, make_agent
 
 import lmicoop as lc
 

@@ -156,7 +156,7 @@ def closed_loop_system(data: ClosedLoopData):
         for j in range(1, N + 1):
             aij = adj[k + 1, j]
             if aij:
-                Z[es[k], es[j - 1]] += mu * aij
+                Z[es[k], es[j - 1]] += mu * aij * np.eye(q)
                 Z[es[k], es[k]] -= mu * aij * np.eye(q)
         a0 = adj[k + 1, 0]
         if a0 and a["Cw"].shape[0]:

@@ -82,7 +82,7 @@ def thesis_averaged_matrix(problem: CORP, G, mu: float) -> np.ndarray:
 
 
 def observer_error_matrix(problem: CORP, G, mu: float) -> np.ndarray:
-    """Observer error matrix of all agents, ``I kron S - mu blkdiag(a_i0 G_i Cw_i) - mu L_f kron I``.
+    """Observer error matrix, ``I kron S - mu blkdiag(a_i0 G_i Cw_i) - mu L_f kron I``.
 
     ``L_f`` is the follower Laplacian (leader links excluded); its active block is
     ``calL`` and its passive rows are ``[alpha_32, alpha_33]`` (eqs. (2.10), (2.14)).

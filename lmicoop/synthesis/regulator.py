@@ -47,7 +47,7 @@ def solve_regulator(agent: Agent, S: np.ndarray, *, tol: float = 1e-8, who: str 
         transmission zero of ``(A, B, C, D)`` at an eigenvalue of ``S``.
     """
     A, B, C, D, E, F = agent.A, agent.B, agent.C, agent.D, agent.E, agent.F
-    n, m, p, q = agent.n, agent.m, agent.p, S.shape[0]
+    n, m, q = agent.n, agent.m, S.shape[0]
     Iq = np.eye(q)
     top = np.hstack([np.kron(S.T, np.eye(n)) - np.kron(Iq, A), -np.kron(Iq, B)])
     bot = np.hstack([np.kron(Iq, C), np.kron(Iq, D)])

@@ -15,7 +15,6 @@ from . import examples
 from .certificate import Certificate
 from .checks import CheckItem, CheckReport, check
 from .claims import Claim, Constraint
-from .design import Design, design_corp
 from .errors import (
     AssumptionError,
     CertificateError,
@@ -33,6 +32,28 @@ from .simulation.static import Trajectory, simulate
 from .verify import VerificationReport, verify
 
 __version__ = "0.1.0"
+
+# Names whose modules import cvxpy are loaded on first use, so that verifying a
+# certificate (``lmicoop.Certificate.load(...).verify()``) never imports a solver.
+_LAZY = {
+    "Design": ("lmicoop.design", "Design"),
+    "design_corp": ("lmicoop.design", "design_corp"),
+}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        mod, attr = _LAZY[name]
+        value = getattr(importlib.import_module(mod), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'lmicoop' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
 
 __all__ = [
     "Agent", "AssumptionError", "CORP", "Certificate", "CertificateError",

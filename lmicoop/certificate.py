@@ -14,6 +14,7 @@ structural validation of every matrix and expression.  Writing is atomic
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import os
@@ -111,8 +112,13 @@ class Certificate:
         }
 
     def to_dict(self) -> dict:
-        """JSON-ready dict including ``sha256`` (recomputed from the content)."""
-        d = self._content()
+        """JSON-ready dict (a deep copy) including ``sha256``.
+
+        The hash is recomputed from the content, except for a loaded certificate whose
+        stored hash did not match: that one keeps its stored hash, so re-saving an
+        edited certificate never blesses it.
+        """
+        d = copy.deepcopy(self._content())
         d["sha256"] = self.sha256 if (self.sha256 and not self.hash_ok) else canonical_hash(d)
         return d
 
@@ -245,8 +251,28 @@ class Certificate:
         names = [c.name for c in self.claims]
         if len(set(names)) != len(names):
             raise CertificateFormatError(f"{source}: duplicate claim names")
+        from .verification.numbers import parse_number
+
         for claim in self.claims:
+            for key, val in claim.values.items():
+                try:
+                    parse_number(val)
+                except CertificateFormatError as exc:
+                    raise CertificateFormatError(
+                        f"{source}: claim '{claim.name}', value '{key}': {exc}") from None
             for con in claim.constraints:
+                try:
+                    m = parse_number(con.margin)
+                except CertificateFormatError as exc:
+                    raise CertificateFormatError(
+                        f"{source}: claim '{claim.name}', constraint '{con.name}', margin: {exc}"
+                    ) from None
+                rule = {"<": m > 0, ">": m > 0, "<=": m == 0, ">=": m == 0, "norm<=": m >= 0}
+                if not rule[con.sense]:
+                    need = {"<": "> 0", ">": "> 0", "<=": "= 0", ">=": "= 0", "norm<=": ">= 0"}
+                    raise CertificateFormatError(
+                        f"{source}: claim '{claim.name}', constraint '{con.name}': sense "
+                        f"{con.sense!r} needs a margin {need[con.sense]}, got {con.margin!r}")
                 try:
                     r, c = infer_shape(con.expr, shapes)
                 except CertificateFormatError as exc:

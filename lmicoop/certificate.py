@@ -132,6 +132,9 @@ class Certificate:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         try:
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give a normal file mode
             with os.fdopen(fd, "w", encoding="ascii") as fh:
                 fh.write(text)
                 fh.flush()

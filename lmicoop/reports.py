@@ -83,3 +83,23 @@ def run_ch2_example(out: Path, *, t_final: float = 40.0) -> bool:
     for fb, r in results.items():
         print(f"{fb} feedback: design, certificate, verify, simulate {'OK' if r else 'FAILED'}")
     return ok
+
+
+def write_ch2_certificates(folder) -> list:
+    """Write the three ch. 2 certificates (designed state/output, thesis gains) into ``folder``."""
+    from .design import design_corp
+    from .examples import ch2_problem, ch2_thesis_gains
+
+    folder = Path(folder)
+    prob = ch2_problem()
+    tg = ch2_thesis_gains()
+    out = [design_corp(prob, feedback=fb).certificate.save(folder / f"ch2_{fb}.json")
+           for fb in ("state", "output")]
+    th = design_corp(prob, feedback="state", gains={k: tg[k] for k in ("K1", "G", "P")})
+    out.append(th.certificate.save(folder / "ch2_thesis_state.json"))
+    return out
+
+
+if __name__ == "__main__":  # pragma: no cover - `python -m lmicoop.reports`
+    for p in write_ch2_certificates(Path(__file__).resolve().parents[1] / "certificates"):
+        print(f"wrote {p}")

@@ -43,6 +43,7 @@ class ConstraintResult:
     method: str
     detail: str
     size: tuple
+    tolerance: str = ""
 
     def to_dict(self) -> dict:
         return dict(self.__dict__, size=list(self.size))
@@ -197,7 +198,7 @@ def verify(cert, *, mode: str = "auto") -> VerificationReport:
                 name=con.name, sense=con.sense, claimed_margin=con.margin, status=d.status,
                 certified_margin=None if cm is None else _frac_str(cm),
                 margin_decimal=d.margin_decimal, method=f"{used}:{d.method}", detail=d.detail,
-                size=tuple(_shape_of(con, env)),
+                size=tuple(_shape_of(con, env)), tolerance=d.tolerance,
             ))
         results.append(ClaimResult(
             name=claim.name, reference=claim.reference, statement=claim.statement,

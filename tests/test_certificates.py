@@ -283,7 +283,10 @@ def _true_by_floats(cert, rep):
                 assert np.min(np.linalg.eigvalsh((F + F.T) / 2)) >= m - 1e-9 * max(1, abs(m))
 
 
-@settings(max_examples=int(os.environ.get("LMICOOP_FUZZ_EXAMPLES", "60")), deadline=None, suppress_health_check=[HealthCheck.too_slow],
+FUZZ_EXAMPLES = int(os.environ.get("LMICOOP_FUZZ_EXAMPLES", "60"))
+
+
+@settings(max_examples=FUZZ_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow],
           phases=[Phase.explicit, Phase.reuse, Phase.generate])
 @given(kinds=st.lists(MUTATIONS, min_size=1, max_size=3), num=_numbers(None),
        seed=st.integers(0, 2**32 - 1), rehash=st.booleans())

@@ -70,7 +70,7 @@ def _print_gains(design) -> None:
             parts = [f"K1={np.round(g['K1'], 4).tolist()}", f"K2={np.round(g['K2'], 4).tolist()}"]
             if g["G"].size:
                 parts.append(f"G={np.round(g['G'], 4).tolist()}")
-            if "H" in g:
+            if g.get("H") is not None:
                 parts.append(f"H={np.round(g['H'], 4).tolist()}")
             print(f"  agent {i}: " + ", ".join(parts))
 

@@ -62,8 +62,8 @@ class Design:
     mu : float
         Observer coupling gain of (2.4)-(2.5).
     gains : tuple of dict
-        Per agent (0-based list index = agent ``i - 1``): ``K1``, ``K2``, ``G`` and,
-        for output feedback, ``H``.
+        Per agent (0-based list index = agent ``i - 1``): ``K1``, ``K2``, ``G`` and ``H``
+        (the local observer gain of (2.24); ``None`` for state feedback).
     P : ndarray
         Lyapunov matrix of Lemma 2.4.3.
     regulator : tuple of RegulatorSolution
@@ -242,7 +242,7 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
             K1 = state_feedback_gain(ag.A, ag.B, decay=decay_K, who=f"agent {i}")
             if rounding:
                 K1 = _round_dyadic(K1)
-        g = {"K1": np.asarray(K1), "K2": feedforward_gain(reg[i - 1], K1)}
+        g = {"K1": np.asarray(K1), "K2": feedforward_gain(reg[i - 1], K1), "H": None}
         if feedback == "output":
             H = Hs[i - 1]
             if H is None:

@@ -67,7 +67,8 @@ def run_ch2_example(out: Path, *, t_final: float = 40.0) -> bool:
         d = design_corp(prob, feedback=fb, mu=1.0)
         path = d.certificate.save(out / f"ch2_{fb}.json")
         for i, g in enumerate(d.gains, start=1):
-            extra = f", H={np.round(g['H'].ravel(), 3).tolist()}" if "H" in g else ""
+            extra = f", H={np.round(g['H'].ravel(), 3).tolist()}" if g.get("H") is not None \
+                else ""
             print(f"agent {i}: K1={np.round(g['K1'].ravel(), 3).tolist()}, "
                   f"K2={np.round(g['K2'].ravel(), 3).tolist()}{extra}")
         print(d.verification.summary())

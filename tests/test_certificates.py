@@ -275,12 +275,14 @@ def _true_by_floats(cert, rep):
             F = eval_exact(con.expr, env).to_float()
             m = float(Fraction(con.margin)) if "/" in con.margin or "x" not in con.margin \
                 else float.fromhex(con.margin)
+            # float eigenvalues are only accurate to ~ n eps ||F||: allow that much
+            slack = 1e-9 * max(1, abs(m)) + 64 * F.shape[0] * 2.0**-52 * np.linalg.norm(F)
             if con.sense == "norm<=":
                 assert np.linalg.norm(F) <= m * (1 + 1e-9) + 1e-300
             elif con.sense in ("<", "<="):
-                assert np.max(np.linalg.eigvalsh((F + F.T) / 2)) <= -m + 1e-9 * max(1, abs(m))
+                assert np.max(np.linalg.eigvalsh((F + F.T) / 2)) <= -m + slack
             else:
-                assert np.min(np.linalg.eigvalsh((F + F.T) / 2)) >= m - 1e-9 * max(1, abs(m))
+                assert np.min(np.linalg.eigvalsh((F + F.T) / 2)) >= m - slack
 
 
 FUZZ_EXAMPLES = int(os.environ.get("LMICOOP_FUZZ_EXAMPLES", "60"))

@@ -126,13 +126,23 @@ def cmd_simulate(args) -> int:
     return EXIT_OK if traj.check.ok else EXIT_FAIL
 
 
-def cmd_example(args) -> int:
-    from .reports import run_ch2_example
+#: built-in examples: name -> (module, runner function)
+EXAMPLES = {
+    "ch2": ("lmicoop.reports", "run_ch2_example"),
+    "ch3": ("lmicoop.reports_ch3", "run_ch3_example"),
+}
 
-    if args.name != "ch2":
+
+def cmd_example(args) -> int:
+    import importlib
+
+    if args.name not in EXAMPLES:
         raise errors.InputValueError(
-            f"unknown example {args.name!r}; available: ch2")
-    ok = run_ch2_example(Path(args.out), t_final=args.t_final)
+            f"unknown example {args.name!r}; available: {', '.join(sorted(EXAMPLES))}")
+    mod, fn = EXAMPLES[args.name]
+    runner = getattr(importlib.import_module(mod), fn)
+    out = Path(args.out or f"out/{args.name}")
+    ok = runner(out, t_final=args.t_final)
     return EXIT_OK if ok else EXIT_FAIL
 
 
@@ -140,7 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="lmicoop",
         description="Certified LMI designs for cooperative output regulation (CORP).",
-        epilog="examples:\n  lmicoop example ch2 --out out/ch2\n"
+        epilog="examples:\n  lmicoop example ch2 --out out/ch2\n  lmicoop example ch3\n"
                "  lmicoop verify out/ch2/ch2_state.json --exact\n"
                "  lmicoop design examples/ch2.yaml --feedback output --out cert.json",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -172,8 +182,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--plot", default=None, help="PNG path for |e(t)| and the envelope")
     s.set_defaults(func=cmd_simulate)
     e = sub.add_parser("example", help="run a built-in thesis example end to end")
-    e.add_argument("name", choices=["ch2"])
-    e.add_argument("--out", default="out/ch2")
+    e.add_argument("name", choices=sorted(EXAMPLES))
+    e.add_argument("--out", default=None, help="output folder (default out/NAME)")
     e.add_argument("--t-final", type=float, default=40.0)
     e.set_defaults(func=cmd_example)
     return p

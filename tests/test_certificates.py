@@ -30,10 +30,23 @@ def _ch2(feedback, thesis=False):
     return make
 
 
+def _ch3(feedback):
+    def make():
+        from lmicoop.reports_ch3 import ch3_problem, ch3_thesis_gains, ch3_uncertainty
+        from lmicoop.synthesis.robust import design_robust_corp
+
+        prob = ch3_problem()
+        return design_robust_corp(prob, feedback, ch3_uncertainty(prob),
+                                  gains=ch3_thesis_gains(feedback)).certificate
+    return make
+
+
 FACTORIES = {
     "ch2-state": _ch2("state"),
     "ch2-output": _ch2("output"),
     "ch2-thesis-state": _ch2("state", thesis=True),
+    "ch3-robust-state": _ch3("state"),
+    "ch3-robust-output": _ch3("output"),
 }
 _CACHE = {}
 
@@ -108,19 +121,21 @@ def _falsify_margin(d, claim_name):
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("mode", ["exact", "fast"])
 def test_each_claim_falsified_is_rejected(kind, mode):
+    from lmicoop.verification.expr import matrix_names
+
     base = cert_of(kind).to_dict()
-    rep0 = cert_of(kind).verify(mode="exact")
     for claim in base["claims"]:
         d = copy.deepcopy(base)
         if not _falsify_margin(d, claim["name"]):
             continue
-        if claim["kind"] == "residual" and rep0[claim["name"]].holds:
-            # residuals may be exactly zero: falsify the data instead
-            d = copy.deepcopy(base)
-            i = claim["name"].split("_")[1]
-            x = d["matrices"][f"X_{i}"]["data"]
-            x[0] = (Fraction(float.fromhex(x[0])) + Fraction(1, 1000)).__str__()
         cert = lc.Certificate.from_dict(_rehash(d))
+        if cert.verify(mode="exact")[claim["name"]].holds:
+            # a residual that is exactly zero survives any margin: falsify its data instead
+            d = copy.deepcopy(base)
+            name = sorted(matrix_names(claim["constraints"][0]["expr"]))[0]
+            x = d["matrices"][name]["data"]
+            x[0] = str(Fraction(float.fromhex(x[0])) + Fraction(1, 1000))
+            cert = lc.Certificate.from_dict(_rehash(d))
         rep = cert.verify(mode=mode)
         assert not rep[claim["name"]].holds, (claim["name"], rep[claim["name"]])
         if not claim["informative"]:
@@ -129,12 +144,21 @@ def test_each_claim_falsified_is_rejected(kind, mode):
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_perturbed_lyapunov_evidence_is_rejected(kind):
-    d = cert_of(kind).to_dict()
-    xc = d["matrices"]["Xc"]
-    n = xc["shape"][0]
-    xc["data"][n + 1] = "-1"  # Xc no longer positive definite
-    rep = lc.Certificate.from_dict(_rehash(d)).verify()
-    assert "closed_loop_hurwitz" in rep.failed
+    """Make each positive-definite evidence matrix indefinite: its claim must fail."""
+    base = cert_of(kind).to_dict()
+    tested = 0
+    for claim in base["claims"]:
+        for con in claim["constraints"]:
+            e = con["expr"]
+            if con["sense"] == ">" and e.get("op") == "mat":
+                d = copy.deepcopy(base)
+                m = d["matrices"][e["name"]]
+                m["data"][0] = "-1000000"  # (0, 0) entry: no longer positive definite
+                rep = lc.Certificate.from_dict(_rehash(d)).verify()
+                assert not rep[claim["name"]].holds, claim["name"]
+                tested += 1
+                break
+    assert tested >= 1
 
 
 # ---------------------------------------------------------------- bad input

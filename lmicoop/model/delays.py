@@ -198,6 +198,43 @@ class DelaySystem:
         rhos = tuple(sorted(groups))
         return B0, tuple(np.asarray(groups[r], dtype=float) for r in rhos), rhos
 
+    def components(self) -> list[list[int]]:
+        """Coordinates (0-based) of the exactly decoupled subsystems.
+
+        Connected parts of the joint sparsity pattern of ``A0, A_1, ..., A_K``:
+        no matrix has a nonzero entry between two parts, so the system is the
+        direct sum of its parts (:meth:`subsystem`).
+        """
+        pattern = np.abs(self.A0) > 0
+        for a in self.Ad:
+            pattern = pattern | (np.abs(a) > 0)
+        pattern = pattern | pattern.T
+        seen = [False] * self.n
+        comps = []
+        for s0 in range(self.n):
+            if seen[s0]:
+                continue
+            stack, comp = [s0], []
+            seen[s0] = True
+            while stack:
+                i = stack.pop()
+                comp.append(i)
+                for j in np.flatnonzero(pattern[i]):
+                    if not seen[j]:
+                        seen[j] = True
+                        stack.append(int(j))
+            comps.append(sorted(comp))
+        return sorted(comps)
+
+    def subsystem(self, idx) -> DelaySystem:
+        """The system restricted to the coordinates ``idx`` (a decoupled part)."""
+        idx = list(idx)
+        if not idx or any(not 0 <= i < self.n for i in idx):
+            raise InputValueError(f"subsystem coordinates must lie in 0..{self.n - 1}")
+        ix = np.ix_(idx, idx)
+        return DelaySystem(self.A0[ix], [a[ix] for a in self.Ad], ratios=self.ratios,
+                           h_min=self.h_min, name=f"{self.name} [part]", meta=dict(self.meta))
+
     def delay_free_matrix(self) -> np.ndarray:
         """``A0 + sum_k A_k``: the system at ``h = 0``."""
         return self.A0 + sum(self.Ad)

@@ -1,0 +1,74 @@
+"""Public namespace of the time-delay part of lmicoop (Chapters 6 and 7).
+
+Model, certificates, exact analysis, simulation and the thesis's closed-form
+bounds, in one place::
+
+    from lmicoop import delay as dl
+    sys = dl.DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]])
+    dl.certify_max_delay(sys, method="bessel-legendre", order=2).value  # ~6.169 (certified)
+    dl.exact_delay_margin(sys)                                           # 6.172581 (exact)
+
+    ex = dl.thesis_example_ch6()
+    err = ex.observer_error(0.06)                       # observer error (7.4), 4 delay groups
+    dl.certify_max_delay(err, variation="fast", method="jensen")   # vs (7.11): 0.0106
+"""
+
+from .analysis.delay_spectrum import (
+    Crossing,
+    delay_crossings,
+    exact_delay_margin,
+    exact_gain_margin,
+    rightmost_roots,
+    spectral_abscissa,
+    stability_windows,
+)
+from .model.delays import (
+    VARIATIONS,
+    DelaySystem,
+    check_variation,
+    observer_error_system,
+    predictor_error_system,
+)
+from .simulation.delay import DelayTrajectory, simulate_delay
+from .synthesis.delay_lmi import (
+    METHODS,
+    DelayBound,
+    certify_delay,
+    certify_max_delay,
+    certify_max_gain,
+    evaluate_expr,
+)
+from .synthesis.delay_thesis import (
+    D_bar_711,
+    ThesisDelayExample,
+    alpha_lmi,
+    c0_711,
+    eps_d,
+    gamma_star,
+    mu_bar_623,
+    mu_bar_633,
+    mu_bar_643,
+    mu_bar_645,
+    mu_bar_646,
+    mu_star_723,
+    observer_M,
+    omega_prop1,
+    sigma_G,
+    sigma_L,
+    sigma_M,
+    thesis_bounds_ch6,
+    thesis_bounds_ch7,
+    thesis_example_ch6,
+    thesis_example_ch7,
+)
+
+__all__ = [
+    "Crossing", "D_bar_711", "DelayBound", "DelaySystem", "DelayTrajectory", "METHODS",
+    "ThesisDelayExample", "VARIATIONS", "alpha_lmi", "c0_711", "certify_delay",
+    "certify_max_delay", "certify_max_gain", "check_variation", "delay_crossings", "eps_d",
+    "evaluate_expr", "exact_delay_margin", "exact_gain_margin", "gamma_star", "mu_bar_623",
+    "mu_bar_633", "mu_bar_643", "mu_bar_645", "mu_bar_646", "mu_star_723", "observer_M",
+    "observer_error_system", "omega_prop1", "predictor_error_system", "rightmost_roots",
+    "sigma_G", "sigma_L", "sigma_M", "simulate_delay", "spectral_abscissa", "stability_windows",
+    "thesis_bounds_ch6", "thesis_bounds_ch7", "thesis_example_ch6", "thesis_example_ch7",
+]

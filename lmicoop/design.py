@@ -19,6 +19,7 @@ from .model.problems import CORP
 from .sdp import solver_versions
 from .synthesis.closed_loop import closed_loop_matrix
 from .synthesis.corp_certificate import corp_claims
+from .synthesis.gains import observer_gains, per_agent
 from .synthesis.observer import design_observer, fit_lyapunov_for_observer
 from .synthesis.regulator import feedforward_gain, solve_regulator
 from .synthesis.stabilize import observer_gain, spectral_abscissa, state_feedback_gain
@@ -97,24 +98,12 @@ class Design:
                 f"verified={self.verification.ok})")
 
 
-def _per_agent(value, N: int, name: str):
-    """A numpy array (or a list that is not of length ``N``) is used for every agent; a
-    list/tuple of length ``N`` gives one entry per agent (``None`` = design it)."""
-    if value is None:
-        return [None] * N
-    if isinstance(value, list | tuple) and len(value) == N:
-        return [None if v is None else check_matrix(v, name=f"{name} of agent {k + 1}")
-                for k, v in enumerate(value)]
-    M = check_matrix(value, name=name)
-    return [M] * N
-
-
 def _given_gains(problem: CORP, gains: dict, feedback: str) -> dict:
     check_options(gains, {"K1", "G", "H", "P"}, where="gains")
     N = problem.N
     out = {}
     if "K1" in gains:
-        K1 = _per_agent(gains["K1"], N, "K1")
+        K1 = per_agent(gains["K1"], N, "K1")
         for i, (ag, K) in enumerate(zip(problem.agents, K1), start=1):
             if K is not None and K.shape != (ag.m, ag.n):
                 raise DimensionError(f"K1 of agent {i} must be {ag.m}x{ag.n}, got "
@@ -122,7 +111,7 @@ def _given_gains(problem: CORP, gains: dict, feedback: str) -> dict:
         out["K1"] = K1
     if "H" in gains:
         H = gains["H"]
-        Hs = _per_agent(H, N, "H")
+        Hs = per_agent(H, N, "H")
         for i, (ag, Hi) in enumerate(zip(problem.agents, Hs), start=1):
             if Hi is not None and Hi.shape == (1, ag.n) and ag.Cx is not None and \
                     ag.Cx.shape[0] == 1 and ag.n > 1:
@@ -134,26 +123,7 @@ def _given_gains(problem: CORP, gains: dict, feedback: str) -> dict:
                                      f"{Hi.shape[0]}x{Hi.shape[1]}")
         out["H"] = Hs
     if "G" in gains:
-        G = gains["G"]
-        if not isinstance(G, list | tuple) or len(G) != N:
-            raise InputValueError(f"gains['G'] must be a list with one entry per agent ({N})")
-        Gs = []
-        for i, (ag, Gi) in enumerate(zip(problem.agents, G), start=1):
-            pi = ag.Cw.shape[0]
-            if Gi is None or (np.size(Gi) == 0) or (np.isscalar(Gi) and Gi == 0):
-                Gs.append(np.zeros((problem.q, pi)))
-                continue
-            Gi = check_matrix(Gi, name=f"G of agent {i}")
-            if Gi.shape == (pi, problem.q) and Gi.shape != (problem.q, pi):
-                raise DimensionError(
-                    f"G of agent {i} is {pi}x{problem.q}; the observer (2.4) needs "
-                    f"q x p_i = {problem.q}x{pi} (the thesis prints G transposed: pass G.T)"
-                )
-            if Gi.shape != (problem.q, pi):
-                raise DimensionError(f"G of agent {i} must be {problem.q}x{pi}, got "
-                                     f"{Gi.shape[0]}x{Gi.shape[1]}")
-            Gs.append(Gi)
-        out["G"] = Gs
+        out["G"] = observer_gains(problem, gains["G"])
     if "P" in gains:
         out["P"] = check_matrix(gains["P"], name="P", shape=(problem.q, problem.q),
                                 symmetric=True)

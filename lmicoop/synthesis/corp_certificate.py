@@ -31,29 +31,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import solve_continuous_lyapunov
 
 from ..claims import Claim, Constraint, number_str
+from ..verification import expr as E
+from .evidence import lyapunov_evidence, margin_gt, margin_lt, sel
 
 __all__ = ["corp_claims", "lyapunov_evidence"]
 
 
-class _LazyExpr:
-    """Defers importing the expression builders until a claim is built."""
-
-    def __getattr__(self, name):
-        from ..verification import expr
-
-        return getattr(expr, name)
-
-
-E = _LazyExpr()
 
 REG_TOL = 1e-9
-
-
-def _sel(name: str, rows, cols) -> dict:
-    return {"op": "select", "arg": E.mat(name), "rows": list(rows), "cols": list(cols)}
 
 
 def _lap(tree: dict) -> dict:
@@ -62,26 +49,7 @@ def _lap(tree: dict) -> dict:
 
 def _a0(i: int) -> dict:
     """1x1 tree holding the leader weight ``a_i0`` read from the adjacency matrix."""
-    return _sel("Adj", [i], [0])
-
-
-def _margin_lt(F: np.ndarray) -> float:
-    lam = float(np.max(np.linalg.eigvalsh((F + F.T) / 2)))
-    return 0.5 * -lam if lam < 0 else 0.0
-
-
-def _margin_gt(F: np.ndarray) -> float:
-    lam = float(np.min(np.linalg.eigvalsh((F + F.T) / 2)))
-    return 0.5 * lam if lam > 0 else 0.0
-
-
-def lyapunov_evidence(A: np.ndarray, alpha: float = 0.0) -> np.ndarray:
-    """``X`` solving ``(A + alpha I)^T X + X (A + alpha I) = -I``, scaled to ``lambda_max = 1``."""
-    n = A.shape[0]
-    As = A + alpha * np.eye(n)
-    X = solve_continuous_lyapunov(As.T, -np.eye(n))
-    X = (X + X.T) / 2
-    return X / float(np.max(np.linalg.eigvalsh(X)))
+    return sel("Adj", [i], [0])
 
 
 def _hurwitz_claim(name, ref, statement, Xname, Atree, Afloat, X, matrices) -> Claim:
@@ -90,8 +58,8 @@ def _hurwitz_claim(name, ref, statement, Xname, Atree, Afloat, X, matrices) -> C
     return Claim(
         name=name, reference=ref, statement=statement, kind="hurwitz",
         constraints=(
-            Constraint("lyapunov_pos", E.mat(Xname), ">", number_str(_margin_gt(X))),
-            Constraint("lyapunov_decrease", lyap, "<", number_str(_margin_lt(F))),
+            Constraint("lyapunov_pos", E.mat(Xname), ">", number_str(margin_gt(X))),
+            Constraint("lyapunov_decrease", lyap, "<", number_str(margin_lt(F))),
         ),
     )
 
@@ -190,7 +158,7 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5):
     meas_act = [i for i in active if problem.agent(i).measures_leader]
     if meas_act:
         lead_sum = E.add(*[
-            E.kron(_sel("Sigma", [k_of[i]], [k_of[i]]),
+            E.kron(sel("Sigma", [k_of[i]], [k_of[i]]),
                    E.kron(_a0(i), E.matmul(E.mat(f"G_{i}"), E.mat(f"Cw_{i}"))))
             for i in meas_act])
         R_tree = E.sub(E.mat("S"), E.kron(E.mat("mu"), lead_sum))
@@ -202,15 +170,15 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5):
         kind="hurwitz",
         statement="R = S - mu sum_i zeta_i a_i0 G_i Cw_i is Hurwitz: P > 0 and P R + R^T P < 0",
         constraints=(
-            Constraint("P_pos", E.mat("P"), ">", number_str(_margin_gt(P))),
+            Constraint("P_pos", E.mat("P"), ">", number_str(margin_gt(P))),
             Constraint("lyapunov_decrease", E.sym(E.matmul(E.mat("P"), R_tree)), "<",
-                       number_str(_margin_lt(P @ R + R.T @ P))),
+                       number_str(margin_lt(P @ R + R.T @ P))),
         ),
     ))
     # observer Lyapunov function of the proof of Lemma 2.4.3 (informative)
     nodes = [0] + list(range(1, N + 1))
-    Lf_tree = _lap(_sel("Adj", nodes[1:], nodes[1:]))
-    La_tree = _lap(_sel("Adj", active, active))
+    Lf_tree = _lap(sel("Adj", nodes[1:], nodes[1:]))
+    La_tree = _lap(sel("Adj", active, active))
     l = len(active)
     blocks = [E.kron(E.mat("mu"), E.kron(_a0(i), E.matmul(E.mat(f"G_{i}"), E.mat(f"Cw_{i}"))))
               if problem.agent(i).measures_leader else E.zeros(q, q) for i in active]
@@ -230,9 +198,9 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5):
                    "observer error (2.10): (Sigma kron P) M_a + M_a^T (Sigma kron P) < 0"),
         constraints=(
             Constraint("weight_pos", E.kron(E.mat("Sigma"), E.mat("P")), ">",
-                       number_str(_margin_gt(SP))),
+                       number_str(margin_gt(SP))),
             Constraint("decrease", E.sym(E.matmul(E.kron(E.mat("Sigma"), E.mat("P")), Ma_tree)),
-                       "<", number_str(_margin_lt(Fa))),
+                       "<", number_str(margin_lt(Fa))),
         ),
     ))
     # full closed loop (2.16)
@@ -280,7 +248,7 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5):
                        number_str(0.5 * (beta - ev[-1]))),
             Constraint("decrease", E.add(E.sym(E.matmul(E.mat("Xc"), Acl_tree)),
                                          E.kron(E.scale(2, E.mat("alpha")), E.mat("Xc"))), "<",
-                       number_str(_margin_lt(Fdec))),
+                       number_str(margin_lt(Fdec))),
             Constraint("kappa", E.sub(E.matmul(E.mat("kappa"), E.mat("kappa"), E.mat("gamma")),
                                       E.mat("beta")), ">=", "0"),
         ),

@@ -64,7 +64,8 @@ from ..model.problems import CORP
 from ..model.systems import Agent
 from ..model.uncertainty import Uncertainty
 from ..validation import check_matrix, check_options, check_scalar
-from .corp_certificate import lyapunov_evidence
+from .evidence import lyapunov_evidence, margin_gt, margin_lt, sel
+from .gains import observer_gains, per_agent
 from .internal_model import (
     InternalModel,
     augmented_pair,
@@ -558,20 +559,6 @@ def check_robust(problem: CORP, *, feedback: str = "state", ims=None) -> CheckRe
 # --------------------------------------------------------------------------------------
 # certificate claims
 # --------------------------------------------------------------------------------------
-def _sel(name: str, rows, cols) -> dict:
-    return {"op": "select", "arg": E.mat(name), "rows": list(rows), "cols": list(cols)}
-
-
-def _margin_lt(F: np.ndarray) -> float:
-    lam = float(np.max(np.linalg.eigvalsh((F + F.T) / 2)))
-    return 0.5 * -lam if lam < 0 else 0.0
-
-
-def _margin_gt(F: np.ndarray) -> float:
-    lam = float(np.min(np.linalg.eigvalsh((F + F.T) / 2)))
-    return 0.5 * lam if lam > 0 else 0.0
-
-
 def _matpow(name: str, k: int, q: int) -> dict:
     if k == 0:
         return E.eye(q)
@@ -616,9 +603,9 @@ def _hurwitz(name, ref, statement, Xname, tree, A, X, alpha=None, values=None) -
     return Claim(name=name, reference=ref, statement=statement, kind="hurwitz",
                  values=values or {},
                  constraints=(Constraint("lyapunov_pos", E.mat(Xname), ">",
-                                         number_str(_margin_gt(X))),
+                                         number_str(margin_gt(X))),
                               Constraint("lyapunov_decrease", dec, "<",
-                                         number_str(_margin_lt(F)))))
+                                         number_str(margin_lt(F)))))
 
 
 def _observer_tree(problem: CORP) -> dict:
@@ -627,12 +614,12 @@ def _observer_tree(problem: CORP) -> dict:
     blocks = []
     for i, ag in enumerate(problem.agents, start=1):
         if ag.measures_leader:
-            blocks.append(E.kron(E.mat("mu"), E.kron(_sel("Adj", [i], [0]),
+            blocks.append(E.kron(E.mat("mu"), E.kron(sel("Adj", [i], [0]),
                                                      E.matmul(E.mat(f"G_{i}"),
                                                               E.mat(f"Cw_{i}")))))
         else:
             blocks.append(E.zeros(q, q))
-    Lf = {"op": "laplacian", "arg": _sel("Adj", list(range(1, N + 1)), list(range(1, N + 1)))}
+    Lf = {"op": "laplacian", "arg": sel("Adj", list(range(1, N + 1)), list(range(1, N + 1)))}
     return E.sub(E.sub(E.kron(E.eye(N), E.mat("S")), E.blkdiag(*blocks)),
                  E.kron(E.mat("mu"), E.kron(Lf, E.eye(q))))
 
@@ -664,12 +651,12 @@ def robust_claims(problem: CORP, feedback: str, ims, gains, mu: float, P, observ
     # internal model: companion of the minimal polynomial, m(S) = 0
     if d > 1:
         comp = E.block([[E.zeros(d - 1, 1), E.eye(d - 1)],
-                        [E.neg(_sel("mcoef", [0], [0])),
-                         E.neg(_sel("mcoef", [0], list(range(1, d))))]])
+                        [E.neg(sel("mcoef", [0], [0])),
+                         E.neg(sel("mcoef", [0], list(range(1, d))))]])
         unit = E.block([[E.zeros(d - 1, 1)], [E.eye(1)]])
     else:
         comp, unit = E.neg(E.mat("mcoef")), E.eye(1)
-    mS = E.add(_matpow("S", d, q), *[E.kron(_sel("mcoef", [0], [k]), _matpow("S", k, q))
+    mS = E.add(_matpow("S", d, q), *[E.kron(sel("mcoef", [0], [k]), _matpow("S", k, q))
                                      for k in range(d)])
     sn = float(np.linalg.norm(S, 2)) if S.size else 0.0
     tol_m = _tol(sn**d, *(abs(float(c)) * sn**k for k, c in enumerate(im0.coefficients)))
@@ -800,7 +787,7 @@ def robust_claims(problem: CORP, feedback: str, ims, gains, mu: float, P, observ
                     if key in keys:
                         mats[f"d{key}_{i}_{k}"] = G
             A0 = robust_closed_loop(ag, g, im, feedback)
-            cons = [Constraint("Y_pos", E.mat(f"Y_{i}"), ">", number_str(_margin_gt(rob.Y)))]
+            cons = [Constraint("Y_pos", E.mat(f"Y_{i}"), ">", number_str(margin_gt(rob.Y)))]
             for vi, (v, A1) in enumerate(zip(rob.vertices, rob.rays)):
                 pert = {}
                 for key in keys:
@@ -814,7 +801,7 @@ def robust_claims(problem: CORP, feedback: str, ims, gains, mu: float, P, observ
                 cons.append(Constraint(f"vertex_{vi}",
                                        E.sym(E.matmul(E.mat(f"Y_{i}"),
                                                       _loop_tree(i, feedback, p, pert))),
-                                       "<", number_str(_margin_lt(F))))
+                                       "<", number_str(margin_lt(F))))
             vtxt = "; ".join("(" + ", ".join(f"{uncertainty.generators[k].name}={th:g}"
                                              for k, th in v.items()) + ")"
                              for v in rob.vertices)
@@ -899,17 +886,6 @@ class RobustDesign:
                 f"exact {ex}, verified={self.verification.ok})")
 
 
-def _per_agent(value, N: int, name: str) -> list:
-    if value is None:
-        return [None] * N
-    if isinstance(value, list | tuple) and len(value) == N and not np.isscalar(value[0]) \
-            and np.ndim(value[0]) == 2:
-        return [None if v is None else check_matrix(v, name=f"{name} of agent {k + 1}")
-                for k, v in enumerate(value)]
-    M = check_matrix(value, name=name)
-    return [M] * N
-
-
 def _given(problem: CORP, gains: dict, feedback: str, ims) -> dict:
     check_options(gains, {"K1", "K2", "J", "G", "P"}, where="gains")
     N, q = problem.N, problem.q
@@ -918,7 +894,7 @@ def _given(problem: CORP, gains: dict, feedback: str, ims) -> dict:
         raise InputValueError("gains: give K1 and K2 together (K2 acts on the internal model "
                               "state, it is not the ch. 2 feedforward gain)")
     if "K1" in gains:
-        K1s, K2s = _per_agent(gains["K1"], N, "K1"), _per_agent(gains["K2"], N, "K2")
+        K1s, K2s = per_agent(gains["K1"], N, "K1"), per_agent(gains["K2"], N, "K2")
         for i, (ag, im, K1, K2) in enumerate(zip(problem.agents, ims, K1s, K2s), start=1):
             if K1.shape != (ag.m, ag.n):
                 raise DimensionError(f"K1 of agent {i} must be {ag.m}x{ag.n}, got "
@@ -928,7 +904,7 @@ def _given(problem: CORP, gains: dict, feedback: str, ims) -> dict:
                                      f"= {im.nz}), got {K2.shape[0]}x{K2.shape[1]}")
         out["K1"], out["K2"] = K1s, K2s
     if "J" in gains:
-        Js = _per_agent(gains["J"], N, "J")
+        Js = per_agent(gains["J"], N, "J")
         for i, (ag, Ji) in enumerate(zip(problem.agents, Js), start=1):
             if Ji.shape == (ag.p, ag.n) and ag.p != ag.n:
                 Ji = Ji.T
@@ -938,23 +914,7 @@ def _given(problem: CORP, gains: dict, feedback: str, ims) -> dict:
                                      f"{Ji.shape[0]}x{Ji.shape[1]}")
         out["J"] = Js
     if "G" in gains:
-        G = gains["G"]
-        if not isinstance(G, list | tuple) or len(G) != N:
-            raise InputValueError(f"gains['G'] must be a list with one entry per agent ({N})")
-        Gs = []
-        for i, (ag, Gi) in enumerate(zip(problem.agents, G), start=1):
-            pi = ag.Cw.shape[0]
-            if Gi is None or np.size(Gi) == 0 or (np.isscalar(Gi) and Gi == 0):
-                Gs.append(np.zeros((q, pi)))
-                continue
-            Gi = check_matrix(Gi, name=f"G of agent {i}")
-            if Gi.shape != (q, pi):
-                hint = " (the thesis prints G transposed: pass G.T)" \
-                    if Gi.shape == (pi, q) else ""
-                raise DimensionError(f"G of agent {i} must be {q}x{pi}, got "
-                                     f"{Gi.shape[0]}x{Gi.shape[1]}{hint}")
-            Gs.append(Gi)
-        out["G"] = Gs
+        out["G"] = observer_gains(problem, gains["G"])
     if "P" in gains:
         out["P"] = check_matrix(gains["P"], name="P", shape=(q, q), symmetric=True)
     return out

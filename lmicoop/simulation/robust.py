@@ -23,6 +23,7 @@ from scipy.linalg import expm
 from ..errors import InputValueError
 from ..synthesis.robust import robust_closed_loop, spectral_abscissa
 from ..validation import check_scalar
+from .static import add_observer_rows
 
 __all__ = ["RobustTrajectory", "ResidualMatch", "simulate_robust", "residual_match",
            "robust_loop_matrix"]
@@ -155,18 +156,7 @@ def robust_loop_matrix(design, perturbation: tuple):
             Z[cs[k], cs[k]] += T1
             Z[cs[k]] += T2 @ Ch[rows]
         r += p
-        # observer (2.4)/(2.5)
-        Z[es[k], es[k]] += S
-        for j in range(1, N + 1):
-            aij = adj[k + 1, j]
-            if aij:
-                Z[es[k], es[j - 1]] += mu * aij * np.eye(q)
-                Z[es[k], es[k]] -= mu * aij * np.eye(q)
-        a0 = adj[k + 1, 0]
-        if a0 and a.Cw.shape[0]:
-            GC = g["G"] @ a.Cw
-            Z[es[k], W] += mu * a0 * GC
-            Z[es[k], es[k]] -= mu * a0 * GC
+        add_observer_rows(Z, k, W, es, S, adj, mu, g["G"], a.Cw)
     return Z, Ce, Ch, (W, xs, es, cs)
 
 

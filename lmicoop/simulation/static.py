@@ -120,6 +120,26 @@ def _from_certificate(cert) -> ClosedLoopData:
                           float(parse_number(vals["kappa"])))
 
 
+def add_observer_rows(Z, k, W, es, S, adj, mu, G, Cw) -> None:
+    """Add the distributed observer (2.4)/(2.5) of agent ``k`` (0-based) to ``Z`` in place.
+
+    ``eta_k' = S eta_k + mu (sum_j a_kj (eta_j - eta_k) + a_k0 G_k (Cw_k w - Cw_k eta_k))``;
+    ``W`` is the slice of ``w`` and ``es[j]`` the slice of ``eta_j`` in the state.
+    """
+    q = S.shape[0]
+    Z[es[k], es[k]] += S
+    for j in range(1, adj.shape[0]):
+        aij = adj[k + 1, j]
+        if aij:
+            Z[es[k], es[j - 1]] += mu * aij * np.eye(q)
+            Z[es[k], es[k]] -= mu * aij * np.eye(q)
+    a0 = adj[k + 1, 0]
+    if a0 and Cw.shape[0]:
+        GC = G @ Cw
+        Z[es[k], W] += mu * a0 * GC
+        Z[es[k], es[k]] -= mu * a0 * GC
+
+
 def closed_loop_system(data: ClosedLoopData):
     """Big LTI matrix of ``z = col(w, x_1..N, eta_1..N[, xhat_1..N])`` and the output map of e."""
     S, ags, G, adj, mu = data.S, data.agents, data.gains, data.adjacency, data.mu
@@ -151,18 +171,7 @@ def closed_loop_system(data: ClosedLoopData):
         Ce[r:r + p, es[k]] += a["D"] @ g["K2"]
         Ce[r:r + p, W] += a["F"]
         r += p
-        # observer (2.4)/(2.5)
-        Z[es[k], es[k]] += S
-        for j in range(1, N + 1):
-            aij = adj[k + 1, j]
-            if aij:
-                Z[es[k], es[j - 1]] += mu * aij * np.eye(q)
-                Z[es[k], es[k]] -= mu * aij * np.eye(q)
-        a0 = adj[k + 1, 0]
-        if a0 and a["Cw"].shape[0]:
-            GC = g["G"] @ a["Cw"]
-            Z[es[k], W] += mu * a0 * GC
-            Z[es[k], es[k]] -= mu * a0 * GC
+        add_observer_rows(Z, k, W, es, S, adj, mu, g["G"], a["Cw"])
         if out:
             # xhat' = A xhat + B u + E eta + H (Cx xhat - Cx x)
             H, Cx = g["H"], a["Cx"]

@@ -130,6 +130,7 @@ def cmd_simulate(args) -> int:
 EXAMPLES = {
     "ch2": ("lmicoop.reports", "run_ch2_example"),
     "ch3": ("lmicoop.reports_ch3", "run_ch3_example"),
+    "ch8": ("lmicoop.reports_ch8", "run_ch8_example"),
 }
 
 
@@ -142,7 +143,8 @@ def cmd_example(args) -> int:
     mod, fn = EXAMPLES[args.name]
     runner = getattr(importlib.import_module(mod), fn)
     out = Path(args.out or f"out/{args.name}")
-    ok = runner(out, t_final=args.t_final)
+    # each example has its own default horizon (e.g. 100 s for the microgrid)
+    ok = runner(out) if args.t_final is None else runner(out, t_final=args.t_final)
     return EXIT_OK if ok else EXIT_FAIL
 
 
@@ -184,7 +186,8 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("example", help="run a built-in thesis example end to end")
     e.add_argument("name", choices=sorted(EXAMPLES))
     e.add_argument("--out", default=None, help="output folder (default out/NAME)")
-    e.add_argument("--t-final", type=float, default=40.0)
+    e.add_argument("--t-final", type=float, default=None,
+                   help="simulated horizon in s (default: the example's own)")
     e.set_defaults(func=cmd_example)
     return p
 

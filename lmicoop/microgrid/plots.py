@@ -1,0 +1,103 @@
+"""Figures of the Chapter 8 example (matplotlib, Agg backend, no display needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["plot_linear", "plot_nonlinear", "plot_delays", "plot_sharing_comparison"]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path):
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+    return Path(path)
+
+
+def plot_linear(trajs: dict, path, *, ylabel: str, title: str):
+    """Linearized responses (cf. Figs. 8.8-8.9); ``trajs``: label -> LinearTrajectory."""
+    plt = _plt()
+    fig, axes = plt.subplots(len(trajs), 1, figsize=(7, 2.8 * len(trajs)), sharex=True)
+    axes = np.atleast_1d(axes)
+    for ax, (label, tr) in zip(axes, trajs.items()):
+        for i in range(tr.y.shape[1]):
+            ax.plot(tr.t, tr.y[:, i], label=f"DG {i + 1}")
+        ax.axhline(tr.ref, color="k", lw=0.8, ls="--")
+        ax.set_ylabel(ylabel)
+        ax.set_title(label, fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(ncol=4, fontsize=7)
+    axes[0].figure.suptitle(title, fontsize=10)
+    axes[-1].set_xlabel("t [s]")
+    return _save(fig, path)
+
+
+def plot_nonlinear(traj, path, *, title: str):
+    """``V_odi``, ``f_i``, ``mP_i P_i`` and ``nQ_i Q_i`` of the large-signal simulation."""
+    plt = _plt()
+    fig, axes = plt.subplots(4, 1, figsize=(7, 9.5), sharex=True)
+    N = traj.V_od.shape[1]
+    for i in range(N):
+        axes[0].plot(traj.t, traj.V_od[:, i], label=f"DG {i + 1}")
+        axes[1].plot(traj.t, traj.f[:, i], label=f"DG {i + 1}")
+        axes[2].plot(traj.t, traj.P[:, i] / 1e3, label=f"DG {i + 1}")
+        axes[3].plot(traj.t, traj.Q[:, i] / 1e3, label=f"DG {i + 1}")
+    axes[0].axhline(traj.V_ref, color="k", lw=0.8, ls="--")
+    axes[1].axhline(traj.f_ref, color="k", lw=0.8, ls="--")
+    axes[0].set_ylabel("V_od [V]")
+    axes[1].set_ylabel("f [Hz]")
+    axes[2].set_ylabel("P [kW]")
+    axes[3].set_ylabel("Q [kVar]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(ncol=4, fontsize=7)
+    axes[0].set_title(title, fontsize=9)
+    axes[-1].set_xlabel("t [s]")
+    return _save(fig, path)
+
+
+def plot_sharing_comparison(trajs: dict, path):
+    """``mP_i P_i / mean`` (proportional sharing (8.4) is the line 1) for several runs."""
+    plt = _plt()
+    fig, axes = plt.subplots(len(trajs), 1, figsize=(7, 2.6 * len(trajs)), sharex=True)
+    axes = np.atleast_1d(axes)
+    for ax, (label, tr) in zip(axes, trajs.items()):
+        y = tr.mP * tr.P
+        r = y / np.mean(y, axis=1, keepdims=True)
+        for i in range(r.shape[1]):
+            ax.plot(tr.t, r[:, i], label=f"DG {i + 1}")
+        ax.axhline(1.0, color="k", lw=0.8, ls="--")
+        ax.set_ylabel("mP_i P_i / mean")
+        ax.set_title(label, fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(ncol=4, fontsize=7)
+    axes[-1].set_xlabel("t [s]")
+    return _save(fig, path)
+
+
+def plot_delays(table, path, *, t_final: float = 20.0):
+    """The delay functions of Table 8.1 over two periods."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 3))
+    t = np.linspace(0.0, t_final, 4001)
+    for lk in table.links:
+        f = table.function(lk)
+        ax.step(t, [f(s) for s in t], where="post", label=f"tau_{lk[0]}{lk[1]}")
+    ax.axhline(table.bound, color="k", lw=0.8, ls="--", label="bound")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("delay [s]")
+    ax.set_title("Communication delays (Table 8.1, T = 10)", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(ncol=5, fontsize=7)
+    return _save(fig, path)

@@ -41,12 +41,21 @@ def _ch3(feedback):
     return make
 
 
+def _ch8_positive():
+    from lmicoop.microgrid import chain_graph
+    from lmicoop.microgrid.certify import positive_certificate, positive_certificate_file
+
+    cert = positive_certificate(chain_graph(4), 0.1153)
+    return positive_certificate_file(cert, title="ch. 8 unknown-delay protocol, every delay")
+
+
 FACTORIES = {
     "ch2-state": _ch2("state"),
     "ch2-output": _ch2("output"),
     "ch2-thesis-state": _ch2("state", thesis=True),
     "ch3-robust-state": _ch3("state"),
     "ch3-robust-output": _ch3("output"),
+    "ch8-positive": _ch8_positive,
 }
 _CACHE = {}
 
@@ -144,20 +153,27 @@ def test_each_claim_falsified_is_rejected(kind, mode):
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_perturbed_lyapunov_evidence_is_rejected(kind):
-    """Make each positive-definite evidence matrix indefinite: its claim must fail."""
+    """Make positive evidence (a Lyapunov matrix, an LP vector entry) negative: claim fails."""
     base = cert_of(kind).to_dict()
     tested = 0
     for claim in base["claims"]:
         for con in claim["constraints"]:
             e = con["expr"]
-            if con["sense"] == ">" and e.get("op") == "mat":
-                d = copy.deepcopy(base)
-                m = d["matrices"][e["name"]]
-                m["data"][0] = "-1000000"  # (0, 0) entry: no longer positive definite
-                rep = lc.Certificate.from_dict(_rehash(d)).verify()
-                assert not rep[claim["name"]].holds, claim["name"]
-                tested += 1
-                break
+            if con["sense"] != ">":
+                continue
+            if e.get("op") == "mat":  # a positive definite evidence matrix: break its (0, 0)
+                name, idx = e["name"], 0
+            elif e.get("op") == "select" and e["arg"].get("op") == "mat":  # an entry of a
+                name = e["arg"]["name"]                                     # positive vector
+                idx = e["rows"][0] * base["matrices"][name]["shape"][1] + e["cols"][0]
+            else:
+                continue
+            d = copy.deepcopy(base)
+            d["matrices"][name]["data"][idx] = "-1000000"  # no longer positive
+            rep = lc.Certificate.from_dict(_rehash(d)).verify()
+            assert not rep[claim["name"]].holds, claim["name"]
+            tested += 1
+            break
     assert tested >= 1
 
 

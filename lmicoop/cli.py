@@ -130,6 +130,8 @@ def cmd_simulate(args) -> int:
 EXAMPLES = {
     "ch2": ("lmicoop.reports", "run_ch2_example"),
     "ch3": ("lmicoop.reports_ch3", "run_ch3_example"),
+    "ch6": ("lmicoop.reports_delay", "run_ch6_example"),
+    "ch7": ("lmicoop.reports_delay", "run_ch7_example"),
     "ch8": ("lmicoop.reports_ch8", "run_ch8_example"),
 }
 
@@ -189,6 +191,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--t-final", type=float, default=None,
                    help="simulated horizon in s (default: the example's own)")
     e.set_defaults(func=cmd_example)
+    from .delay_cli import add_delay_parsers  # delay-margin, certify-delay (thesis ch. 6-7)
+
+    add_delay_parsers(sub)
     return p
 
 

@@ -16,6 +16,7 @@ from lmicoop.synthesis.delay_lmi import (
     certify_max_delay,
     certify_max_gain,
 )
+from lmicoop.verification.numbers import parse_number
 
 # ---------------------------------------------------------------------------
 # published figures (REFERENCES.md)
@@ -41,8 +42,11 @@ def test_ex1_constant_published(ex1, h_star, method, order, published, rel):
 def test_ex1_bessel_legendre_3_reaches_exact_margin(ex1, h_star):
     b = certify_max_delay(ex1, method="bessel-legendre", order=3, rtol=5e-5)
     assert h_star - 1e-3 < b.value < h_star
-    # default h_max is the exact margin: the top of the bracket is never verified
-    assert b.steps[1]["h"] == pytest.approx(h_star) and b.steps[1]["verdict"] is not True
+    # default h_max is the exact margin: it is not tried (no strict LMI holds there), the
+    # first probe is 95 % of the way up, and nothing at or above h* is ever verified
+    assert b.steps[0]["h"] == pytest.approx(0.001 * h_star + 0.95 * 0.999 * h_star)
+    assert all(s["h"] < h_star for s in b.steps)
+    assert b.certificate.problem["search"]["h_max_is_exact_margin"] is True
 
 
 @pytest.mark.parametrize(
@@ -113,9 +117,12 @@ def test_ch7_constant_delay_certificates(thesis):
     bl = certify_max_delay(s, method="bessel-legendre", order=2, h_lo=0.3, rtol=2e-3)
     assert 0.995 * exact < bl.value < exact
     assert bl.value / 0.0105566 > 50
-    # the system decouples exactly into two parts; each has its own LK certificate
+    # the system decouples exactly into two parts, solved separately; the certificate's LMIs
+    # are over the whole system with the parts' decision matrices assembled
     names = {c.name for c in bl.constraints}
-    assert {"decoupling_A0", "decoupling_A1", "c1:lk_derivative", "c2:lk_derivative"} <= names
+    assert {"lk_derivative", "lk_positivity", "S1_pos", "R1_pos"} == names
+    assert "decouples exactly into 2 subsystems" in bl.statement
+    assert bl.matrices()["A0"].shape == (12, 12) and bl.decision["P"].shape == (36, 36)
 
 
 def test_ch7_heterogeneous_fast_varying_certificate(thesis):
@@ -125,7 +132,7 @@ def test_ch7_heterogeneous_fast_varying_certificate(thesis):
                           rtol=5e-2)
     assert 0.34 < b.value < 0.562468
     assert b.value / 0.0105566 > 30
-    assert sum(1 for c in b.constraints if c.name.startswith("c1:rcc_")) == 4
+    assert sum(1 for c in b.constraints if c.name.startswith("rcc_")) == 4
 
 
 def test_ch6_predictor_gain_certificate(thesis):
@@ -165,7 +172,7 @@ def test_claims_and_trees(wirtinger_point, tree_evaluator, strings_only):
     claims = b.claims()
     assert len(claims) == 1 and isinstance(claims[0], Claim)
     cl = claims[0]
-    assert cl.values["h"] == (5.0).hex() and cl.values["tau_1"] == (5.0).hex()
+    assert cl.values["h"] == (5.0).hex() and parse_number(cl.values["tau_1"]) == 5
     assert "Seuret" in cl.reference
     mats = b.matrices()
     assert {"A0", "A1", "P", "S1", "R1"} <= set(mats)
@@ -175,7 +182,7 @@ def test_claims_and_trees(wirtinger_point, tree_evaluator, strings_only):
         M = tree_evaluator(c.expr, mats)
         M = 0.5 * (M + M.T)
         ev = np.linalg.eigvalsh(M)
-        m = float.fromhex(c.margin)
+        m = float(parse_number(c.margin))
         assert m > 0
         assert (ev[-1] <= -m) if c.sense == "<" else (ev[0] >= m)
     # the trees are plain JSON
@@ -222,13 +229,22 @@ def test_tampered_matrix_fails_the_check(ex1, wirtinger_point):
     assert not ok and min(slack.values()) < 0
 
 
-def test_decoupling_constraint_is_exact(thesis, tree_evaluator):
-    b = certify_delay(thesis.observer_error(0.06, delays="common"), 0.2, method="jensen")
+def test_decoupled_parts_are_assembled(thesis, tree_evaluator):
+    """Parts solved separately; the stored decision matrices do not couple the parts."""
+    s = thesis.observer_error(0.06, delays="common")
+    comps = s.components()
+    assert len(comps) == 2
+    b = certify_delay(s, 0.2, method="jensen")
+    n = s.n
+    for name, X in b.decision.items():
+        for bi in range(X.shape[0] // n):
+            for bj in range(X.shape[1] // n):
+                blk = X[bi * n:(bi + 1) * n, bj * n:(bj + 1) * n]
+                assert np.all(blk[np.ix_(comps[0], comps[1])] == 0.0), name
     env = b.matrices()
     for c in b.constraints:
-        if c.sense == "norm<=":
-            assert c.margin == "0"
-            assert np.linalg.norm(tree_evaluator(c.expr, env)) == 0.0
+        M = tree_evaluator(c.expr, env)
+        assert M.shape[0] == M.shape[1] and c.sense in ("<", ">")
 
 
 # ---------------------------------------------------------------------------
@@ -237,10 +253,10 @@ def test_decoupling_constraint_is_exact(thesis, tree_evaluator):
 
 
 def test_non_optimal_status_is_never_verified(ex1, monkeypatch):
-    real = sdp.solve
+    real = sdp.solve_problem
 
-    def fake(objective, constraints, **kw):
-        res = real(objective, constraints, **kw)
+    def fake(prob, **kw):
+        res = real(prob, **kw)
         if fake.h > 3.0:
             return sdp.SolveResult("inaccurate", res.values, None, res.solver, res.attempts)
         return res
@@ -252,7 +268,7 @@ def test_non_optimal_status_is_never_verified(ex1, monkeypatch):
         fake.h = h
         return real_build(system, h, spec)
 
-    monkeypatch.setattr(D.sdp, "solve", fake)
+    monkeypatch.setattr(D.sdp, "solve_problem", fake)
     monkeypatch.setattr(D, "_program_for", build)
     b = certify_max_delay(ex1, method="jensen", h_max=4.4, rtol=1e-2)
     assert b.value <= 3.0
@@ -321,3 +337,41 @@ def test_bad_arguments(ex1):
     with pytest.raises(LmicoopError) as info:
         certify_max_gain(broken, 1.0, mu_max=1.0)
     assert "boom" in str(info.value)
+
+
+# ---------------------------------------------------------------------------
+# the search
+# ---------------------------------------------------------------------------
+
+
+class _P:
+    def __init__(self, t):
+        self.t = t
+
+
+@pytest.mark.parametrize("edge", [0.003, 0.3, 0.72, 0.97, 0.9995])
+@pytest.mark.parametrize("power", [1, 2])
+@pytest.mark.parametrize("test_hi", [True, False])
+def test_search_finds_the_edge_and_reports_only_verified_points(edge, power, test_hi):
+    calls = []
+
+    def test(x):
+        calls.append(x)
+        if x > edge:
+            return False, _P(-1e-12)
+        if 0.9 * edge < x <= edge and int(x * 1e6) % 3 == 0:
+            return None, _P(1e-12)  # sporadic "unknown" (solver trouble) near the edge
+        return True, _P(min(1.0, (edge - x) ** power))
+
+    res = D._search(test, 1e-3, 1.0, rtol=1e-3, max_steps=60, test_hi=test_hi)
+    assert (1.0 in calls) == test_hi
+    assert len(calls) == len(set(calls)) <= 25  # no point solved twice
+    assert res.best is not None and res.best <= edge
+    assert test(res.best)[0] is True
+    a, b = res.bracket
+    assert a == res.best and b - a <= 1e-3 * b + 1e-15
+
+
+def test_search_with_nothing_verified():
+    res = D._search(lambda x: (None, _P(None)), 0.01, 1.0, rtol=1e-3, max_steps=40)
+    assert res.best is None and res.best_payload is None

@@ -49,6 +49,13 @@ def _ch8_positive():
     return positive_certificate_file(cert, title="ch. 8 unknown-delay protocol, every delay")
 
 
+def _delay_ex1():
+    from lmicoop.delay import DelaySystem, certify_max_delay
+
+    sys = DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]])
+    return certify_max_delay(sys, variation="constant", method="wirtinger").certificate
+
+
 FACTORIES = {
     "ch2-state": _ch2("state"),
     "ch2-output": _ch2("output"),
@@ -56,6 +63,7 @@ FACTORIES = {
     "ch3-robust-state": _ch3("state"),
     "ch3-robust-output": _ch3("output"),
     "ch8-positive": _ch8_positive,
+    "delay-ex1-wirtinger": _delay_ex1,
 }
 _CACHE = {}
 
@@ -154,6 +162,8 @@ def test_each_claim_falsified_is_rejected(kind, mode):
 @pytest.mark.parametrize("kind", KINDS)
 def test_perturbed_lyapunov_evidence_is_rejected(kind):
     """Make positive evidence (a Lyapunov matrix, an LP vector entry) negative: claim fails."""
+    from lmicoop.verification.expr import matrix_names
+
     base = cert_of(kind).to_dict()
     tested = 0
     for claim in base["claims"]:
@@ -166,6 +176,8 @@ def test_perturbed_lyapunov_evidence_is_rejected(kind):
             elif e.get("op") == "select" and e["arg"].get("op") == "mat":  # an entry of a
                 name = e["arg"]["name"]                                     # positive vector
                 idx = e["rows"][0] * base["matrices"][name]["shape"][1] + e["cols"][0]
+            elif e.get("op") == "matmul" and len(matrix_names(e)) == 1:  # I^T X I congruence
+                name, idx = next(iter(matrix_names(e))), 0
             else:
                 continue
             d = copy.deepcopy(base)

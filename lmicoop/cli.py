@@ -130,6 +130,8 @@ def cmd_simulate(args) -> int:
 EXAMPLES = {
     "ch2": ("lmicoop.reports", "run_ch2_example"),
     "ch3": ("lmicoop.reports_ch3", "run_ch3_example"),
+    "ch4": ("lmicoop.reports_ch45", "run_ch4_example"),
+    "ch5": ("lmicoop.reports_ch45", "run_ch5_example"),
     "ch6": ("lmicoop.reports_delay", "run_ch6_example"),
     "ch7": ("lmicoop.reports_delay", "run_ch7_example"),
     "ch8": ("lmicoop.reports_ch8", "run_ch8_example"),

@@ -140,6 +140,8 @@ def _decide_constraint(con, env, mode: str):
     rows, cols = _shape_of(con, env)
     use = mode if mode != "auto" else ("exact" if rows <= EXACT_AUTO_LIMIT else "fast")
     ctx = f"constraint '{con.name}'"
+    if use == "exact" and expr.contains_expm(con.expr):  # [switching] expm: a rigorous ball
+        return _decide_ball(con, env, margin, ctx), use
     if con.sense == "norm<=":
         return definiteness.decide_norm_constraint(con.expr, env, margin, mode=use,
                                                    context=ctx), use
@@ -149,6 +151,41 @@ def _decide_constraint(con, env, mode: str):
     V, E = expr.eval_float(con.expr, env, context=ctx)
     symmetric = rows == cols == 1 or expr.structurally_symmetric(con.expr, env, context=ctx)
     return definiteness.decide((V, E), con.sense, margin, mode="fast", symmetric=symmetric), use
+
+
+def _decide_ball(con, env, margin, ctx):
+    """[switching] Exact-mode decision of a constraint whose tree contains ``expm``.
+
+    ``eval_ball`` gives the exact center ``C`` and a radius ``R`` with ``|F - C| <= R``; with
+    ``rho >= ||R||_F >= ||F - C||_2`` (and ``F - C`` symmetric when ``F`` and ``C`` are),
+    ``C <= -(m + rho) I`` proves ``F <= -m I`` (likewise for the other senses), and
+    ``||C||_F <= b - rho`` proves ``||F||_F <= b``.  A ball never refutes: failures are unknown.
+    """
+    from .verification import definiteness, expr
+    from .verification.definiteness import Decision, _sqrt_up, decimal_floor
+
+    C, R = expr.eval_ball(con.expr, env, context=ctx)
+    if not all(map(lambda x: x == x and x != float("inf"), R.ravel().tolist())):
+        return Decision("unknown", None, None, "exact-ball", "", "the enclosure is not finite",
+                        con.sense, margin)
+    rho = _sqrt_up(sum((Fraction(x) ** 2 for x in R.ravel().tolist()), Fraction(0)))
+    if con.sense == "norm<=":
+        if margin - rho < 0:
+            return Decision("unknown", None, None, "exact-ball", "", "radius exceeds the bound",
+                            con.sense, margin)
+        d = definiteness.decide_norm_bound(C, margin - rho, mode="exact")
+    else:
+        strict = {"<": "<", "<=": "<", ">": ">", ">=": ">"}[con.sense]
+        need = margin + rho
+        d = definiteness.decide(C, strict if need > 0 else con.sense, need, mode="exact")
+    if d.status != "proved":
+        return Decision("unknown", None, None, f"exact-ball:{d.method}", d.tolerance,
+                        f"center not proved with the radius {float(rho):.3g} added ({d.detail})",
+                        con.sense, margin)
+    cm = d.certified_margin if con.sense == "norm<=" else d.certified_margin - rho
+    return Decision("proved", cm, decimal_floor(cm), f"exact-ball:{d.method}", d.tolerance,
+                    f"center proved with margin + radius bound {float(rho):.3g}", con.sense,
+                    margin)
 
 
 def _shape_of(con, env):

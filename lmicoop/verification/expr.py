@@ -93,6 +93,9 @@ __all__ = [
     "kron",
     "blkdiag",
     "block",
+    "expm",
+    "contains_expm",
+    "eval_ball",
     "UNIT_ROUNDOFF",
     "ETA",
     "float_up",
@@ -127,7 +130,13 @@ OPS: dict[str, frozenset[str]] = {
     # Laplacian diag(row sums) - X of a square (adjacency) matrix
     "select": frozenset({"op", "arg", "rows", "cols"}),
     "laplacian": frozenset({"op", "arg"}),
+    # [switching, ch. 4] matrix exponential expm(t * arg) of a square argument, t a number
+    # string.  It has no exact rational value: eval_float encloses it rigorously (python-flint
+    # arb_mat.exp), eval_ball returns an exact center and a rigorous radius, eval_exact refuses.
+    "expm": frozenset({"op", "arg", "t"}),
 }
+#: [switching] largest order of an expm argument (cost guard of the ball arithmetic)
+MAX_EXPM_DIM = 400
 _ARITY = {
     "add": (1, None),
     "sub": (2, 2),
@@ -212,6 +221,38 @@ def blkdiag(*args: dict) -> dict:
 def block(rows: Sequence[Sequence[dict]]) -> dict:
     """Node for a block matrix given as a grid (list of rows of nodes)."""
     return {"op": "block", "rows": [list(r) for r in rows]}
+
+
+def expm(a: dict, t: Fraction | int | str = 1) -> dict:
+    """[switching] Node for the matrix exponential ``expm(t a)`` (``t`` kept exact)."""
+    if isinstance(t, str):
+        parse_number(t)
+        ts = t
+    elif isinstance(t, float):
+        ts = _nb.format_float(t)
+    else:
+        ts = format_fraction(t)
+    return {"op": "expm", "arg": a, "t": ts}
+
+
+def contains_expm(tree: Any) -> bool:
+    """[switching] True when the (validated) tree has an ``expm`` node."""
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        if not isinstance(node, dict):
+            continue
+        if node.get("op") == "expm":
+            return True
+        if "arg" in node:
+            stack.append(node["arg"])
+        if isinstance(node.get("args"), list):
+            stack.extend(node["args"])
+        if isinstance(node.get("rows"), list) and node.get("op") == "block":
+            for r in node["rows"]:
+                if isinstance(r, list):
+                    stack.extend(r)
+    return False
 
 
 # --------------------------------------------------------------------------
@@ -325,6 +366,19 @@ def _shape(
         r, c = sub_shape(node["arg"], "arg")
         if r != c:
             raise _fail(ctx, path, f"'laplacian' needs a square argument, got ({r}, {c})")
+        return r, c
+    if op == "expm":  # [switching]
+        r, c = sub_shape(node["arg"], "arg")
+        if r != c:
+            raise _fail(ctx, path, f"'expm' needs a square argument, got ({r}, {c})")
+        if r > MAX_EXPM_DIM:
+            raise _fail(ctx, path, f"'expm' argument of order {r} exceeds {MAX_EXPM_DIM}")
+        if not isinstance(node["t"], str):
+            raise _fail(ctx, path, "'t' must be a number string")
+        try:
+            parse_number(node["t"])
+        except CertificateFormatError as exc:
+            raise _fail(ctx, path, f"t: {exc}") from None
         return r, c
     if op in ("neg", "T", "sym"):
         r, c = sub_shape(node["arg"], "arg")
@@ -482,6 +536,9 @@ def _exact(node: dict, env: Mapping[str, ExactMatrix], backend: str) -> ExactMat
         fr = _exact(node["arg"], env, backend).to_fractions()
         return ExactMatrix.from_rows([[fr[i][j] for j in node["cols"]] for i in node["rows"]],
                                      backend)
+    if op == "expm":  # [switching] no exact rational value; see eval_ball
+        raise CertificateFormatError("'expm' has no exact rational value; it is evaluated as a "
+                                     "rigorous ball (eval_ball / eval_float)")
     if op == "laplacian":
         fr = _exact(node["arg"], env, backend).to_fractions()
         n = len(fr)
@@ -632,6 +689,17 @@ def _float(node: dict, env: Mapping[str, ExactMatrix]) -> tuple[np.ndarray, np.n
         Va, Ea = _float(node["arg"], env)
         ix = np.ix_(node["rows"], node["cols"])
         return np.ascontiguousarray(Va[ix]), np.ascontiguousarray(Ea[ix])
+    if op == "expm":  # [switching] rigorous enclosure of expm(t A) for A in [Va +- Ea]
+        from lmicoop.verification.rigorous_expm import expm_enclosure
+
+        Va, Ea = _float(node["arg"], env)
+        if not (np.all(np.isfinite(Va)) and np.all(np.isfinite(Ea))):
+            return Va, np.full_like(Va, np.inf)
+        try:
+            V, E = expm_enclosure(Va, parse_number(node["t"]), radius=Ea)
+        except Exception:  # noqa: BLE001 - overflow etc.: no bound
+            return Va, np.full_like(Va, np.inf)
+        return V, _clean(V, E)
     if op == "laplacian":
         Va, Ea = _float(node["arg"], env)
         n = Va.shape[0]
@@ -762,6 +830,132 @@ def eval_float(
     with np.errstate(over="ignore", invalid="ignore", under="ignore"):
         V, E = _float(tree, env)
     return np.array(V, dtype=np.float64), np.array(E, dtype=np.float64)
+
+
+# --------------------------------------------------------------------------
+# [switching] ball evaluation: exact center, rigorous radius (for trees with expm)
+# --------------------------------------------------------------------------
+
+
+def _absup(M: ExactMatrix) -> np.ndarray:
+    """Entrywise upper bound (doubles) of ``|M|``."""
+    V = np.abs(M.to_float())
+    if M.is_float_exact:
+        return V
+    return _up(V * _U_REL + V, 2) + ETA
+
+
+def _ball(node: dict, env: Mapping[str, ExactMatrix], backend: str):
+    """``(C, R)``: exact center and a double radius (None = 0) with ``|X - C| <= R``."""
+    if not contains_expm(node):
+        return _exact(node, env, backend), None
+    op = node["op"]
+
+    def z(R, shape):
+        return np.zeros(shape) if R is None else R
+
+    if op == "expm":
+        from lmicoop.verification.rigorous_expm import expm_enclosure
+
+        C, R = _ball(node["arg"], env, backend)
+        V, Rv = expm_enclosure(C, parse_number(node["t"]), radius=R)
+        return ExactMatrix.from_floats(V, backend), _clean(V, Rv)
+    if op == "neg":
+        C, R = _ball(node["arg"], env, backend)
+        return -C, R
+    if op == "T":
+        C, R = _ball(node["arg"], env, backend)
+        return C.T, None if R is None else np.ascontiguousarray(R.T)
+    if op == "sym":
+        C, R = _ball(node["arg"], env, backend)
+        return C + C.T, None if R is None else _up(R + R.T, 2)
+    if op == "scale":
+        q = parse_number(node["factor"])
+        C, R = _ball(node["arg"], env, backend)
+        return C.scale(q), None if R is None else _up(float_up(abs(q)) * R, 2)
+    if op in ("add", "sub"):
+        parts = [_ball(a, env, backend) for a in node["args"]]
+        C = parts[0][0]
+        for Ci, _ in parts[1:]:
+            C = C + Ci if op == "add" else C - Ci
+        Rs = [R for _, R in parts if R is not None]
+        R = None
+        if Rs:
+            R = Rs[0].copy()
+            for Ri in Rs[1:]:
+                R = R + Ri
+            R = _up(R, len(Rs) + 2)
+        return C, R
+    if op == "matmul":
+        parts = [_ball(a, env, backend) for a in node["args"]]
+        C, R = parts[0]
+        for Cb, Rb in parts[1:]:
+            Cn = C @ Cb
+            if R is None and Rb is None:
+                C, R = Cn, None
+                continue
+            Aa, Ab = _absup(C), _absup(Cb)
+            Ra, Rb2 = z(R, C.shape), z(Rb, Cb.shape)
+            n = C.shape[1]
+            Rn = _up(Aa @ Rb2 + Ra @ Ab + Ra @ Rb2, n + 8)
+            C, R = Cn, _clean(Rn, Rn)
+        return C, R
+    if op == "kron":
+        (Ca, Ra), (Cb, Rb) = (_ball(a, env, backend) for a in node["args"])
+        Aa, Ab = _absup(Ca), _absup(Cb)
+        Ra, Rb = z(Ra, Ca.shape), z(Rb, Cb.shape)
+        return Ca.kron(Cb), _up(np.kron(Aa, Rb) + np.kron(Ra, Ab) + np.kron(Ra, Rb), 4)
+    if op == "blkdiag":
+        parts = [_ball(a, env, backend) for a in node["args"]]
+        Cs = [p[0] for p in parts]
+        Rs = [z(p[1], p[0].shape) for p in parts]
+        from scipy.linalg import block_diag
+
+        return _nb.blkdiag(Cs), block_diag(*Rs)
+    if op == "block":
+        grid = [[_ball(b, env, backend) for b in r] for r in node["rows"]]
+        C = _nb.block([[p[0] for p in r] for r in grid])
+        R = np.block([[z(p[1], p[0].shape) for p in r] for r in grid])
+        return C, R
+    if op == "select":
+        C, R = _ball(node["arg"], env, backend)
+        fr = C.to_fractions()
+        Cs = ExactMatrix.from_rows([[fr[i][j] for j in node["cols"]] for i in node["rows"]],
+                                   backend)
+        return Cs, None if R is None else np.ascontiguousarray(R[np.ix_(node["rows"],
+                                                                          node["cols"])])
+    if op == "laplacian":
+        C, R = _ball(node["arg"], env, backend)
+        Cl = _exact({"op": "laplacian", "arg": {"op": "mat", "name": "_"}},
+                    {"_": C}, backend)
+        if R is None:
+            return Cl, None
+        off = R - np.diag(np.diag(R))
+        return Cl, off + np.diag(_up(off.sum(axis=1), R.shape[0] + 2))
+    raise CertificateFormatError(f"'{op}' cannot be evaluated as a ball")  # pragma: no cover
+
+
+def eval_ball(
+    tree: Any, env: Mapping[str, ExactMatrix], *, context: str = "expression"
+) -> tuple[ExactMatrix, np.ndarray]:
+    """[switching] Evaluate a tree that may contain ``expm`` as a rigorous ball.
+
+    Everything but ``expm`` is evaluated exactly; an ``expm`` node is replaced by the exact
+    rational value of the (double) center of a rigorous enclosure, and its radius is
+    propagated with upward-rounded absolute-value bounds.
+
+    Returns
+    -------
+    (ExactMatrix, numpy.ndarray)
+        ``(C, R)`` with ``|X - C| <= R`` entrywise, ``X`` the exact value (``R = 0`` for a tree
+        without ``expm``).
+    """
+    infer_shape(tree, _shapes_of(env), context=context)
+    with np.errstate(over="ignore", invalid="ignore", under="ignore"):
+        C, R = _ball(tree, env, _backend_of(env))
+    if R is None:
+        R = np.zeros(C.shape)
+    return C, np.array(R, dtype=np.float64)
 
 
 # --------------------------------------------------------------------------

@@ -8,9 +8,9 @@ import mpmath
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from conftest import BACKENDS, with_eigenvalues
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from verif_helpers import BACKENDS, with_eigenvalues
 
 from lmicoop.errors import CertificateFormatError, InputValueError
 from lmicoop.verification import definiteness as D

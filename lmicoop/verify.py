@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from fractions import Fraction
 
-from .errors import CertificateFormatError, InputValueError
+from .errors import CertificateFormatError, InputValueError, VerificationError
 
 __all__ = ["verify", "VerificationReport", "ClaimResult", "ConstraintResult", "EXACT_AUTO_LIMIT"]
 
@@ -164,7 +164,10 @@ def _decide_ball(con, env, margin, ctx):
     from .verification import definiteness, expr
     from .verification.definiteness import Decision, _sqrt_up, decimal_floor
 
-    C, R = expr.eval_ball(con.expr, env, context=ctx)
+    try:
+        C, R = expr.eval_ball(con.expr, env, context=ctx)
+    except VerificationError as exc:  # e.g. the enclosure overflows double precision
+        return Decision("unknown", None, None, "exact-ball", "", str(exc), con.sense, margin)
     if not all(map(lambda x: x == x and x != float("inf"), R.ravel().tolist())):
         return Decision("unknown", None, None, "exact-ball", "", "the enclosure is not finite",
                         con.sense, margin)

@@ -56,6 +56,14 @@ def _delay_ex1():
     return certify_max_delay(sys, variation="constant", method="wirtinger").certificate
 
 
+def _ch4_state():
+    from lmicoop.reports_ch45 import ch4_signal, ch4_thesis_gains, ch4_topology
+    from lmicoop.synthesis.switching import design_switching
+
+    return design_switching(ch4_topology(), ch4_signal(), "state", mu=1.5,
+                            gains=ch4_thesis_gains("state")).certificate
+
+
 FACTORIES = {
     "ch2-state": _ch2("state"),
     "ch2-output": _ch2("output"),
@@ -64,6 +72,7 @@ FACTORIES = {
     "ch3-robust-output": _ch3("output"),
     "ch8-positive": _ch8_positive,
     "delay-ex1-wirtinger": _delay_ex1,
+    "ch4-switching-state": _ch4_state,
 }
 _CACHE = {}
 

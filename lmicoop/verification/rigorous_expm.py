@@ -143,7 +143,10 @@ def _exact_parts(a) -> tuple[Fraction, Fraction]:
 
 
 def _float_up(q: Fraction) -> float:
-    f = float(q)
+    try:
+        f = float(q)
+    except OverflowError:
+        return math.inf
     if math.isfinite(f) and Fraction(f) < q:
         f = math.nextafter(f, math.inf)
     return f
@@ -157,7 +160,10 @@ def ball_to_float(B) -> tuple[np.ndarray, np.ndarray]:
     for i in range(r):
         for j in range(c):
             mid, rad = _exact_parts(B[i, j])
-            f = float(mid)
+            try:
+                f = float(mid)
+            except OverflowError:
+                f = math.inf
             if not math.isfinite(f):
                 raise VerificationError("an enclosure midpoint overflows double precision")
             C[i, j] = f

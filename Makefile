@@ -16,7 +16,7 @@ demo: $(STAMP)
 	$(BIN)/lmicoop example ch2 --out out/ch2
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check lmicoop tests bench examples

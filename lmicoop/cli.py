@@ -90,10 +90,10 @@ def cmd_design(args) -> int:
 
 
 def cmd_verify(args) -> int:
-    from .certificate import Certificate
+    from .scale import load_certificate  # reads the standard and the structured format
 
     mode = "exact" if args.exact else "fast" if args.fast else "auto"
-    cert = Certificate.load(args.certificate)
+    cert = load_certificate(args.certificate)
     rep = cert.verify(mode=mode)
     if args.json:
         print(json.dumps(rep.to_dict(), indent=1))
@@ -193,6 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--t-final", type=float, default=None,
                    help="simulated horizon in s (default: the example's own)")
     e.set_defaults(func=cmd_example)
+    sub.add_parser("sweep", help="run a parameter sweep (lmicoop sweep SPEC --help)",
+                   add_help=False)
     from .delay_cli import add_delay_parsers  # delay-margin, certify-delay (thesis ch. 6-7)
 
     add_delay_parsers(sub)
@@ -200,6 +202,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["sweep"]:  # `lmicoop sweep SPEC ...` has its own parser (lmicoop.sweep)
+        from .sweep import cli_main
+
+        return cli_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -140,6 +140,10 @@ def _decide_constraint(con, env, mode: str):
     rows, cols = _shape_of(con, env)
     use = mode if mode != "auto" else ("exact" if rows <= EXACT_AUTO_LIMIT else "fast")
     ctx = f"constraint '{con.name}'"
+    from .verification.sparse import maybe_decide  # large sparse blocks (issue 8)
+
+    if (d := maybe_decide(con, env, margin, use, rows)) is not None:
+        return d, use
     if use == "exact" and expr.contains_expm(con.expr):  # [switching] expm: a rigorous ball
         return _decide_ball(con, env, margin, ctx), use
     if con.sense == "norm<=":

@@ -1,0 +1,318 @@
+"""Structured certificates: per-type claims plus sparse network claims.
+
+A :class:`StructuredCertificate` is the large-N counterpart of
+:class:`lmicoop.Certificate`.  Same claims/constraints (:mod:`lmicoop.claims`), same
+exact number strings, same SHA-256 integrity rule, plus
+
+* ``sparse_matrices``: triplet matrices ``{"shape", "rows", "cols", "data"}`` for the
+  network data (adjacency, ``Sigma = diag(zeta)``, type index, ...), with no dense
+  size limit;
+* the extra ops of :mod:`lmicoop.verification.sparse` (``diag``, ``blkdiag_index``,
+  ``permute``, ``range``) in constraint trees.
+
+JSON: ``"certificate_version": "structured-1.0"`` (the standard loader rejects it
+with a one-line message; :func:`load_certificate` reads both kinds).  Verification
+(:meth:`StructuredCertificate.verify`) never calls a solver: small constraints go to
+the standard exact/fast deciders, large sparse ones to the banded-Cholesky decider.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..certificate import MAX_FILE_BYTES, Certificate, _versions, canonical_hash
+from ..claims import Claim, Constraint
+from ..errors import CertificateFormatError, InputValueError
+
+__all__ = ["StructuredCertificate", "STRUCTURED_VERSION", "load_certificate"]
+
+STRUCTURED_VERSION = "structured-1.0"
+_TOP = {"certificate_version", "kind", "title", "matrices", "sparse_matrices", "claims",
+        "problem", "provenance", "sha256"}
+
+
+@dataclass(frozen=True)
+class StructuredCertificate:
+    """Claims over dense (small) and sparse (network) matrices, with provenance.
+
+    Build with :meth:`build`, read with :meth:`load`; :meth:`verify` re-checks every
+    claim without a solver and returns a :class:`lmicoop.VerificationReport`.
+    """
+
+    kind: str
+    title: str
+    matrices: dict
+    sparse_matrices: dict
+    claims: tuple
+    problem: dict = field(default_factory=dict)
+    provenance: dict = field(default_factory=dict)
+    sha256: str = ""
+    hash_ok: bool = True
+
+    # construction -------------------------------------------------------------
+    @classmethod
+    def build(cls, *, kind, title, matrices: dict, sparse_matrices: dict, claims,
+              problem=None, provenance=None) -> StructuredCertificate:
+        from ..verification.numbers import encode_matrix
+        from ..verification.sparse import encode_sparse
+
+        enc = {}
+        for name, M in matrices.items():
+            arr = np.asarray(M, dtype=float)
+            if arr.ndim < 2:
+                arr = arr.reshape(1, -1)
+            enc[name] = encode_matrix(arr)
+        senc = {name: encode_sparse(M) for name, M in sparse_matrices.items()}
+        prov = {"versions": _versions(), **(provenance or {})}
+        cert = cls(kind, title, enc, senc, tuple(claims), dict(problem or {}), prov)
+        cert.validate_structure()
+        return cls(kind, title, enc, senc, tuple(claims), dict(problem or {}), prov,
+                   sha256=canonical_hash(cert._content()))
+
+    def _content(self) -> dict:
+        return {
+            "certificate_version": STRUCTURED_VERSION,
+            "kind": self.kind,
+            "title": self.title,
+            "matrices": self.matrices,
+            "sparse_matrices": self.sparse_matrices,
+            "claims": [c.to_dict() for c in self.claims],
+            "problem": self.problem,
+            "provenance": self.provenance,
+        }
+
+    def to_dict(self) -> dict:
+        d = copy.deepcopy(self._content())
+        d["sha256"] = self.sha256 if (self.sha256 and not self.hash_ok) else canonical_hash(d)
+        return d
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), separators=(",", ":"), allow_nan=False) + "\n"
+
+    def save(self, path) -> Path:
+        """Write atomically (temporary file in the same folder, then ``os.replace``)."""
+        path = Path(path)
+        text = self.to_json()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "w", encoding="ascii") as fh:
+                fh.write(text)
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        return path
+
+    # loading --------------------------------------------------------------------
+    @classmethod
+    def load(cls, path) -> StructuredCertificate:
+        path = Path(path)
+        try:
+            size = path.stat().st_size
+            if size > MAX_FILE_BYTES:
+                raise CertificateFormatError(f"{path}: file is {size} bytes, over the limit")
+            raw = path.read_bytes()
+        except OSError as exc:
+            raise CertificateFormatError(f"cannot read {path}: {exc.strerror}") from None
+        return cls.from_json(raw, source=str(path))
+
+    @classmethod
+    def from_json(cls, raw, *, source="certificate") -> StructuredCertificate:
+        data = _parse_json(raw, source)
+        return cls.from_dict(data, source=source)
+
+    @classmethod
+    def from_dict(cls, data, *, source="certificate") -> StructuredCertificate:
+        if not isinstance(data, dict):
+            raise CertificateFormatError(f"{source}: top level must be a JSON object")
+        if data.get("certificate_version") != STRUCTURED_VERSION:
+            raise CertificateFormatError(
+                f"{source}: unknown certificate_version {data.get('certificate_version')!r} "
+                f"(structured certificates have {STRUCTURED_VERSION!r})")
+        keys = set(data)
+        if keys != _TOP:
+            raise CertificateFormatError(f"{source}: keys must be {sorted(_TOP)}; got extra "
+                                         f"{sorted(keys - _TOP)} missing {sorted(_TOP - keys)}")
+        for k in ("kind", "title", "sha256"):
+            if not isinstance(data[k], str):
+                raise CertificateFormatError(f"{source}: {k} must be a string")
+        for k in ("matrices", "sparse_matrices", "problem", "provenance"):
+            if not isinstance(data[k], dict):
+                raise CertificateFormatError(f"{source}: {k} must be an object")
+        if not isinstance(data["claims"], list) or not data["claims"]:
+            raise CertificateFormatError(f"{source}: claims must be a non-empty list")
+        try:
+            claims = tuple(
+                Claim(name=c["name"], reference=c["reference"], statement=c["statement"],
+                      kind=c["kind"], informative=bool(c["informative"]), values=c["values"],
+                      constraints=tuple(Constraint(k["name"], k["expr"], k["sense"], k["margin"])
+                                        for k in c["constraints"]))
+                for c in data["claims"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CertificateFormatError(f"{source}: bad claim ({exc})") from None
+        cert = cls(data["kind"], data["title"], data["matrices"], data["sparse_matrices"],
+                   claims, data["problem"], data["provenance"], data["sha256"])
+        cert.validate_structure(source=source)
+        ok = canonical_hash(data) == data["sha256"]
+        return cls(cert.kind, cert.title, cert.matrices, cert.sparse_matrices, cert.claims,
+                   cert.problem, cert.provenance, data["sha256"], hash_ok=ok)
+
+    # structure ------------------------------------------------------------------
+    def environment(self) -> dict:
+        """Decode every matrix: dense ones to ExactMatrix, sparse ones to SparseExact."""
+        from ..verification.numbers import decode_matrix
+        from ..verification.sparse import decode_sparse
+
+        env = {}
+        for name, enc in self.matrices.items():
+            env[name] = decode_matrix(enc, name)
+        for name, enc in self.sparse_matrices.items():
+            if name in env:
+                raise CertificateFormatError(f"matrix {name!r} is both dense and sparse")
+            env[name] = decode_sparse(enc, name)
+        return env
+
+    def validate_structure(self, *, source="certificate", env=None) -> None:
+        from ..verification.numbers import parse_number
+        from ..verification.sparse import _int_vectors, _shapes, infer_shape_sparse
+
+        env = env if env is not None else self.environment()
+        shapes, iv = _shapes(env), _int_vectors(env)
+        names = [c.name for c in self.claims]
+        if len(set(names)) != len(names):
+            raise CertificateFormatError(f"{source}: duplicate claim names")
+        for claim in self.claims:
+            for val in claim.values.values():
+                parse_number(val)
+            for con in claim.constraints:
+                m = parse_number(con.margin)
+                rule = {"<": m > 0, ">": m > 0, "<=": m == 0, ">=": m == 0, "norm<=": m >= 0}
+                if not rule[con.sense]:
+                    raise CertificateFormatError(
+                        f"{source}: claim '{claim.name}', constraint '{con.name}': sense "
+                        f"{con.sense!r} with margin {con.margin!r}")
+                r, c = infer_shape_sparse(con.expr, shapes, int_vectors=iv,
+                                          context=f"claim '{claim.name}', constraint "
+                                                  f"'{con.name}'")
+                if con.sense != "norm<=" and r != c:
+                    raise CertificateFormatError(
+                        f"{source}: claim '{claim.name}', constraint '{con.name}': a "
+                        f"definiteness constraint needs a square matrix, got {r}x{c}")
+
+    # convenience ------------------------------------------------------------------
+    def matrix(self, name: str) -> np.ndarray:
+        """A stored matrix as a float64 array (dense) or scipy CSR (sparse)."""
+        from ..verification.numbers import decode_matrix
+        from ..verification.sparse import decode_sparse
+
+        if name in self.matrices:
+            return decode_matrix(self.matrices[name], name).to_float()
+        if name in self.sparse_matrices:
+            return decode_sparse(self.sparse_matrices[name], name).to_csr()
+        raise CertificateFormatError(f"certificate has no matrix {name!r}")
+
+    def claim(self, name: str) -> Claim:
+        for c in self.claims:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def value(self, claim: str, key: str) -> float:
+        from ..verification.numbers import fraction_to_float, parse_number
+
+        return fraction_to_float(parse_number(self.claim(claim).values[key]))
+
+    def verify(self, *, mode: str = "auto"):
+        """Re-check every claim from the stored data alone (no solver).
+
+        ``mode``: ``"auto"`` (exact up to 300 rows, rigorous float above), ``"exact"``
+        (exact evaluation everywhere; large sparse blocks are then decided by the banded
+        test on the exactly rounded matrix) or ``"fast"``.
+        """
+        from ..verification.sparse import decide_constraint_sparse
+        from ..verify import (
+            ClaimResult,
+            ConstraintResult,
+            VerificationReport,
+            _claim_status,
+            _frac_str,
+        )
+
+        if mode not in ("auto", "exact", "fast"):
+            raise InputValueError(f"verify mode must be 'auto', 'exact' or 'fast', got {mode!r}")
+        env = self.environment()
+        from ..verification.sparse import _int_vectors, _shapes, infer_shape_sparse
+
+        shapes, iv = _shapes(env), _int_vectors(env)
+        results = []
+        for claim in self.claims:
+            cres = []
+            for con in claim.constraints:
+                d, used = decide_constraint_sparse(con, env, mode)
+                size = infer_shape_sparse(con.expr, shapes, int_vectors=iv)
+                cm = d.certified_margin
+                cres.append(ConstraintResult(
+                    name=con.name, sense=con.sense, claimed_margin=con.margin, status=d.status,
+                    certified_margin=None if cm is None else _frac_str(cm),
+                    margin_decimal=d.margin_decimal, method=f"{used}:{d.method}",
+                    detail=d.detail, size=tuple(size), tolerance=d.tolerance))
+            results.append(ClaimResult(
+                name=claim.name, reference=claim.reference, statement=claim.statement,
+                informative=claim.informative, status=_claim_status(cres),
+                constraints=tuple(cres)))
+        return VerificationReport(mode=mode, claims=tuple(results), hash_ok=self.hash_ok)
+
+    def __repr__(self) -> str:
+        return (f"StructuredCertificate(kind={self.kind!r}, {len(self.matrices)} dense + "
+                f"{len(self.sparse_matrices)} sparse matrices, {len(self.claims)} claims)")
+
+
+def _parse_json(raw, source):
+    if isinstance(raw, bytes):
+        if len(raw) > MAX_FILE_BYTES:
+            raise CertificateFormatError(f"{source}: over the size limit")
+        try:
+            raw = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise CertificateFormatError(f"{source}: not UTF-8 text ({exc.reason})") from None
+
+    def no_constants(name):
+        raise CertificateFormatError(f"{source}: the literal {name} is not allowed")
+
+    def no_duplicates(pairs):
+        keys = [k for k, _ in pairs]
+        if len(set(keys)) != len(keys):
+            raise CertificateFormatError(f"{source}: duplicate keys")
+        return dict(pairs)
+
+    try:
+        return json.loads(raw, parse_constant=no_constants, object_pairs_hook=no_duplicates)
+    except CertificateFormatError:
+        raise
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise CertificateFormatError(f"{source}: not valid JSON ({exc})") from None
+
+
+def load_certificate(path):
+    """Load a standard (:class:`lmicoop.Certificate`) or structured certificate file."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise CertificateFormatError(f"cannot read {path}: {exc.strerror}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise CertificateFormatError(f"{path}: over the size limit of {MAX_FILE_BYTES} bytes")
+    data = _parse_json(raw, str(path))
+    if isinstance(data, dict) and data.get("certificate_version") == STRUCTURED_VERSION:
+        return StructuredCertificate.from_dict(data, source=str(path))
+    return Certificate.from_dict(data, source=str(path))

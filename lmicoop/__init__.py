@@ -38,6 +38,10 @@ __version__ = "0.1.0"
 _LAZY = {
     "Design": ("lmicoop.design", "Design"),
     "design_corp": ("lmicoop.design", "design_corp"),
+    # sub-packages of the later chapters, as namespaces: lc.delay.certify_max_delay(...)
+    "delay": ("lmicoop.delay", None),
+    "scale": ("lmicoop.scale", None),
+    "microgrid": ("lmicoop.microgrid", None),
 }
 
 
@@ -46,7 +50,8 @@ def __getattr__(name):
         import importlib
 
         mod, attr = _LAZY[name]
-        value = getattr(importlib.import_module(mod), attr)
+        module = importlib.import_module(mod)
+        value = module if attr is None else getattr(module, attr)
         globals()[name] = value
         return value
     raise AttributeError(f"module 'lmicoop' has no attribute {name!r}")
@@ -60,5 +65,6 @@ __all__ = [
     "CertificateFormatError", "CheckItem", "CheckReport", "Claim", "Constraint", "Design",
     "Digraph", "DimensionError", "Exosystem", "InfeasibleError", "InputValueError",
     "LmicoopError", "SolverError", "Trajectory", "VerificationError", "VerificationReport",
-    "check", "design_corp", "examples", "load_problem_file", "simulate", "verify",
+    "check", "delay", "design_corp", "examples", "load_problem_file", "microgrid", "scale",
+    "simulate", "verify",
 ]

@@ -139,40 +139,7 @@ def solve(
     if objective is None:
         objective = cp.Minimize(0)
     prob = cp.Problem(objective, list(constraints))
-    variables = variables or {}
-    attempts = []
-    last = None
-    for name in solvers:
-        if name not in cp.installed_solvers():
-            attempts.append({"solver": name, "status": "not installed"})
-            continue
-        opts = dict(DEFAULT_SETTINGS.get(name, {}))
-        opts.update((settings or {}).get(name, {}))
-        t0 = time.perf_counter()
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                prob.solve(solver=name, **opts)
-            raw = prob.status
-        except (cp.error.SolverError, ArithmeticError, ValueError) as exc:
-            raw = f"solver error: {type(exc).__name__}: {str(exc).splitlines()[0][:200]}"
-        dt = time.perf_counter() - t0
-        status = STATUS_MAP.get(raw, "error")
-        attempts.append(
-            {"solver": name, "status": str(raw), "time_s": round(dt, 4), "settings": opts}
-        )
-        vals = {}
-        if status in ("optimal", "inaccurate"):
-            for k, v in variables.items():
-                if v.value is not None:
-                    vals[k] = np.array(v.value, dtype=float)
-        obj = float(prob.value) if status == "optimal" and prob.value is not None else None
-        last = SolveResult(status, vals, obj, name, attempts)
-        if status in ("optimal", "infeasible"):
-            return SolveResult(status, vals, obj, name, list(attempts))
-    if last is None:
-        return SolveResult("error", {}, None, "none", attempts)
-    return SolveResult(last.status, last.values, last.objective, last.solver, list(attempts))
+    return solve_problem(prob, variables=variables, solvers=solvers, settings=settings)
 
 
 def require_optimal(res: SolveResult, what: str) -> SolveResult:

@@ -1376,7 +1376,10 @@ def decide_norm_bound(
             S = sum(x * x for x in N)
             nrm_up = _sqrt_up(Fraction(S, d * d))
             cm = b - nrm_up
-            est = math.sqrt(float(Fraction(S, d * d))) if S else 0.0
+            try:  # float estimate for the report only; huge norms overflow a double
+                est = math.sqrt(float(Fraction(S, d * d))) if S else 0.0
+            except OverflowError:
+                est = math.inf
             if S * b.denominator**2 <= b.numerator**2 * d * d:
                 return _decision(
                     "proved",

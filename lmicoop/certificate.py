@@ -49,6 +49,35 @@ def canonical_hash(content: dict) -> str:
     return hashlib.sha256(text.encode("ascii")).hexdigest()
 
 
+def parse_json_strict(raw: bytes | str, *, source: str = "certificate"):
+    """Parse certificate JSON safely: size limit, UTF-8 only, no NaN/Infinity literals,
+    no duplicate keys; every failure is a one-line :class:`CertificateFormatError`."""
+    if isinstance(raw, bytes):
+        if len(raw) > MAX_FILE_BYTES:
+            raise CertificateFormatError(f"{source}: over the size limit")
+        try:
+            raw = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise CertificateFormatError(f"{source}: not UTF-8 text ({exc.reason})") from None
+
+    def no_constants(name):
+        raise CertificateFormatError(f"{source}: the literal {name} is not allowed")
+
+    def no_duplicates(pairs):
+        keys = [k for k, _ in pairs]
+        if len(set(keys)) != len(keys):
+            dup = sorted({k for k in keys if keys.count(k) > 1})
+            raise CertificateFormatError(f"{source}: duplicate key(s) {dup}")
+        return dict(pairs)
+
+    try:
+        return json.loads(raw, parse_constant=no_constants, object_pairs_hook=no_duplicates)
+    except CertificateFormatError:
+        raise
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise CertificateFormatError(f"{source}: not valid JSON ({exc})") from None
+
+
 def _versions() -> dict:
     out = {"python": platform.python_version(), "numpy": np.__version__}
     try:
@@ -175,31 +204,7 @@ class Certificate:
     @classmethod
     def from_json(cls, raw: bytes | str, *, source: str = "certificate") -> Certificate:
         """Parse JSON text/bytes into a validated certificate (see :meth:`load`)."""
-        if isinstance(raw, bytes):
-            if len(raw) > MAX_FILE_BYTES:
-                raise CertificateFormatError(f"{source}: over the size limit")
-            try:
-                raw = raw.decode("utf-8")
-            except UnicodeDecodeError as exc:
-                raise CertificateFormatError(f"{source}: not UTF-8 text ({exc.reason})") from None
-
-        def no_constants(name):
-            raise CertificateFormatError(f"{source}: the literal {name} is not allowed")
-
-        def no_duplicates(pairs):
-            keys = [k for k, _ in pairs]
-            if len(set(keys)) != len(keys):
-                dup = sorted({k for k in keys if keys.count(k) > 1})
-                raise CertificateFormatError(f"{source}: duplicate key(s) {dup}")
-            return dict(pairs)
-
-        try:
-            data = json.loads(raw, parse_constant=no_constants, object_pairs_hook=no_duplicates)
-        except CertificateFormatError:
-            raise
-        except (json.JSONDecodeError, RecursionError) as exc:
-            raise CertificateFormatError(f"{source}: not valid JSON ({exc})") from None
-        return cls.from_dict(data, source=source)
+        return cls.from_dict(parse_json_strict(raw, source=source), source=source)
 
     @classmethod
     def from_dict(cls, data, *, source: str = "certificate") -> Certificate:

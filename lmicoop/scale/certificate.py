@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..certificate import MAX_FILE_BYTES, Certificate, _versions, canonical_hash
+from ..certificate import MAX_FILE_BYTES, Certificate, _versions, canonical_hash, parse_json_strict
 from ..claims import Claim, Constraint
 from ..errors import CertificateFormatError, InputValueError
 
@@ -128,7 +128,7 @@ class StructuredCertificate:
 
     @classmethod
     def from_json(cls, raw, *, source="certificate") -> StructuredCertificate:
-        data = _parse_json(raw, source)
+        data = parse_json_strict(raw, source=source)
         return cls.from_dict(data, source=source)
 
     @classmethod
@@ -277,32 +277,6 @@ class StructuredCertificate:
                 f"{len(self.sparse_matrices)} sparse matrices, {len(self.claims)} claims)")
 
 
-def _parse_json(raw, source):
-    if isinstance(raw, bytes):
-        if len(raw) > MAX_FILE_BYTES:
-            raise CertificateFormatError(f"{source}: over the size limit")
-        try:
-            raw = raw.decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise CertificateFormatError(f"{source}: not UTF-8 text ({exc.reason})") from None
-
-    def no_constants(name):
-        raise CertificateFormatError(f"{source}: the literal {name} is not allowed")
-
-    def no_duplicates(pairs):
-        keys = [k for k, _ in pairs]
-        if len(set(keys)) != len(keys):
-            raise CertificateFormatError(f"{source}: duplicate keys")
-        return dict(pairs)
-
-    try:
-        return json.loads(raw, parse_constant=no_constants, object_pairs_hook=no_duplicates)
-    except CertificateFormatError:
-        raise
-    except (json.JSONDecodeError, RecursionError) as exc:
-        raise CertificateFormatError(f"{source}: not valid JSON ({exc})") from None
-
-
 def load_certificate(path):
     """Load a standard (:class:`lmicoop.Certificate`) or structured certificate file."""
     path = Path(path)
@@ -312,7 +286,7 @@ def load_certificate(path):
         raise CertificateFormatError(f"cannot read {path}: {exc.strerror}") from None
     if len(raw) > MAX_FILE_BYTES:
         raise CertificateFormatError(f"{path}: over the size limit of {MAX_FILE_BYTES} bytes")
-    data = _parse_json(raw, str(path))
+    data = parse_json_strict(raw, source=str(path))
     if isinstance(data, dict) and data.get("certificate_version") == STRUCTURED_VERSION:
         return StructuredCertificate.from_dict(data, source=str(path))
     return Certificate.from_dict(data, source=str(path))

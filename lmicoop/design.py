@@ -17,10 +17,18 @@ from .checks import CheckReport, check
 from .errors import AssumptionError, CertificateError, DimensionError, InputValueError
 from .model.problems import CORP
 from .sdp import solver_versions
-from .synthesis.closed_loop import closed_loop_matrix
+from .synthesis.closed_loop import closed_loop_blocks, closed_loop_matrix
 from .synthesis.corp_certificate import corp_claims
+from .synthesis.envelope import SDP_BLOCK_MAX, cascade_lyapunov, conditioned_block_lyapunov
+from .synthesis.evidence import margin_lt
+from .synthesis.gain_design import (
+    design_distributed_observer,
+    lqr_gain,
+    observer_decay,
+    observer_gain_lqr,
+)
 from .synthesis.gains import observer_gains, per_agent
-from .synthesis.observer import design_observer, fit_lyapunov_for_observer
+from .synthesis.observer import averaged_matrix, design_observer, fit_lyapunov_for_observer
 from .synthesis.regulator import feedforward_gain, solve_regulator
 from .synthesis.stabilize import observer_gain, spectral_abscissa, state_feedback_gain
 from .validation import check_matrix, check_options, check_scalar
@@ -29,7 +37,7 @@ __all__ = ["Design", "design_corp"]
 
 _OPTIONS = {
     "mu", "gains", "decay_K", "decay_H", "observer_decay", "gain_bound", "decay_fraction",
-    "verify_mode", "check_assumptions", "round_gains",
+    "verify_mode", "check_assumptions", "round_gains", "method",
 }
 
 
@@ -138,20 +146,31 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
     problem : CORP
     feedback : {"state", "output"}
         State feedback (2.8) or measurement output feedback (2.23).
-    mu : float, default 1.0
-        Coupling gain of the observer (2.4)-(2.5).
+    mu : float, optional
+        Coupling gain of the observer (2.4)-(2.5).  Default 1.0 (the thesis's); when not
+        given and no observer exists at 1.0 (e.g. a leader with a Jordan block), larger
+        values are searched and the one used is reported in ``design.mu``.
+    method : {"auto", "lmi"}, default "auto"
+        ``"auto"``: observer gains by the skew / high-gain families of
+        :mod:`lmicoop.synthesis.gain_design` (the better true decay wins), ``K1`` and
+        ``H`` by Riccati equations in balanced coordinates, the closed-loop envelope from
+        a conditioned cascade Lyapunov matrix (:mod:`lmicoop.synthesis.envelope`).
+        ``"lmi"``: the thesis's Lemma 2.4.3 LMIs for ``G_i``, ``P`` and the decay LMIs of
+        Remark 2.4.3 for ``K1`` / ``H`` (session-1 behaviour).
     gains : dict, optional
         User-supplied gains to *check* instead of design: ``K1`` and ``H`` (one matrix
         for all agents or a list per agent), ``G`` (list per agent, ``q x p_i``, None for
         agents without leader measurement), ``P`` (Lyapunov matrix of Lemma 2.4.3).
         Missing ones are designed.
-    decay_K, decay_H : float, default 1.0, 2.0
-        Decay rates imposed in the LMIs for ``K1`` and ``H``.
+    decay_K, decay_H : float, optional
+        Decay rates asked of ``A_i + B_i K1_i`` and ``A_i + H_i Cx_i``.  Default (auto):
+        1.5 x the observer's true decay rate (so the network, not the agents, sets the
+        closed loop's rate); with ``method="lmi"`` 1.0 and 2.0.
     observer_decay : float, default 1.0
-        Largest decay rate of ``R`` tried by the observer design (bisection).
+        ``method="lmi"`` only: largest decay rate of ``R`` tried (bisection).
     gain_bound : float, default 20.0
-        Bound on ``||P G_i||`` in the observer LMIs.
-    decay_fraction : float, default 0.5
+        ``method="lmi"`` only: bound on ``||P G_i||`` in the observer LMIs.
+    decay_fraction : float, default 0.92
         Certified decay rate as a fraction of the closed loop's true decay rate.
     verify_mode : {"exact", "fast", "auto"}, default "exact"
     round_gains : bool, default True
@@ -182,14 +201,22 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
         raise InputValueError("design_corp needs an lmicoop.CORP problem")
     if feedback not in ("state", "output"):
         raise InputValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
-    mu = check_scalar(options.get("mu", 1.0), name="mu", low=0.0, strict_low=True)
-    decay_K = check_scalar(options.get("decay_K", 1.0), name="decay_K", low=0.0)
-    decay_H = check_scalar(options.get("decay_H", 2.0), name="decay_H", low=0.0)
+    method = options.get("method", "auto")
+    if method not in ("auto", "lmi"):
+        raise InputValueError(f"method must be 'auto' or 'lmi', got {method!r}")
+    mu_given = "mu" in options and options["mu"] is not None
+    mu = check_scalar(options["mu"] if mu_given else 1.0, name="mu", low=0.0, strict_low=True)
+    decay_K = options.get("decay_K")
+    decay_H = options.get("decay_H")
+    if decay_K is not None:
+        decay_K = check_scalar(decay_K, name="decay_K", low=0.0)
+    if decay_H is not None:
+        decay_H = check_scalar(decay_H, name="decay_H", low=0.0)
     obs_decay = check_scalar(options.get("observer_decay", 1.0), name="observer_decay",
                              low=0.0, strict_low=True)
     gain_bound = check_scalar(options.get("gain_bound", 20.0), name="gain_bound", low=0.0,
                               strict_low=True)
-    frac = check_scalar(options.get("decay_fraction", 0.5), name="decay_fraction", low=0.0,
+    frac = check_scalar(options.get("decay_fraction", 0.92), name="decay_fraction", low=0.0,
                         high=0.99, strict_low=True)
     vmode = options.get("verify_mode", "exact")
     if vmode not in ("exact", "fast", "auto"):
@@ -203,49 +230,160 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
 
     reg = tuple(solve_regulator(ag, problem.S, who=f"agent {i}")
                 for i, ag in enumerate(problem.agents, start=1))
+    info: dict = {"method": method}
+    # 1. distributed observer (the network sets the pace, so it comes first)
+    P0 = None
+    if "G" in given:
+        G = given["G"]
+        info["observer"] = "given gains"
+    elif method == "lmi":
+        od = design_observer(problem, mu=mu, gain_bound=gain_bound, max_decay=obs_decay)
+        G, P0 = od.G, od.P
+        info["observer"] = {"decay_R": od.decay_R, "solver_attempts": len(od.attempts)}
+        info["solver_attempts"] = list(od.attempts)[-3:]
+    else:
+        oc = design_distributed_observer(problem, mu=mu, mu_given=mu_given)
+        G, mu, P0 = oc.G, oc.mu, oc.P0
+        info["observer"] = {"family": oc.family, "parameter": oc.parameter,
+                            "decay": oc.decay, "mu": oc.mu}
+    if rounding and "G" not in given:
+        G = tuple(_round_dyadic(Gi) for Gi in G)
+    a_obs = observer_decay(problem, G, mu)
+    # 2. local gains K1 (and H), faster than the observer
+    if method == "lmi":
+        dK = 1.0 if decay_K is None else decay_K
+        dH = 2.0 if decay_H is None else decay_H
+    else:
+        base = max(a_obs, 0.0)
+        dK = 1.5 * base if decay_K is None else decay_K
+        dH = 1.5 * base if decay_H is None else decay_H
     K1s = given.get("K1", [None] * problem.N)
     Hs = given.get("H", [None] * problem.N)
     gains = []
     for i, ag in enumerate(problem.agents, start=1):
         K1 = K1s[i - 1]
         if K1 is None:
-            K1 = state_feedback_gain(ag.A, ag.B, decay=decay_K, who=f"agent {i}")
+            if method == "lmi":
+                K1 = state_feedback_gain(ag.A, ag.B, decay=dK, who=f"agent {i}")
+            else:
+                K1 = lqr_gain(ag.A, ag.B, decay=dK, who=f"agent {i}")
             if rounding:
                 K1 = _round_dyadic(K1)
         g = {"K1": np.asarray(K1), "K2": feedforward_gain(reg[i - 1], K1), "H": None}
         if feedback == "output":
             H = Hs[i - 1]
             if H is None:
-                H = observer_gain(ag.A, ag.Cx, decay=decay_H, who=f"agent {i}")
+                if method == "lmi":
+                    H = observer_gain(ag.A, ag.Cx, decay=dH, who=f"agent {i}")
+                else:
+                    H = observer_gain_lqr(ag.A, ag.Cx, decay=dH, who=f"agent {i}")
                 if rounding:
                     H = _round_dyadic(H)
             g["H"] = np.asarray(H)
         gains.append(g)
-    info = {}
-    if "G" in given:
-        G = given["G"]
-        P = given.get("P")
-        if P is None:
-            P = fit_lyapunov_for_observer(problem, G, mu)
-        info["observer"] = "given gains"
-    else:
-        od = design_observer(problem, mu=mu, gain_bound=gain_bound, max_decay=obs_decay)
-        G, P = od.G, (given.get("P") if "P" in given else od.P)
-        if rounding:
-            G = tuple(_round_dyadic(Gi) for Gi in G)
-            if "P" not in given:
-                P = _round_dyadic(P)
-        info["observer"] = {"decay_R": od.decay_R, "solver_attempts": len(od.attempts)}
-        info["solver_attempts"] = list(od.attempts)[-3:]
     for g, Gi in zip(gains, G):
         g["G"] = np.asarray(Gi)
+    # 3. Lyapunov matrices: P of Lemma 2.4.3 (informative), P_R for R, Xc for the loop
+    R = averaged_matrix(problem, G, mu)
+    if not spectral_abscissa(R) < 0:
+        raise CertificateError(
+            f"R (Lemma 2.4.3, corrected) is not Hurwitz for these observer gains (spectral "
+            f"abscissa {spectral_abscissa(R):.4g}); no certificate can be written")
+    if "P" in given:
+        P = given["P"]
+    elif P0 is not None:
+        P = _round_dyadic(P0) if rounding else P0
+    else:
+        P = fit_lyapunov_for_observer(problem, G, mu) if "G" in given else _lyap_of(R)
+    P_R = None
+    if method == "auto" or "G" in given:
+        if margin_lt(P @ R + R.T @ P) <= 0:
+            P_R = _lyap_of(R)
     Acl = closed_loop_matrix(problem, gains, mu, feedback)
-    if not spectral_abscissa(Acl) < 0:
+    a_cl = -spectral_abscissa(Acl)
+    if not a_cl > 0:
         raise CertificateError(
             f"the closed loop (2.16) is not Hurwitz (spectral abscissa "
-            f"{spectral_abscissa(Acl):.4g}); no certificate can be written"
+            f"{-a_cl:.4g}); no certificate can be written"
         )
-    mats, claims, vals = corp_claims(problem, gains, P, reg, mu, feedback, Acl, frac)
+    # envelope candidates: the full conditioning SDP where it is cheap, the cascade
+    # construction always; the better conditioned valid one is tried first
+    attempts_env = [(frac, "best"), (frac, "cascade"), (0.9 * frac, "cascade"),
+                    (0.5 * frac, "lyapunov")]
+    last_failed = ()
+    for frac_k, how in attempts_env:
+        cert, vals = _closed_loop_certificate(problem, gains, P, P_R, reg, mu, feedback, Acl,
+                                              frac_k, how, info, given, method, dK, dH,
+                                              obs_decay, gain_bound)
+        if cert is None:
+            continue
+        ver = cert.verify(mode=vmode)
+        if ver.ok:
+            info["envelope"] = how
+            break
+        last_failed = ver.failed
+        if any(not f.startswith("closed_loop") for f in ver.failed):
+            break
+    else:
+        ver = None
+    if ver is None or not ver.ok:
+        raise CertificateError(
+            "the design's own certificate does not verify; failing claim(s): "
+            + ", ".join(last_failed or ("closed_loop_hurwitz",))
+        )
+    info["true_decay"] = a_cl
+    return Design(problem=problem, feedback=feedback, mu=mu, gains=tuple(gains), P=P,
+                  regulator=reg, closed_loop=Acl, decay_rate=vals["decay_rate"],
+                  kappa=vals["kappa"], certificate=cert, verification=ver, report=report,
+                  info=info)
+
+
+def _lyap_of(R: np.ndarray) -> np.ndarray:
+    """A well conditioned strict Lyapunov matrix of a Hurwitz ``R``."""
+    a = -spectral_abscissa(R)
+    for f in (0.5, 0.25, 0.05, 0.0):
+        try:
+            return conditioned_block_lyapunov(R, f * a)
+        except ValueError:
+            continue
+    raise CertificateError("no Lyapunov matrix proves R Hurwitz in floating point "
+                           "(R is too ill-conditioned)")
+
+
+def _closed_loop_certificate(problem, gains, P, P_R, reg, mu, feedback, Acl, frac, how, info,
+                             given, method, dK, dH, obs_decay, gain_bound):
+    """Certificate of a design with the closed-loop Lyapunov matrix built by ``how``."""
+    a_cl = -spectral_abscissa(Acl)
+    alpha = frac * a_cl
+    Xc = None
+    try:
+        if how == "best":
+            cands = []
+            try:
+                cands.append(cascade_lyapunov(Acl, closed_loop_blocks(problem, feedback, Acl),
+                                              alpha))
+            except (ValueError, np.linalg.LinAlgError):
+                pass
+            if Acl.shape[0] <= SDP_BLOCK_MAX:
+                try:
+                    cands.append(conditioned_block_lyapunov(Acl, alpha))
+                except ValueError:
+                    pass
+            cands = [X for X in cands
+                     if margin_lt(X @ Acl + Acl.T @ X + 2 * alpha * X) > 0]
+            if not cands:
+                return None, None
+            Xc = min(cands, key=lambda X: np.linalg.cond(X))
+        elif how == "cascade":
+            Xc = cascade_lyapunov(Acl, closed_loop_blocks(problem, feedback, Acl), alpha)
+    except (ValueError, np.linalg.LinAlgError):
+        return None, None
+    if Xc is not None and margin_lt(Xc @ Acl + Acl.T @ Xc + 2 * alpha * Xc) <= 0:
+        return None, None
+    mats, claims, vals = corp_claims(problem, gains, P, reg, mu, feedback, Acl, frac,
+                                     P_R=P_R, Xc=Xc, alpha=alpha if Xc is not None else None)
+    if not mats["gamma"][0, 0] > 0:
+        return None, None
     cert = Certificate.build(
         kind=f"corp-static-{feedback}",
         title=f"{problem.name}: {feedback} feedback CORP design (thesis ch. 2)",
@@ -254,17 +392,9 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
                  "active": problem.active, "passive": problem.passive, "feedback": feedback,
                  "agent_dims": [{"n": a.n, "m": a.m, "p": a.p} for a in problem.agents]},
         provenance={"solvers": solver_versions(), "design_options": {
-            "mu": mu, "decay_K": decay_K, "decay_H": decay_H, "observer_decay": obs_decay,
-            "gain_bound": gain_bound, "decay_fraction": frac,
-            "given_gains": sorted(given)}, "solver_attempts": info.get("solver_attempts", [])},
+            "method": method, "mu": mu, "decay_K": dK, "decay_H": dH,
+            "observer_decay": obs_decay, "gain_bound": gain_bound, "decay_fraction": frac,
+            "envelope": how, "given_gains": sorted(given)},
+            "solver_attempts": info.get("solver_attempts", [])},
     )
-    ver = cert.verify(mode=vmode)
-    if not ver.ok:
-        raise CertificateError(
-            "the design's own certificate does not verify; failing claim(s): "
-            + ", ".join(ver.failed)
-        )
-    return Design(problem=problem, feedback=feedback, mu=mu, gains=tuple(gains), P=P,
-                  regulator=reg, closed_loop=Acl, decay_rate=vals["decay_rate"],
-                  kappa=vals["kappa"], certificate=cert, verification=ver, report=report,
-                  info=info)
+    return cert, vals

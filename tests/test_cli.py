@@ -118,13 +118,14 @@ def test_regulator_without_solution_cli(tmp_path, capsys):
 
 
 def test_infeasible_sdp_cli(tmp_path, capsys, monkeypatch):
-    from lmicoop import sdp
+    import lmicoop.design as design_mod
 
     def infeasible(*a, **k):
-        return sdp.SolveResult("infeasible", {}, None, "CLARABEL",
-                               [{"solver": "CLARABEL", "status": "infeasible"}])
+        from lmicoop.errors import InfeasibleError
 
-    monkeypatch.setattr(sdp, "solve", infeasible)
+        raise InfeasibleError("observer design: the LMI problem is infeasible (CLARABEL)")
+
+    monkeypatch.setattr(design_mod, "design_distributed_observer", infeasible)
     code, _, err = run(capsys, "design", CH2, "--out", str(tmp_path / "c.json"))
     assert code == 4 and "infeasible" in err and err.count("\n") == 1
 

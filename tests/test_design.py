@@ -71,8 +71,10 @@ def test_changed_entry_fails_named_claim(tmp_path, ch2_state_design, matrix, cla
     p = ch2_state_design.certificate.save(tmp_path / "c.json")
 
     def bump(d):
-        d["matrices"][matrix]["data"][0] = repr(float.fromhex(d["matrices"][matrix]["data"][0])
-                                                + 0.5)
+        # a Lyapunov matrix is one proof among many, so a small change may still prove the
+        # claim; a sign flip of its first entry never does (Xc > gamma I fails)
+        x = float.fromhex(d["matrices"][matrix]["data"][0])
+        d["matrices"][matrix]["data"][0] = repr(-abs(x) - 1.0 if matrix == "Xc" else x + 0.5)
     _edit(p, bump)
     rep = lc.Certificate.load(p).verify()
     assert not rep.ok and claim in rep.failed and rep.exit_code == 1

@@ -61,3 +61,41 @@ def regulated_output_matrix(problem: CORP, gains, feedback: str) -> np.ndarray:
 def error_state_dim(problem: CORP, feedback: str) -> int:
     nx = sum(a.n for a in problem.agents)
     return (nx if feedback == "state" else 2 * nx) + problem.N * problem.q
+
+
+def closed_loop_blocks(problem: CORP, feedback: str, Acl: np.ndarray | None = None) -> list:
+    """Diagonal blocks of the closed loop (2.16) as a cascade, driven blocks first.
+
+    Natural groups are one agent's tracking error (with its local-observer error for
+    output feedback) and one agent's distributed-observer error.  Groups that drive each
+    other are merged (strongly connected components of the coupling pattern of ``Acl``);
+    the merged blocks are ordered so that a block is only driven by blocks after it, the
+    form :func:`lmicoop.synthesis.envelope.cascade_lyapunov` needs.
+    """
+    import networkx as nx
+
+    ags = problem.agents
+    nx_ = sum(a.n for a in ags)
+    offs = np.cumsum([0] + [a.n for a in ags])
+    groups = []
+    for i in range(len(ags)):
+        idx = list(range(offs[i], offs[i + 1]))
+        if feedback == "output":
+            idx += [nx_ + k for k in range(offs[i], offs[i + 1])]
+        groups.append(np.array(idx, dtype=int))
+    base = nx_ if feedback == "state" else 2 * nx_
+    q = problem.q
+    for i in range(problem.N):
+        groups.append(base + np.arange(i * q, (i + 1) * q))
+    if Acl is None:
+        Acl = closed_loop_matrix(problem, None, 1.0, feedback)  # pragma: no cover
+    G = nx.DiGraph()
+    G.add_nodes_from(range(len(groups)))
+    for g, rg in enumerate(groups):
+        for h, ch in enumerate(groups):
+            if g != h and np.any(Acl[np.ix_(rg, ch)] != 0):
+                G.add_edge(g, h)  # g is driven by h
+    C = nx.condensation(G)
+    order = list(nx.topological_sort(C))
+    return [np.sort(np.concatenate([groups[g] for g in C.nodes[c]["members"]]))
+            for c in order]

@@ -64,7 +64,38 @@ def _hurwitz_claim(name, ref, statement, Xname, Atree, Afloat, X, matrices) -> C
     )
 
 
-def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5):
+def _safe_bounds(X: np.ndarray) -> tuple[float, float]:
+    """``gamma < lambda_min(X)``, ``beta > lambda_max(X)``, tight but robust to rounding.
+
+    ``eigvalsh`` resolves small eigenvalues of an ill-conditioned ``X`` only to about
+    ``n eps lambda_max``; ``gamma`` is lowered until a floating-point Cholesky of
+    ``X - gamma (1 + 1e-4) I`` succeeds, so the exact check of ``X > gamma I`` has room.
+    """
+    ev = np.linalg.eigvalsh(X)
+    n = X.shape[0]
+    gamma = float(ev[0]) * (1 - 1e-5) - 4 * n * np.finfo(float).eps * float(ev[-1])
+    for _ in range(200):
+        if gamma <= 0:
+            break
+        try:
+            np.linalg.cholesky(X - gamma * (1 + 1e-4) * np.eye(n))
+            break
+        except np.linalg.LinAlgError:
+            gamma *= 0.9
+    beta = float(ev[-1]) * (1 + 1e-5)
+    return gamma, beta
+
+
+def _informative_margin(F: np.ndarray) -> str:
+    """Claimed margin of an *informative* strict claim: its float margin, or a token
+    ``2^-60`` when it does not hold in floating point (the verifier then reports it
+    as not holding; an informative claim never blocks a design)."""
+    m = margin_lt(F)
+    return number_str(m if m > 0 else 2.0**-60)
+
+
+def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5, *,
+                P_R=None, Xc=None, alpha=None):
     """Build ``(matrices, claims, values)`` for a CORP design.
 
     Parameters
@@ -78,6 +109,15 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5):
     Acl : ndarray, closed loop (2.16) as computed by the design (used for margins only;
         the claim's tree rebuilds it from the stored data)
     decay_fraction : float in (0, 1): certified decay = fraction x true decay of ``Acl``
+    P_R : ndarray, optional
+        Lyapunov matrix proving ``R`` Hurwitz (stored as ``P_R``); default ``P``.  Lemma
+        2.4.3 uses one ``P`` for both, which forces a strict ``P R + R^T P < 0`` only when
+        the stacked ``Cw`` has full column rank; a separate ``P_R`` proves ``R`` Hurwitz
+        under joint detectability alone.
+    Xc, alpha : ndarray, float, optional
+        Closed-loop Lyapunov matrix and certified rate (e.g. from
+        :func:`lmicoop.synthesis.envelope.cascade_lyapunov`); default: Lyapunov equation
+        at ``alpha = decay_fraction x`` true decay.
     """
     N, q = problem.N, problem.q
     S = problem.S
@@ -165,14 +205,21 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5):
     else:
         R_tree = E.mat("S")
     R = sum(zeta[k_of[i]] * rho_float(i) for i in active)
+    PRn = "P"
+    if P_R is None:
+        P_R = P
+    else:
+        PRn = "P_R"
+        mats["P_R"] = P_R
     claims.append(Claim(
         name="R_hurwitz", reference="Lemma 2.4.3, eqs. (2.11), (2.15) (R corrected: S, not l S)",
         kind="hurwitz",
-        statement="R = S - mu sum_i zeta_i a_i0 G_i Cw_i is Hurwitz: P > 0 and P R + R^T P < 0",
+        statement=(f"R = S - mu sum_i zeta_i a_i0 G_i Cw_i is Hurwitz: {PRn} > 0 and "
+                   f"{PRn} R + R^T {PRn} < 0"),
         constraints=(
-            Constraint("P_pos", E.mat("P"), ">", number_str(margin_gt(P))),
-            Constraint("lyapunov_decrease", E.sym(E.matmul(E.mat("P"), R_tree)), "<",
-                       number_str(margin_lt(P @ R + R.T @ P))),
+            Constraint("P_pos", E.mat(PRn), ">", number_str(margin_gt(P_R))),
+            Constraint("lyapunov_decrease", E.sym(E.matmul(E.mat(PRn), R_tree)), "<",
+                       number_str(margin_lt(P_R @ R + R.T @ P_R))),
         ),
     ))
     # observer Lyapunov function of the proof of Lemma 2.4.3 (informative)
@@ -198,9 +245,9 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5):
                    "observer error (2.10): (Sigma kron P) M_a + M_a^T (Sigma kron P) < 0"),
         constraints=(
             Constraint("weight_pos", E.kron(E.mat("Sigma"), E.mat("P")), ">",
-                       number_str(margin_gt(SP))),
+                       number_str(margin_gt(SP) or 2.0**-60)),
             Constraint("decrease", E.sym(E.matmul(E.kron(E.mat("Sigma"), E.mat("P")), Ma_tree)),
-                       "<", number_str(margin_lt(Fa))),
+                       "<", _informative_margin(Fa)),
         ),
     ))
     # full closed loop (2.16)
@@ -225,11 +272,20 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5):
         Acl_tree = E.block([[ABK, BK1, BK2], [E.zeros(nx, nx), AHC, Eb],
                             [E.zeros(ne, nx), E.zeros(ne, nx), M_tree]])
     abscissa = float(np.max(np.linalg.eigvals(Acl).real))
-    alpha = decay_fraction * -abscissa if abscissa < 0 else 0.0
-    Xc = lyapunov_evidence(Acl, alpha)
+    if Xc is None:
+        alpha = decay_fraction * -abscissa if abscissa < 0 else 0.0
+        Xc = lyapunov_evidence(Acl, alpha)
+    elif alpha is None:
+        raise ValueError("corp_claims: Xc given without its rate alpha")
     ev = np.linalg.eigvalsh(Xc)
-    gamma, beta = 0.5 * float(ev[0]), 1.5 * float(ev[-1])
+    # tight bounds: gamma, beta a relative 1e-5 outside the extreme eigenvalues (the
+    # verifier re-proves gamma I < Xc < beta I with the margins below)
+    gamma, beta = _safe_bounds(Xc)
+    if not gamma > 0:  # the 'lower' constraint fails; the design falls back
+        gamma = 2.0**-1000
     kappa = math.sqrt(beta / gamma) * (1 + 1e-9)
+    if not math.isfinite(kappa * kappa * gamma):
+        kappa = 1e150  # unusable envelope: 'kappa' fails and the design falls back
     n_cl = Acl.shape[0]
     mats.update({"Xc": Xc, "alpha": np.array([[alpha]]), "beta": np.array([[beta]]),
                  "gamma": np.array([[gamma]]), "kappa": np.array([[kappa]])})
@@ -243,12 +299,12 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5):
         values={"decay_rate": alpha, "kappa": kappa},
         constraints=(
             Constraint("lower", E.sub(E.mat("Xc"), E.kron(E.mat("gamma"), E.eye(n_cl))), ">",
-                       number_str(0.5 * (ev[0] - gamma))),
+                       number_str(0.5e-4 * gamma if gamma > 0 else 2.0**-60)),
             Constraint("upper", E.sub(E.mat("Xc"), E.kron(E.mat("beta"), E.eye(n_cl))), "<",
                        number_str(0.5 * (beta - ev[-1]))),
             Constraint("decrease", E.add(E.sym(E.matmul(E.mat("Xc"), Acl_tree)),
                                          E.kron(E.scale(2, E.mat("alpha")), E.mat("Xc"))), "<",
-                       number_str(margin_lt(Fdec))),
+                       number_str(margin_lt(Fdec) or 2.0**-60)),
             Constraint("kappa", E.sub(E.matmul(E.mat("kappa"), E.mat("kappa"), E.mat("gamma")),
                                       E.mat("beta")), ">=", "0"),
         ),

@@ -1,0 +1,168 @@
+"""Scale-invariant numerics: power-of-two balancing and rank decisions with a verdict.
+
+Rank, stabilizability, detectability and regulator tests on raw data depend on the
+units of the states: a double integrator with ``A[0, 1] = 1e10`` is controllable, but
+``[A - lam I, B]`` has singular values ``1e10`` and ``1`` and a relative test at
+``1e-9`` calls it rank deficient.  Every test here first equilibrates rows and
+columns by **powers of two** (exact in binary floating point, so nothing is rounded)
+chosen by least squares on ``log2 |entries|`` (geometric balancing), then decides the
+rank from the singular values with *two* thresholds: clearly full, clearly deficient,
+or "cannot decide at this precision" with the condition number that blocks it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "balance_exponents",
+    "equilibrate",
+    "RankDecision",
+    "decide_rank",
+    "state_scaling",
+    "FULL_TOL",
+    "DEFICIENT_TOL",
+]
+
+#: ``s_min / s_max`` above this: full rank (decided).
+FULL_TOL = 1e-8
+#: ``s_min / s_max`` below this: rank deficient (decided); in between: undecided.
+DEFICIENT_TOL = 1e-12
+
+
+def _safe_log2(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    a = np.abs(M)
+    nz = np.isfinite(a) & (a > 0)
+    out = np.zeros(a.shape)
+    with np.errstate(divide="ignore"):
+        out[nz] = np.log2(a[nz])
+    return out, nz
+
+
+def balance_exponents(entries: list, n_vars: int, *, reg: float = 1e-3) -> np.ndarray:
+    """Integer exponents ``s`` minimising ``sum (log2|v| + s_col - s_row)^2 + reg |s|^2``.
+
+    Parameters
+    ----------
+    entries : list of (matrix, row_vars, col_vars)
+        Each nonzero ``M[i, j]`` becomes ``M[i, j] 2^(s[col_vars[j]] - s[row_vars[i]])``.
+        ``row_vars`` / ``col_vars`` may be ``None`` (that side is not scaled).
+    n_vars : int
+    """
+    rows, rhs = [], []
+    for M, rv, cv in entries:
+        M = np.asarray(M)
+        if M.size == 0:
+            continue
+        L, nz = _safe_log2(M)
+        for i, j in zip(*np.nonzero(nz)):
+            r = np.zeros(n_vars)
+            if cv is not None:
+                r[cv[j]] += 1.0
+            if rv is not None:
+                r[rv[i]] -= 1.0
+            if not np.any(r):
+                continue
+            rows.append(r)
+            rhs.append(-L[i, j])
+    if not rows:
+        return np.zeros(n_vars, dtype=int)
+    Amat = np.vstack(rows + [np.sqrt(reg) * np.eye(n_vars)])
+    b = np.concatenate([rhs, np.zeros(n_vars)])
+    s, *_ = np.linalg.lstsq(Amat, b, rcond=None)
+    s = np.clip(np.round(s), -1000, 1000)
+    return s.astype(int)
+
+
+def equilibrate(M: np.ndarray) -> np.ndarray:
+    """``diag(2^-r) M diag(2^c)`` with exponents from :func:`balance_exponents`."""
+    M = np.asarray(M)
+    m, n = M.shape
+    if M.size == 0:
+        return M
+    s = balance_exponents([(M, np.arange(m), m + np.arange(n))], m + n)
+    r, c = s[:m], s[m:]
+    ex = (c[None, :] - r[:, None]).astype(np.int64)
+    if np.iscomplexobj(M):
+        return np.ldexp(M.real, ex) + 1j * np.ldexp(M.imag, ex)
+    return np.ldexp(M, ex)
+
+
+@dataclass(frozen=True)
+class RankDecision:
+    """``rank`` (numerical, after equilibration), ``decided`` and the ratio that decides."""
+
+    rank: int
+    need: int
+    decided: bool
+    ratio: float
+
+    @property
+    def deficient(self) -> bool:
+        """Decided rank deficient."""
+        return self.decided and self.rank < self.need
+
+    @property
+    def full(self) -> bool:
+        return self.decided and self.rank >= self.need
+
+
+def decide_rank(M: np.ndarray, need: int) -> RankDecision:
+    """Is ``rank M >= need``?  Decided after power-of-two equilibration, or undecided.
+
+    The ``need``-th singular value relative to the largest decides: above
+    :data:`FULL_TOL` full, below :data:`DEFICIENT_TOL` deficient, else undecided.
+    """
+    M = np.asarray(M)
+    if need <= 0:
+        return RankDecision(0, need, True, 1.0)
+    if M.size == 0 or min(M.shape) < need:
+        return RankDecision(0 if M.size == 0 else min(M.shape), need, True, 0.0)
+    if not np.all(np.isfinite(M)):
+        return RankDecision(0, need, False, float("nan"))
+    Me = equilibrate(M)
+    with np.errstate(all="ignore"):
+        s = np.linalg.svd(Me, compute_uv=False)
+    if s[0] == 0:
+        return RankDecision(0, need, True, 0.0)
+    ratio = float(s[need - 1] / s[0])
+    if ratio >= FULL_TOL:
+        return RankDecision(int(np.sum(s > FULL_TOL * s[0])), need, True, ratio)
+    if ratio <= DEFICIENT_TOL:
+        return RankDecision(int(np.sum(s > DEFICIENT_TOL * s[0])), need, True, ratio)
+    return RankDecision(need - 1, need, False, ratio)
+
+
+def state_scaling(A: np.ndarray, ins: list = (), outs: list = ()) -> tuple:
+    """Power-of-two state scaling ``T = diag(2^d)`` balancing ``A`` with inputs and outputs.
+
+    ``x = T z`` turns ``A`` into ``T^{-1} A T``, each input matrix ``B`` into
+    ``T^{-1} B D_u`` and each output matrix ``C`` into ``D_y^{-1} C T``.
+
+    Returns
+    -------
+    d : int array (state exponents), din : list of int arrays, dout : list of int arrays
+    """
+    n = A.shape[0]
+    sizes_in = [np.asarray(B).shape[1] for B in ins]
+    sizes_out = [np.asarray(C).shape[0] for C in outs]
+    nv = n + sum(sizes_in) + sum(sizes_out)
+    xs = np.arange(n)
+    entries = [(A - np.diag(np.diag(A)), xs, xs)]
+    off = n
+    vin = []
+    for B, k in zip(ins, sizes_in):
+        v = off + np.arange(k)
+        entries.append((B, xs, v))
+        vin.append(v)
+        off += k
+    vout = []
+    for C, k in zip(outs, sizes_out):
+        v = off + np.arange(k)
+        entries.append((C, v, xs))
+        vout.append(v)
+        off += k
+    s = balance_exponents(entries, nv)
+    return s[:n], [s[v] for v in vin], [s[v] for v in vout]

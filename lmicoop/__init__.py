@@ -19,6 +19,7 @@ from .errors import (
     AssumptionError,
     CertificateError,
     CertificateFormatError,
+    ClaimError,
     DimensionError,
     InfeasibleError,
     InputValueError,
@@ -62,7 +63,8 @@ def __dir__():
 
 __all__ = [
     "Agent", "AssumptionError", "CORP", "Certificate", "CertificateError",
-    "CertificateFormatError", "CheckItem", "CheckReport", "Claim", "Constraint", "Design",
+    "CertificateFormatError", "CheckItem", "CheckReport", "Claim", "ClaimError", "Constraint",
+    "Design",
     "Digraph", "DimensionError", "Exosystem", "InfeasibleError", "InputValueError",
     "LmicoopError", "SolverError", "Trajectory", "VerificationError", "VerificationReport",
     "check", "delay", "design_corp", "examples", "load_problem_file", "microgrid", "scale",

@@ -29,7 +29,8 @@ import numpy as np
 from .claims import Claim, Constraint
 from .errors import CertificateFormatError
 
-__all__ = ["Certificate", "CERTIFICATE_VERSION", "MAX_FILE_BYTES", "canonical_hash"]
+__all__ = ["Certificate", "CERTIFICATE_VERSION", "MAX_FILE_BYTES", "canonical_hash",
+           "schema_check"]
 
 CERTIFICATE_VERSION = "1.0"
 #: Files larger than this are rejected before parsing.
@@ -39,6 +40,30 @@ MAX_FILE_BYTES = 64 * 1024 * 1024
 def _schema() -> dict:
     text = resources.files("lmicoop.data").joinpath("certificate-v1.schema.json").read_text()
     return json.loads(text)
+
+
+_VALIDATOR = []
+
+
+def schema_check(data: dict, *, source: str = "certificate") -> None:
+    """Validate a certificate's JSON form against ``certificate-v1.schema.json``.
+
+    Used on load *and* on build, so a certificate that cannot be loaded is never written.
+
+    Raises
+    ------
+    CertificateFormatError
+        The best-matching schema violation, in one line.
+    """
+    import jsonschema
+
+    if not _VALIDATOR:
+        _VALIDATOR.append(jsonschema.Draft202012Validator(_schema()))
+    err = jsonschema.exceptions.best_match(_VALIDATOR[0].iter_errors(data))
+    if err is not None:
+        where = "/".join(str(p) for p in err.absolute_path) or "(top level)"
+        raise CertificateFormatError(f"{source}: schema violation at {where}: "
+                                     f"{err.message[:200]}")
 
 
 def canonical_hash(content: dict) -> str:
@@ -112,7 +137,17 @@ class Certificate:
     @classmethod
     def build(cls, *, kind: str, title: str, matrices: dict, claims, problem: dict | None = None,
               provenance: dict | None = None) -> Certificate:
-        """Encode numpy matrices exactly (``float.hex``) and assemble a certificate."""
+        """Encode numpy matrices exactly (``float.hex``) and assemble a certificate.
+
+        The result is validated as :meth:`load` would validate its file (schema, then
+        structure), so every certificate built can be saved and loaded back.
+
+        Raises
+        ------
+        CertificateFormatError
+            The certificate would violate the schema (e.g. a ``kind`` or name it does not
+            allow) or its structure is inconsistent.
+        """
         from .verification.numbers import encode_matrix
 
         enc = {}
@@ -126,8 +161,14 @@ class Certificate:
                    problem=dict(problem or {}), provenance=prov)
         cert.validate_structure()
         d = cert._content()
+        d["sha256"] = canonical_hash(d)
+        try:
+            as_json = json.loads(json.dumps(d, allow_nan=False))
+        except (TypeError, ValueError) as exc:
+            raise CertificateFormatError(f"certificate {kind!r}: not JSON data ({exc})") from None
+        schema_check(as_json, source=f"certificate {kind!r}")
         return cls(kind=kind, title=title, matrices=enc, claims=tuple(claims),
-                   problem=dict(problem or {}), provenance=prov, sha256=canonical_hash(d))
+                   problem=dict(problem or {}), provenance=prov, sha256=d["sha256"])
 
     def _content(self) -> dict:
         return {
@@ -209,8 +250,6 @@ class Certificate:
     @classmethod
     def from_dict(cls, data, *, source: str = "certificate") -> Certificate:
         """Validate a parsed JSON object (schema, version, structure) into a certificate."""
-        import jsonschema
-
         if not isinstance(data, dict):
             raise CertificateFormatError(f"{source}: top level must be a JSON object")
         ver = data.get("certificate_version")
@@ -219,12 +258,7 @@ class Certificate:
                 f"{source}: unknown certificate_version {ver!r} (this lmicoop reads "
                 f"{CERTIFICATE_VERSION!r})"
             )
-        validator = jsonschema.Draft202012Validator(_schema())
-        err = jsonschema.exceptions.best_match(validator.iter_errors(data))
-        if err is not None:
-            where = "/".join(str(p) for p in err.absolute_path) or "(top level)"
-            raise CertificateFormatError(f"{source}: schema violation at {where}: "
-                                         f"{err.message[:200]}")
+        schema_check(data, source=source)
         try:
             claims = tuple(
                 Claim(

@@ -251,7 +251,8 @@ def check(problem: CORP, *, feedback: str = "state") -> CheckReport:
 
     Parameters
     ----------
-    problem : CORP
+    problem : CORP or path
+        A problem, or the path of a problem file (YAML/JSON, see ``docs/problem-files.md``).
     feedback : {"state", "output"}
         With ``"output"`` Assumption 2.5.1 is checked too.
 
@@ -260,6 +261,13 @@ def check(problem: CORP, *, feedback: str = "state") -> CheckReport:
     CheckReport
         ``report.ok`` and ``report.items`` (name, reference, ok, reason).
     """
+    from .model.io import as_problem
+
+    problem = as_problem(problem, where="check")
+    if feedback not in ("state", "output"):
+        from .errors import InputValueError
+
+        raise InputValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
     items = [
         _check_exosystem(problem),
         _check_stabilizable(problem),

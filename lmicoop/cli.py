@@ -3,11 +3,13 @@
 Exit codes
 ----------
 0  success (all claims hold / all assumptions hold)
-1  a certificate claim fails (named) or an assumption fails
+1  a certificate claim fails (named) or an assumption fails (also: given gains fail a claim)
 2  unreadable or invalid input (file, JSON/YAML, schema, shapes, values)
 3  certificate content edited after writing (sha256 mismatch) although its claims hold
 4  design failed (infeasible LMI, solver failure, certificate does not verify)
-5  verification could not be carried out (size/time guard)
+5  verification could not be carried out (size/time guard, or a claim this mode cannot
+   decide: printed as UNDECIDED, e.g. the exact equalities of ``switching-nonconvergence``
+   under ``--fast``)
 """
 
 from __future__ import annotations
@@ -84,9 +86,12 @@ def cmd_design(args) -> int:
     print(f"designed {feedback} feedback for {pf.problem.name}: certified decay rate "
           f"{design.decay_rate:.4g}, kappa {design.kappa:.4g}")
     _print_gains(design)
-    print(design.verification.summary())
+    from .verify import verify_file
+
+    rep = verify_file(out, mode=design.verification.mode)  # the file, as `verify` reads it
+    print(rep.summary())
     print(f"certificate written to {out}")
-    return EXIT_OK
+    return EXIT_OK if rep.ok else EXIT_DESIGN
 
 
 def cmd_verify(args) -> int:
@@ -99,8 +104,7 @@ def cmd_verify(args) -> int:
         print(json.dumps(rep.to_dict(), indent=1))
     else:
         print(rep.summary())
-    if rep.exit_code == 1 and any(c.status == "unknown" for c in rep.claims if not c.informative) \
-            and not any(c.status == "fails" for c in rep.claims if not c.informative):
+    if rep.verdict == "undecided":  # nothing refuted, but this mode cannot decide a claim
         return EXIT_UNVERIFIABLE
     return rep.exit_code
 
@@ -116,10 +120,16 @@ def cmd_simulate(args) -> int:
         _err(f"{args.certificate} does not verify ({', '.join(rep.failed) or 'hash mismatch'}); "
              "refusing to simulate an unverified certificate")
         return rep.exit_code
+    if args.plot:  # fail before simulating when the plot cannot be written
+        p = Path(args.plot)
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise errors.InputValueError(
+                f"cannot create the folder {p.parent} for --plot: {exc.strerror}") from None
     traj = simulate(cert, t_final=args.t_final, dt=args.dt)
     print(f"simulated {args.t_final:g} s: {traj.check}")
     if args.plot:
-        p = Path(args.plot)
         plot_error_envelope(traj, p)
         plot_regulated_errors(traj, p.with_name(p.stem + "_errors" + p.suffix))
         print(f"plots written to {p} and {p.with_name(p.stem + '_errors' + p.suffix)}")
@@ -214,6 +224,9 @@ def main(argv=None) -> int:
     except errors.CertificateFormatError as exc:
         _err(str(exc))
         return EXIT_INVALID
+    except errors.ClaimError as exc:  # the user's own data (e.g. given gains) fail a claim
+        _err(str(exc))
+        return EXIT_FAIL
     except (errors.InfeasibleError, errors.SolverError, errors.CertificateError) as exc:
         _err(str(exc))
         return EXIT_DESIGN

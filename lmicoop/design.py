@@ -14,12 +14,19 @@ import numpy as np
 
 from .certificate import Certificate
 from .checks import CheckReport, check
-from .errors import AssumptionError, CertificateError, DimensionError, InputValueError
+from .errors import (
+    AssumptionError,
+    CertificateError,
+    DimensionError,
+    InfeasibleError,
+    InputValueError,
+)
 from .model.problems import CORP
 from .sdp import solver_versions
 from .synthesis.closed_loop import closed_loop_matrix
 from .synthesis.corp_certificate import corp_claims
 from .synthesis.gains import observer_gains, per_agent
+from .synthesis.given_gains import claim_failure, given_gains_failure
 from .synthesis.observer import design_observer, fit_lyapunov_for_observer
 from .synthesis.regulator import feedforward_gain, solve_regulator
 from .synthesis.stabilize import observer_gain, spectral_abscissa, state_feedback_gain
@@ -169,6 +176,8 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
     ------
     AssumptionError, InfeasibleError, SolverError, DimensionError, InputValueError,
     CertificateError
+        (:class:`~lmicoop.errors.ClaimError`, a subclass, when *given* gains fail a
+        claim; the message names the property)
 
     Examples
     --------
@@ -226,7 +235,12 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
         G = given["G"]
         P = given.get("P")
         if P is None:
-            P = fit_lyapunov_for_observer(problem, G, mu)
+            try:
+                P = fit_lyapunov_for_observer(problem, G, mu)
+            except (InfeasibleError, AssumptionError):
+                if err := given_gains_failure(problem, gains, G, mu, feedback, given):
+                    raise err from None
+                raise
         info["observer"] = "given gains"
     else:
         od = design_observer(problem, mu=mu, gain_bound=gain_bound, max_decay=obs_decay)
@@ -241,6 +255,8 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
         g["G"] = np.asarray(Gi)
     Acl = closed_loop_matrix(problem, gains, mu, feedback)
     if not spectral_abscissa(Acl) < 0:
+        if err := given_gains_failure(problem, gains, G, mu, feedback, given):
+            raise err
         raise CertificateError(
             f"the closed loop (2.16) is not Hurwitz (spectral abscissa "
             f"{spectral_abscissa(Acl):.4g}); no certificate can be written"
@@ -260,6 +276,8 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
     )
     ver = cert.verify(mode=vmode)
     if not ver.ok:
+        if err := claim_failure(ver, given):
+            raise err
         raise CertificateError(
             "the design's own certificate does not verify; failing claim(s): "
             + ", ".join(ver.failed)

@@ -16,6 +16,7 @@ __all__ = [
     "InfeasibleError",
     "SolverError",
     "CertificateError",
+    "ClaimError",
     "CertificateFormatError",
     "VerificationError",
 ]
@@ -54,6 +55,11 @@ class SolverError(LmicoopError, RuntimeError):
 
 class CertificateError(LmicoopError, RuntimeError):
     """A certificate could not be produced because its own claims do not verify."""
+
+
+class ClaimError(CertificateError):
+    """Data the user supplied (e.g. gains to check) make a claim fail; the message names
+    the property that fails.  Not a design failure: the CLI exits 1, like a failing claim."""
 
 
 class CertificateFormatError(LmicoopError, ValueError):

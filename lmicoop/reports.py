@@ -39,6 +39,7 @@ def run_ch2_example(out: Path, *, t_final: float = 40.0) -> bool:
     from .examples import ch2_problem, ch2_thesis_gains
     from .plots import save_all
     from .simulation.static import simulate
+    from .verify import verify_file
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -58,8 +59,9 @@ def run_ch2_example(out: Path, *, t_final: float = 40.0) -> bool:
     tg = ch2_thesis_gains()
     th = design_corp(prob, feedback="state", mu=1.0,
                      gains={k: tg[k] for k in ("K1", "G", "P")})
-    th.certificate.save(out / "ch2_thesis_state.json")
-    print(th.verification.summary())
+    rep = verify_file(th.certificate.save(out / "ch2_thesis_state.json"), mode="exact")
+    print(rep.summary())
+    ok = ok and rep.ok
 
     results = {}
     for fb in ("state", "output"):
@@ -71,14 +73,15 @@ def run_ch2_example(out: Path, *, t_final: float = 40.0) -> bool:
                 else ""
             print(f"agent {i}: K1={np.round(g['K1'].ravel(), 3).tolist()}, "
                   f"K2={np.round(g['K2'].ravel(), 3).tolist()}{extra}")
-        print(d.verification.summary())
-        fast = d.certificate.verify(mode="fast")
+        exact = verify_file(path, mode="exact")  # what `lmicoop verify` accepts: the file
+        print(exact.summary())
+        fast = verify_file(path, mode="fast")
         print(f"fast (rigorous floating-point) re-check: {'VERIFIED' if fast.ok else 'FAILED'}")
         traj = simulate(d, t_final=t_final)
         figs = save_all(traj, out, prefix=f"ch2_{fb}_")
         print(f"simulation {t_final:g} s: {traj.check}")
         print(f"certificate: {path}; plots: {', '.join(str(f) for f in figs)}")
-        results[fb] = d.verification.ok and fast.ok and traj.check.ok
+        results[fb] = exact.ok and fast.ok and traj.check.ok
         ok = ok and results[fb]
     print("\n== summary ==")
     for fb, r in results.items():

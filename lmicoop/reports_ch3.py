@@ -211,6 +211,7 @@ def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
     simulations and plots.  Prints a report; returns overall success."""
     from .simulation.robust import residual_match, simulate_robust
     from .synthesis.robust import design_robust_corp, robust_closed_loop
+    from .verify import verify_file
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -260,10 +261,10 @@ def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
                 txt += f", J = {np.round(g['J'], 4).ravel().tolist()}"
             print(f"designed (all agents): {txt}")
         path = d.certificate.save(out / f"ch3_{key}.json")
-        fast = d.certificate.verify(mode="fast")
-        failed = [c.name for c in d.verification.claims if not c.holds]
+        exact, fast = (verify_file(path, mode=m) for m in ("exact", "fast"))  # the file
+        failed = [c.name for c in exact.claims if not c.holds]
         print(f"certificate {path.name}: {len(d.certificate.claims)} claims, exact "
-              f"{'VERIFIED' if d.verification.ok else 'FAILED'}, fast "
+              f"{'VERIFIED' if exact.ok else 'FAILED'}, fast "
               f"{'VERIFIED' if fast.ok else 'FAILED'}" + (f"; not holding: {failed}"
                                                           if failed else ""))
         print(_margin_table(d))
@@ -275,7 +276,7 @@ def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
             if r.eps_certified is not None and r.eps_certified > r.eps_exact * (1 + 1e-9):
                 print(f"  ERROR: agent {r.agent}: certified eps above the exact limit")
                 ok = False
-        ok = ok and d.verification.ok and fast.ok
+        ok = ok and exact.ok and fast.ok
 
     print("\n-- residual error (3.26): output feedback, thesis gains, (3.27) + dC, dD, dF --")
     dcdf = designs["thesis_output_cdf"]

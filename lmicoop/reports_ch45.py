@@ -259,13 +259,19 @@ def _fmt_eigs(ev) -> str:
     return ", ".join(f"{z.real:+.4f}{z.imag:+.4f}j" for z in ev)
 
 
-def _verify_both(cert, name, out: Path) -> bool:
+def _verdict(rep) -> str:
+    return {"verified": "VERIFIED", "undecided": f"UNDECIDED {rep.undecided}",
+            "tampered": "FAILED (hash)"}.get(rep.verdict, f"FAILED {rep.failed}")
+
+
+def _verify_both(cert, name, out: Path, *, modes=("exact", "fast")) -> bool:
+    """Save, then verify *the file* (as ``lmicoop verify`` does) in each mode."""
+    from .verify import verify_file
+
     path = cert.save(out / name)
-    ex = cert.verify(mode="exact")
-    fa = cert.verify(mode="fast")
-    print(f"  {path.name}: exact {'VERIFIED' if ex.ok else 'FAILED ' + str(ex.failed)}, "
-          f"fast {'VERIFIED' if fa.ok else 'FAILED ' + str(fa.failed)}")
-    return ex.ok and fa.ok
+    reps = {m: verify_file(path, mode=m) for m in ("exact", "fast")}
+    print(f"  {path.name}: " + ", ".join(f"{m} {_verdict(r)}" for m, r in reps.items()))
+    return all(reps[m].ok for m in modes)
 
 
 def _thesis_loop_gains(top, feedback: str, thesis: dict) -> dict:
@@ -334,9 +340,9 @@ def run_ch4_example(out_dir: Path, *, t_final: float = 120.0) -> bool:
     rep1246 = check_switching(top, sig1246)
     print(rep1246.first_failure())
     cert, ver = nonconvergence_certificate(top, sig1246, ch4_thesis_gains()["G"], 1.5, agent=2)
-    cert.save(out / "ch4_1246_nonconvergence.json")
-    print(f"  exact non-convergence certificate: {'VERIFIED' if ver.ok else 'FAILED'} "
-          "(exact equalities, decided in exact mode; fast mode cannot decide them)")
+    print("  non-convergence certificate (exact equalities: decided in exact mode only; "
+          "fast mode cannot decide them):")
+    ok &= _verify_both(cert, "ch4_1246_nonconvergence.json", out, modes=("exact",))
     ok &= ver.ok and not rep1246.ok
 
     print("\n-- where averaging misleads (graphs of Example 4.5) --")

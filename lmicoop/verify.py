@@ -22,7 +22,8 @@ from fractions import Fraction
 
 from .errors import CertificateFormatError, InputValueError, VerificationError
 
-__all__ = ["verify", "VerificationReport", "ClaimResult", "ConstraintResult", "EXACT_AUTO_LIMIT"]
+__all__ = ["verify", "verify_file", "VerificationReport", "ClaimResult", "ConstraintResult",
+           "EXACT_AUTO_LIMIT"]
 
 #: ``mode="auto"`` uses exact arithmetic for blocks with at most this many rows.
 EXACT_AUTO_LIMIT = 300
@@ -89,12 +90,27 @@ class VerificationReport:
         return [c.name for c in self.claims if not c.informative and not c.holds]
 
     @property
+    def undecided(self) -> list:
+        """Names of required claims this mode could not decide (status ``unknown``)."""
+        return [c.name for c in self.claims if not c.informative and c.status == "unknown"]
+
+    @property
     def ok(self) -> bool:
         return not self.failed and self.hash_ok
 
     @property
+    def verdict(self) -> str:
+        """One word: ``verified``, ``failed`` (a required claim is refuted or only holds
+        within a tolerance), ``undecided`` (no required claim fails but some could not be
+        decided in this mode) or ``tampered`` (claims hold, content hash mismatch)."""
+        if self.failed:
+            return "undecided" if len(self.undecided) == len(self.failed) else "failed"
+        return "tampered" if not self.hash_ok else "verified"
+
+    @property
     def exit_code(self) -> int:
-        """0 all hold; 1 a required claim fails; 3 claims hold but the content hash mismatches."""
+        """0 all hold; 1 a required claim fails (or is undecided; the CLI reports that as 5,
+        "could not be carried out"); 3 claims hold but the content hash mismatches."""
         if self.failed:
             return EXIT_CLAIM_FAILED
         if not self.hash_ok:
@@ -108,27 +124,44 @@ class VerificationReport:
         raise KeyError(name)
 
     def summary(self) -> str:
-        lines = []
-        for c in self.claims:
-            tag = {"holds": "OK  ", "fails": "FAIL", "within_tolerance": "TOL ",
-                   "unknown": "??? "}[c.status]
-            info = " (informative)" if c.informative else ""
+        """Readable report: required claims, then informative claims (which never affect
+        validity), then the verdict."""
+        def line(c, tag):
             margins = ", ".join(
-                f"{k.name}: {k.status} margin>={k.margin_decimal} [{k.method}]"
-                for k in c.constraints
+                f"{k.name}: {k.status}"
+                + ("" if k.margin_decimal is None else f" margin>={k.margin_decimal}")
+                + f" [{k.method}]" for k in c.constraints
             )
-            lines.append(f"[{tag}] {c.name}{info} — {c.reference}: {margins}")
+            return f"[{tag}] {c.name} — {c.reference}: {margins}"
+
+        lines = [line(c, {"holds": "OK  ", "fails": "FAIL", "within_tolerance": "TOL ",
+                          "unknown": "??? "}[c.status])
+                 for c in self.claims if not c.informative]
+        info = [c for c in self.claims if c.informative]
+        if info:
+            lines.append("informative claims (reported only; they do not affect validity):")
+            lines += [line(c, {"holds": "info: holds", "fails": "info: does not hold",
+                               "within_tolerance": "info: within tolerance only",
+                               "unknown": "info: undecided"}[c.status]) for c in info]
         if not self.hash_ok:
             lines.append("[FAIL] sha256: the content was edited after the certificate was written")
-        verdict = "VERIFIED" if self.ok else (
-            "FAILED: " + ", ".join(self.failed) if self.failed else "FAILED: content hash mismatch"
-        )
+        v = self.verdict
+        if v == "verified":
+            verdict = "VERIFIED"
+        elif v == "undecided":
+            verdict = (f"UNDECIDED: {', '.join(self.undecided)} could not be decided in mode "
+                       f"{self.mode} (neither proved nor refuted; exact mode may decide)")
+        elif v == "failed":
+            verdict = "FAILED: " + ", ".join(self.failed)
+        else:
+            verdict = "FAILED: content hash mismatch"
         lines.append(f"{verdict} (mode {self.mode})")
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
-        return {"ok": self.ok, "mode": self.mode, "hash_ok": self.hash_ok,
-                "failed": self.failed, "claims": [c.to_dict() for c in self.claims]}
+        return {"ok": self.ok, "verdict": self.verdict, "mode": self.mode,
+                "hash_ok": self.hash_ok, "failed": self.failed, "undecided": self.undecided,
+                "claims": [c.to_dict() for c in self.claims]}
 
 
 def _decide_constraint(con, env, mode: str):
@@ -249,6 +282,22 @@ def verify(cert, *, mode: str = "auto") -> VerificationReport:
             informative=claim.informative, status=_claim_status(cres), constraints=tuple(cres),
         ))
     return VerificationReport(mode=mode, claims=tuple(results), hash_ok=cert.hash_ok)
+
+
+def verify_file(path, *, mode: str = "auto") -> VerificationReport:
+    """Load a certificate file (standard or structured) and verify it, as ``lmicoop verify``.
+
+    What a report or an example prints as VERIFIED must be what this accepts: the file,
+    through the loader's schema and structure checks, not the in-memory object.
+
+    Raises
+    ------
+    CertificateFormatError
+        The file does not load (unreadable, schema violation, ...).
+    """
+    from .scale.certificate import load_certificate
+
+    return load_certificate(path).verify(mode=mode)
 
 
 def _frac_str(q) -> str:

@@ -132,7 +132,7 @@ def test_infeasible_sdp_cli(tmp_path, capsys, monkeypatch):
 def test_thesis_gains_design(tmp_path, capsys):
     code, out, _ = run(capsys, "design", CH2, "--use-thesis-gains", "--out",
                        str(tmp_path / "t.json"))
-    assert code == 0 and "[FAIL] lemma_2_4_3_agent_1 (informative)" in out
+    assert code == 0 and "[info: does not hold] lemma_2_4_3_agent_1" in out
     assert "K2=[[-5.0, -7.0, -9.0, -4.0]]" in out
 
 

@@ -67,7 +67,8 @@ class Digraph:
         N : int
             Number of follower agents (nodes ``1..N``).
         edges : iterable of (int, int, float)
-            A weight may be omitted (``(source, target)`` means weight 1).
+            A weight may be omitted (``(source, target)`` means weight 1).  Each
+            ``(source, target)`` pair may appear once (a repeated edge is an error, not a sum).
 
         Examples
         --------
@@ -78,6 +79,7 @@ class Digraph:
         if isinstance(N, bool) or not isinstance(N, int | np.integer) or N < 1:
             raise InputValueError(f"N must be a positive integer number of agents, got {N!r}")
         A = np.zeros((N + 1, N + 1))
+        seen = {}
         for k, edge in enumerate(edges):
             if len(edge) == 2:
                 (src, dst), w = edge, 1.0
@@ -97,7 +99,12 @@ class Digraph:
                 raise InputValueError(f"edge #{k} {edge!r}: self-loops are not allowed")
             if dst == 0:
                 raise InputValueError(f"edge #{k} {edge!r}: the leader (node 0) listens to nobody")
-            A[dst, src] += w
+            if (src, dst) in seen:
+                raise InputValueError(
+                    f"edge #{k} {edge!r}: duplicate of edge #{seen[src, dst]} ({src} -> {dst}); "
+                    "give each edge once with its total weight")
+            seen[src, dst] = k
+            A[dst, src] = w
         return cls(A)
 
     @classmethod

@@ -29,7 +29,7 @@ from .graphs import Digraph
 from .problems import CORP
 from .systems import Agent, Exosystem
 
-__all__ = ["load_problem_file", "problem_from_dict", "ProblemFile"]
+__all__ = ["load_problem_file", "problem_from_dict", "ProblemFile", "as_problem"]
 
 _TOP = {"name", "leader", "defaults", "agents", "graph", "gains", "thesis_gains", "design",
         "description"}
@@ -120,3 +120,21 @@ def load_problem_file(path) -> ProblemFile:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputValueError(f"{path}: cannot parse ({first})") from None
     return problem_from_dict(data, source=str(path))
+
+
+def as_problem(obj, *, where: str = "this function") -> CORP:
+    """A :class:`CORP` from a CORP, a :class:`ProblemFile` or the path of a problem file.
+
+    Raises
+    ------
+    InputValueError
+        Anything else (named), or a problem file that does not load.
+    """
+    if isinstance(obj, CORP):
+        return obj
+    if isinstance(obj, ProblemFile):
+        return obj.problem
+    if isinstance(obj, str | Path):
+        return load_problem_file(obj).problem
+    raise InputValueError(f"{where} needs an lmicoop.CORP problem or the path of a problem "
+                          f"file, got {type(obj).__name__}")

@@ -25,8 +25,9 @@ class CORP:
     Parameters
     ----------
     leader : Exosystem
-    agents : sequence of Agent
-        Agent ``i`` (1-based in the thesis) is ``agents[i - 1]`` and node ``i``.
+    agents : Agent or sequence of Agent
+        Agent ``i`` (1-based in the thesis) is ``agents[i - 1]`` and node ``i``; a single
+        :class:`Agent` means a one-agent problem.
     graph : Digraph
         Node 0 is the leader; ``a_i0 > 0`` is the leader link of agent ``i``.
     name : str
@@ -42,7 +43,15 @@ class CORP:
     def __post_init__(self):
         if not isinstance(self.leader, Exosystem):
             raise InputValueError("leader must be an lmicoop.Exosystem")
-        agents = tuple(self.agents)
+        if isinstance(self.agents, Agent):
+            agents = (self.agents,)
+        else:
+            try:
+                agents = tuple(self.agents)
+            except TypeError:
+                raise InputValueError(
+                    f"agents must be an lmicoop.Agent or a sequence of them, got "
+                    f"{type(self.agents).__name__}") from None
         if not agents:
             raise InputValueError("a CORP needs at least one agent")
         for k, ag in enumerate(agents, start=1):

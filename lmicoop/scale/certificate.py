@@ -27,7 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..certificate import MAX_FILE_BYTES, Certificate, _versions, canonical_hash, parse_json_strict
+from ..certificate import (
+    MAX_FILE_BYTES,
+    Certificate,
+    _schema,
+    _versions,
+    canonical_hash,
+    parse_json_strict,
+)
 from ..claims import Claim, Constraint
 from ..errors import CertificateFormatError, InputValueError
 
@@ -36,6 +43,35 @@ __all__ = ["StructuredCertificate", "STRUCTURED_VERSION", "load_certificate"]
 STRUCTURED_VERSION = "structured-1.0"
 _TOP = {"certificate_version", "kind", "title", "matrices", "sparse_matrices", "claims",
         "problem", "provenance", "sha256"}
+
+
+def _check_top(data: dict, source: str) -> None:
+    """The top-level rules of the structured format (keys, types, the schema's ``kind`` and
+    claim-name patterns); used on load and on build, so what is built can be loaded."""
+    import re
+
+    keys = set(data)
+    if keys != _TOP:
+        raise CertificateFormatError(f"{source}: keys must be {sorted(_TOP)}; got extra "
+                                     f"{sorted(keys - _TOP)} missing {sorted(_TOP - keys)}")
+    for k in ("kind", "title", "sha256"):
+        if not isinstance(data[k], str):
+            raise CertificateFormatError(f"{source}: {k} must be a string")
+    for k in ("matrices", "sparse_matrices", "problem", "provenance"):
+        if not isinstance(data[k], dict):
+            raise CertificateFormatError(f"{source}: {k} must be an object")
+    if not isinstance(data["claims"], list) or not data["claims"]:
+        raise CertificateFormatError(f"{source}: claims must be a non-empty list")
+    props = _schema()["properties"]
+    if not re.fullmatch(props["kind"]["pattern"].strip("^$"), data["kind"]):
+        raise CertificateFormatError(f"{source}: kind {data['kind']!r} does not match "
+                                     f"{props['kind']['pattern']!r}")
+    name_pat = _schema()["$defs"]["claim"]["properties"]["name"]["pattern"].strip("^$")
+    for c in data["claims"]:
+        name = c.get("name") if isinstance(c, dict) else None
+        if not isinstance(name, str) or not re.fullmatch(name_pat, name):
+            raise CertificateFormatError(f"{source}: claim name {name!r} does not match "
+                                         f"{name_pat!r}")
 
 
 @dataclass(frozen=True)
@@ -73,8 +109,11 @@ class StructuredCertificate:
         prov = {"versions": _versions(), **(provenance or {})}
         cert = cls(kind, title, enc, senc, tuple(claims), dict(problem or {}), prov)
         cert.validate_structure()
+        d = cert._content()
+        d["sha256"] = canonical_hash(d)
+        _check_top(d, f"structured certificate {kind!r}")
         return cls(kind, title, enc, senc, tuple(claims), dict(problem or {}), prov,
-                   sha256=canonical_hash(cert._content()))
+                   sha256=d["sha256"])
 
     def _content(self) -> dict:
         return {
@@ -139,18 +178,7 @@ class StructuredCertificate:
             raise CertificateFormatError(
                 f"{source}: unknown certificate_version {data.get('certificate_version')!r} "
                 f"(structured certificates have {STRUCTURED_VERSION!r})")
-        keys = set(data)
-        if keys != _TOP:
-            raise CertificateFormatError(f"{source}: keys must be {sorted(_TOP)}; got extra "
-                                         f"{sorted(keys - _TOP)} missing {sorted(_TOP - keys)}")
-        for k in ("kind", "title", "sha256"):
-            if not isinstance(data[k], str):
-                raise CertificateFormatError(f"{source}: {k} must be a string")
-        for k in ("matrices", "sparse_matrices", "problem", "provenance"):
-            if not isinstance(data[k], dict):
-                raise CertificateFormatError(f"{source}: {k} must be an object")
-        if not isinstance(data["claims"], list) or not data["claims"]:
-            raise CertificateFormatError(f"{source}: claims must be a non-empty list")
+        _check_top(data, source)
         try:
             claims = tuple(
                 Claim(name=c["name"], reference=c["reference"], statement=c["statement"],

@@ -56,24 +56,155 @@ def _delay_ex1():
     return certify_max_delay(sys, variation="constant", method="wirtinger").certificate
 
 
+def _ch4_design(feedback):
+    def make():
+        from lmicoop.reports_ch45 import ch4_signal, ch4_thesis_gains, ch4_topology
+        from lmicoop.synthesis.switching import design_switching
+
+        return design_switching(ch4_topology(), ch4_signal(), feedback, mu=1.5,
+                                gains=ch4_thesis_gains(feedback)).certificate
+    return make
+
+
 def _ch4_state():
+    return _ch4_design("state")()
+
+
+def _gc():
+    """Geromel & Colaneri's two stable modes (unstable under some periodic switching)."""
+    from lmicoop.synthesis.switching import SwitchedSystem
+
+    return SwitchedSystem.from_matrices({1: [[0, 1], [-10, -1]], 2: [[0, 1], [-0.1, -0.5]]},
+                                        description="Geromel-Colaneri example")
+
+
+def _signal(d1, d2):
+    from lmicoop.model.switching import PeriodicSignal
+
+    return PeriodicSignal((1, 2), (d1, d2))
+
+
+def _sw_periodic_stable():
+    from lmicoop.synthesis.switching import SwitchedSystem, periodic_certificate
+
+    s = SwitchedSystem.from_matrices({1: [[-1, 1], [0, -1]], 2: [[-1, 0], [1, -1]]},
+                                     description="two stable modes")
+    return periodic_certificate(s, _signal(0.5, 0.5), method="clock").certificate
+
+
+def _sw_periodic_unstable():
+    """The clock-dependent instability certificate (kind switching-periodic-unstable):
+    equal dwell 0.7 s, rho(e^{0.7 A2} e^{0.7 A1}) = 1.51 > 1."""
+    from lmicoop.synthesis.switching import periodic_instability_certificate
+
+    return periodic_instability_certificate(_gc(), _signal(0.7, 0.7), method="clock",
+                                            steps=(16,)).certificate
+
+
+def _sw_monodromy(stable):
+    def make():
+        from lmicoop.synthesis.switching import monodromy_certificate
+
+        sig = _signal(4.0, 4.0) if stable else _signal(0.7, 0.7)
+        return monodromy_certificate(_gc(), sig).certificate
+    return make
+
+
+def _sw_dwell():
+    from lmicoop.model.switching import DwellTimeClass
+    from lmicoop.synthesis.switching import dwell_time_certificate
+
+    return dwell_time_certificate(_gc(), DwellTimeClass((1, 2), 4.0)).certificate
+
+
+def _sw_nonconvergence():
     from lmicoop.reports_ch45 import ch4_signal, ch4_thesis_gains, ch4_topology
-    from lmicoop.synthesis.switching import design_switching
+    from lmicoop.synthesis.switching import nonconvergence_certificate
 
-    return design_switching(ch4_topology(), ch4_signal(), "state", mu=1.5,
-                            gains=ch4_thesis_gains("state")).certificate
+    return nonconvergence_certificate(ch4_topology(), ch4_signal((1, 2, 4, 6)),
+                                      ch4_thesis_gains()["G"], 1.5, agent=2)[0]
 
 
-FACTORIES = {
-    "ch2-state": _ch2("state"),
-    "ch2-output": _ch2("output"),
-    "ch2-thesis-state": _ch2("state", thesis=True),
-    "ch3-robust-state": _ch3("state"),
-    "ch3-robust-output": _ch3("output"),
-    "ch8-positive": _ch8_positive,
-    "delay-ex1-wirtinger": _delay_ex1,
-    "ch4-switching-state": _ch4_state,
+def _sw_averaged_R(name):
+    def make():
+        from lmicoop.analysis.switching import averaged_R_certificate
+        from lmicoop.reports_ch45 import averaging_counterexamples, ch4_topology
+
+        c = averaging_counterexamples()[name]
+        return averaged_R_certificate(ch4_topology(), c["signal"], c["G"], c["mu"])[0]
+    return make
+
+
+def _structured(feedback):
+    def make():
+        from lmicoop.scale import design_corp_large
+
+        return design_corp_large(lc.examples.ch2_problem(), feedback=feedback).certificate
+    return make
+
+
+def _delay_gain():
+    from lmicoop.delay import DelaySystem, certify_max_gain
+
+    Ad = np.array([[-1.0, 0.0], [-1.0, -1.0]])
+    return certify_max_gain(lambda mu: DelaySystem([[-2, 0], [0, -0.9]], [mu * Ad]), 3.0,
+                            mu_min=0.1, mu_max=2.0, method="jensen", rtol=5e-2).certificate
+
+
+def _delay_at_h():
+    from lmicoop.delay import DelaySystem, certify_delay
+
+    return certify_delay(DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]]), 2.0,
+                         method="jensen").certificate
+
+
+def _ch8_lk():
+    from lmicoop import microgrid as mg
+
+    g = mg.chain_graph(3)
+    b = mg.certify_mu(g, 0.5, protocol="known", variation="fast", method="jensen", rtol=0.2)
+    return mg.lk_certificate_file(b, mg.error_system(g, b.value, protocol="known"),
+                                  title="ch. 8 known-delay protocol, LK certificate")
+
+
+ALL_MODES = {"exact": "verified", "fast": "verified", "auto": "verified"}
+#: exact-only: the claim is a set of exact equalities (norm <= 0); rigorous floating point
+#: cannot prove a residual is exactly zero, so fast mode reports it undecided (CLI exit 5)
+EXACT_ONLY = {"exact": "verified", "fast": "undecided", "auto": "verified"}
+
+#: factory name -> (factory, certificate kind, expected verdict per mode, fuzz examples).
+#: Every kind the package can emit is here (test_every_emitted_kind_is_in_the_suite).
+SUITE = {
+    "ch2-state": (_ch2("state"), "corp-static-state", ALL_MODES, 40),
+    "ch2-output": (_ch2("output"), "corp-static-output", ALL_MODES, 10),
+    "ch2-thesis-state": (_ch2("state", thesis=True), "corp-static-state", ALL_MODES, 10),
+    "ch3-robust-state": (_ch3("state"), "robust-corp-state", ALL_MODES, 6),
+    "ch3-robust-output": (_ch3("output"), "robust-corp-output", ALL_MODES, 6),
+    "ch2-structured-state": (_structured("state"), "corp-structured-state", ALL_MODES, 10),
+    "ch2-structured-output": (_structured("output"), "corp-structured-output", ALL_MODES, 6),
+    "ch4-switching-state": (_ch4_design("state"), "corp-switching-periodic-state", ALL_MODES,
+                            2),
+    "ch4-switching-output": (_ch4_design("output"), "corp-switching-periodic-output",
+                             ALL_MODES, 2),
+    "sw-periodic-stable": (_sw_periodic_stable, "switching-periodic-stable", ALL_MODES, 10),
+    "sw-periodic-unstable": (_sw_periodic_unstable, "switching-periodic-unstable", ALL_MODES,
+                             6),
+    "sw-monodromy-stable": (_sw_monodromy(True), "switching-monodromy-stable", ALL_MODES, 10),
+    "sw-monodromy-unstable": (_sw_monodromy(False), "switching-monodromy-unstable", ALL_MODES,
+                              10),
+    "sw-dwell-time": (_sw_dwell, "switching-dwell-time", ALL_MODES, 10),
+    "sw-nonconvergence": (_sw_nonconvergence, "switching-nonconvergence", EXACT_ONLY, 10),
+    "sw-averaged-R-hurwitz": (_sw_averaged_R("R_hurwitz_unstable"), "switching-averaged-R",
+                              ALL_MODES, 10),
+    "sw-averaged-R-not-hurwitz": (_sw_averaged_R("R_unstable_converges"),
+                                  "switching-averaged-R", ALL_MODES, 10),
+    "delay-ex1-wirtinger": (_delay_ex1, "delay-max-h", ALL_MODES, 10),
+    "delay-ex1-gain": (_delay_gain, "delay-max-gain", ALL_MODES, 10),
+    "delay-ex1-at-h": (_delay_at_h, "delay-at-h", ALL_MODES, 10),
+    "ch8-positive": (_ch8_positive, "microgrid-positive-delay", ALL_MODES, 10),
+    "ch8-lk": (_ch8_lk, "microgrid-lk-delay", ALL_MODES, 6),
 }
+FACTORIES = {name: spec[0] for name, spec in SUITE.items()}
 _CACHE = {}
 
 
@@ -86,6 +217,21 @@ def cert_of(kind):
 KINDS = sorted(FACTORIES)
 
 
+def _from_dict(d):
+    """Load a certificate dict with the loader `lmicoop verify` uses (standard/structured)."""
+    from lmicoop.scale.certificate import STRUCTURED_VERSION, StructuredCertificate
+
+    if isinstance(d, dict) and d.get("certificate_version") == STRUCTURED_VERSION:
+        return StructuredCertificate.from_dict(d)
+    return lc.Certificate.from_dict(d)
+
+
+def _from_json(text):
+    from lmicoop.certificate import parse_json_strict
+
+    return _from_dict(parse_json_strict(text))
+
+
 def _rehash(d):
     d["sha256"] = canonical_hash(d)
     return d
@@ -93,23 +239,59 @@ def _rehash(d):
 
 # ---------------------------------------------------------------- common suite
 @pytest.mark.parametrize("kind", KINDS)
-def test_round_trip_and_both_modes(kind, tmp_path):
+def test_round_trip_and_every_mode(kind, tmp_path):
+    """Saved, loaded by the CLI's loader, verified from the file in every mode: the verdict
+    is the kind's expected one (exact-only kinds are undecided, never 'failed', in fast)."""
+    from lmicoop.scale.certificate import load_certificate
+
+    _f, expected_kind, modes, _n = SUITE[kind]
     cert = cert_of(kind)
+    assert cert.kind == expected_kind
     p = cert.save(tmp_path / "c.json")
-    back = lc.Certificate.load(p)
+    back = load_certificate(p)
+    assert type(back) is type(cert)
     assert back.to_dict() == cert.to_dict() and back.hash_ok
-    for mode in ("exact", "fast", "auto"):
+    assert back.to_json() == cert.to_json()
+    for mode, verdict in modes.items():
         rep = back.verify(mode=mode)
-        assert rep.ok, rep.summary()
+        assert rep.verdict == verdict, (mode, rep.summary())
+        assert rep.ok == (verdict == "verified")
         for c in rep.claims:
             for k in c.constraints:  # every claim tied to evidence, margin reported
-                assert k.method and k.margin_decimal is not None
+                assert k.method and (k.status != "proved" or k.margin_decimal is not None)
+
+
+def test_every_emitted_kind_is_in_the_suite():
+    """Every certificate kind the package's sources can emit has a factory in SUITE."""
+    import re
+    from pathlib import Path
+
+    root = Path(lc.__file__).parent
+    lit = re.compile(r"""["']((?:corp|robust|switching|delay|microgrid)-[A-Za-z0-9_.{}-]*)["']""")
+    emitted = set()
+    for f in root.rglob("*.py"):
+        for line in f.read_text().splitlines():
+            if "kind" in line or "_certify(" in line or "KINDS" in line:
+                emitted |= set(lit.findall(line))
+    assert len(emitted) >= 12, sorted(emitted)  # the scan itself works
+    covered = {spec[1] for spec in SUITE.values()}
+    for k in sorted(emitted):
+        # f"corp-static-{feedback}" and "switching-periodic-" + (...) are families
+        pattern = "".join("[A-Za-z]+" if part.startswith("{") else re.escape(part)
+                          for part in re.split(r"(\{[^}]*\})", k))
+        if k.endswith("-"):
+            pattern += "[A-Za-z]+"
+        hits = sorted(c for c in covered if re.fullmatch(pattern, c))
+        assert hits, f"kind {k!r} is emitted by lmicoop but has no factory in SUITE"
+        if pattern != re.escape(k):
+            assert len(hits) >= 2, (k, hits)  # every member of the family: both feedbacks,
+    assert len(covered) >= 19, sorted(covered)  # stable and unstable
 
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_numbers_are_strings_and_every_claim_has_evidence(kind):
     d = cert_of(kind).to_dict()
-    for name, m in d["matrices"].items():
+    for name, m in {**d["matrices"], **d.get("sparse_matrices", {})}.items():
         assert all(isinstance(x, str) for x in m["data"]), name
     for c in d["claims"]:
         assert c["constraints"] and c["reference"] and c["statement"]
@@ -123,11 +305,26 @@ def test_verify_never_imports_a_solver(kind, tmp_path):
     import sys
 
     p = cert_of(kind).save(tmp_path / "c.json")
-    code = ("import sys, lmicoop.certificate as c; r = c.Certificate.load(sys.argv[1]).verify();"
+    code = ("import sys, lmicoop.scale.certificate as c; "
+            "r = c.load_certificate(sys.argv[1]).verify(mode='exact');"
             "bad = [m for m in ('cvxpy', 'clarabel', 'scs') if m in sys.modules];"
             "print(r.ok, bad); sys.exit(0 if r.ok and not bad else 1)")
     out = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def _data(d, name):
+    """The entry list of matrix ``name`` (dense or sparse) of a certificate dict."""
+    if name in d["matrices"]:
+        return d["matrices"][name]["data"]
+    return d["sparse_matrices"][name]["data"]
+
+
+def _only(d, claim_name):
+    """The certificate dict reduced to one claim (rehashed): verifies just that claim."""
+    d = copy.deepcopy(d)
+    d["claims"] = [c for c in d["claims"] if c["name"] == claim_name]
+    return _rehash(d)
 
 
 def _falsify_margin(d, claim_name):
@@ -144,28 +341,83 @@ def _falsify_margin(d, claim_name):
     return False
 
 
+def _tampered(base, claim):
+    """Falsifications of one claim: its margin inflated, then entries of each matrix its
+    constraints read shifted, negated or blown up (what an editor of the file could do)."""
+    from lmicoop.verification.expr import matrix_names
+    from lmicoop.verification.numbers import parse_number
+
+    d = copy.deepcopy(base)
+    if _falsify_margin(d, claim["name"]):
+        yield "margin", d
+    names = sorted(set().union(*(matrix_names(k["expr"]) for k in claim["constraints"])))
+    for name in names:
+        for how in ("shift", "negate", "blow-up"):
+            d = copy.deepcopy(base)
+            x = _data(d, name)
+            if not x:
+                continue
+            v = [parse_number(e) for e in x]
+            if how == "shift":
+                x[0] = str(v[0] + Fraction(1, 1000) * (1 + abs(v[0])))
+            elif how == "negate":
+                x[:] = [str(-e) for e in v]
+            else:
+                x[:] = [str(e * 10**6 + 10**6) for e in v]
+            yield f"{how} {name}", d
+        if name in base.get("sparse_matrices", {}):  # a structural zero made nonzero
+            d = copy.deepcopy(base)
+            m = d["sparse_matrices"][name]
+            have = set(zip(m["rows"], m["cols"]))
+            r, c = m["shape"]
+            for i in range(r):
+                for j in range(c):
+                    if (i, j) not in have and i != j:
+                        m["rows"].append(i)
+                        m["cols"].append(j)
+                        m["data"].append("1")
+            yield f"fill {name}", d
+
+
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("mode", ["exact", "fast"])
 def test_each_claim_falsified_is_rejected(kind, mode):
-    from lmicoop.verification.expr import matrix_names
-
+    """Every claim (informative ones included) is rejected once its data is falsified; a
+    required one makes the certificate fail (exit 1), never pass."""
     base = cert_of(kind).to_dict()
     for claim in base["claims"]:
-        d = copy.deepcopy(base)
-        if not _falsify_margin(d, claim["name"]):
-            continue
-        cert = lc.Certificate.from_dict(_rehash(d))
-        if cert.verify(mode="exact")[claim["name"]].holds:
-            # a residual that is exactly zero survives any margin: falsify its data instead
-            d = copy.deepcopy(base)
-            name = sorted(matrix_names(claim["constraints"][0]["expr"]))[0]
-            x = d["matrices"][name]["data"]
-            x[0] = str(Fraction(float.fromhex(x[0])) + Fraction(1, 1000))
-            cert = lc.Certificate.from_dict(_rehash(d))
-        rep = cert.verify(mode=mode)
-        assert not rep[claim["name"]].holds, (claim["name"], rep[claim["name"]])
+        found = None
+        for how, d in _tampered(base, claim):
+            try:
+                one = _from_dict(_only(d, claim["name"]))
+            except lc.CertificateFormatError:  # e.g. the edit breaks a structural rule
+                continue
+            if not one.verify(mode="exact")[claim["name"]].holds:
+                found = how, one
+                break
+        assert found, f"no falsification of {claim['name']} is rejected"
+        how, one = found
+        rep = one.verify(mode=mode)
+        assert not rep[claim["name"]].holds, (claim["name"], how, rep[claim["name"]])
+        assert rep[claim["name"]].status != "holds"
         if not claim["informative"]:
-            assert claim["name"] in rep.failed and rep.exit_code == 1
+            assert claim["name"] in rep.failed and rep.exit_code == 1 and not rep.ok
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_tampered_without_rehash_never_verifies(kind):
+    """An edited number, hash left alone: the sha256 check trips (exit 3) if the claims
+    still hold, else the claim fails (exit 1); never exit 0."""
+    base = cert_of(kind).to_dict()
+    d = copy.deepcopy(base)
+    name = sorted(d["matrices"])[0]
+    x = d["matrices"][name]["data"]
+    x[0] = "7/3" if x[0] != "7/3" else "5/3"
+    cert = _from_dict(d)
+    assert not cert.hash_ok
+    for mode in ("exact", "fast"):
+        rep = cert.verify(mode=mode)
+        assert not rep.ok and rep.exit_code in (1, 3), rep.summary()
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -189,13 +441,17 @@ def test_perturbed_lyapunov_evidence_is_rejected(kind):
                 name, idx = next(iter(matrix_names(e))), 0
             else:
                 continue
+            if name not in base["matrices"]:
+                continue
             d = copy.deepcopy(base)
             d["matrices"][name]["data"][idx] = "-1000000"  # no longer positive
-            rep = lc.Certificate.from_dict(_rehash(d)).verify()
+            rep = _from_dict(_only(d, claim["name"])).verify()
             assert not rep[claim["name"]].holds, claim["name"]
             tested += 1
             break
-    assert tested >= 1
+    if not tested:
+        pytest.skip(f"{kind}: no positive-definite evidence matrix stored as such (its "
+                    "claims are covered by test_each_claim_falsified_is_rejected)")
 
 
 # ---------------------------------------------------------------- bad input
@@ -285,104 +541,168 @@ MUTATIONS = st.sampled_from(["entry", "scale_entry", "shape", "drop_key", "add_k
                              "sense", "margin", "op", "name", "claim_drop", "informative"])
 
 
+def _pick(rnd, seq):
+    return seq[rnd.randrange(len(seq))] if seq else None
+
+
 def _mutate(d, kind, rnd, num):
-    mats = sorted(d["matrices"])
-    m = d["matrices"][mats[rnd.randrange(len(mats))]]
-    claims = d["claims"]
-    cl = claims[rnd.randrange(len(claims))]
-    con = cl["constraints"][rnd.randrange(len(cl["constraints"]))]
-    if kind == "entry" and m["data"]:
-        m["data"][rnd.randrange(len(m["data"]))] = num
-    elif kind == "scale_entry" and m["data"]:
-        j = rnd.randrange(len(m["data"]))
-        x = float(decode_matrix(m, "m").to_float().ravel()[j])
-        m["data"][j] = (x * rnd.choice([0.0, -1.0, 0.5, 1.000001, 2.0, 1e6]) + rnd.choice(
+    """Apply one mutation where it applies; total (never raises), so no fuzz case is dropped:
+    a mutation with nothing to act on (e.g. after ``drop_key`` removed the claims) is a no-op
+    and the case still goes through loading and verification."""
+    if not isinstance(d, dict):
+        return
+    pools = [d.get(k) for k in ("matrices", "sparse_matrices")]
+    mats = [(p, n) for p in pools if isinstance(p, dict) for n in sorted(p)]
+    pool, mname = _pick(rnd, mats) or (None, None)
+    m = pool[mname] if pool is not None and isinstance(pool[mname], dict) else {}
+    data = m.get("data") if isinstance(m.get("data"), list) else []
+    claims = d.get("claims") if isinstance(d.get("claims"), list) else []
+    cl = _pick(rnd, [c for c in claims if isinstance(c, dict)]) or {}
+    cons = cl.get("constraints") if isinstance(cl.get("constraints"), list) else []
+    con = _pick(rnd, [c for c in cons if isinstance(c, dict)]) or {}
+    if kind == "entry" and data:
+        data[rnd.randrange(len(data))] = num
+    elif kind == "scale_entry" and data:
+        from lmicoop.verification.numbers import parse_number
+
+        j = rnd.randrange(len(data))
+        try:
+            x = float(parse_number(data[j]))
+        except (lc.CertificateFormatError, OverflowError):
+            x = 1.0
+        data[j] = (x * rnd.choice([0.0, -1.0, 0.5, 1.000001, 2.0, 1e6]) + rnd.choice(
             [0.0, 1e-9, -1e-3])).hex()
-    elif kind == "shape":
+    elif kind == "shape" and isinstance(m.get("shape"), list) and len(m["shape"]) == 2:
         m["shape"] = [m["shape"][1], m["shape"][0] + rnd.choice([0, 1])]
-    elif kind == "drop_key":
+    elif kind == "drop_key" and d:
         d.pop(rnd.choice(sorted(d)))
     elif kind == "add_key":
         d[rnd.choice(["extra", "__proto__", "claims2"])] = {}
     elif kind == "type":
         target = rnd.choice(["title", "matrices", "claims", "sha256"])
         d[target] = rnd.choice([1, None, [], "x", {"a": 1}])
-    elif kind == "sense":
+    elif kind == "sense" and con:
         con["sense"] = rnd.choice(["<", ">", "<=", ">=", "norm<=", "=="])
-    elif kind == "margin":
+    elif kind == "margin" and con:
         con["margin"] = num
-    elif kind == "op":
-        con["expr"] = rnd.choice([{"op": "mat", "name": mats[0]}, {"op": "eye", "n": 2},
-                                  {"op": "sym", "arg": con["expr"]}, {"op": "neg"},
-                                  {"op": "T", "arg": con["expr"]}, 5])
-    elif kind == "name":
-        cl["name"] = rnd.choice(["", "a" * 300, claims[0]["name"]])
-    elif kind == "claim_drop":
+    elif kind == "op" and con:
+        first = mats[0][1] if mats else "X"
+        con["expr"] = rnd.choice([{"op": "mat", "name": first}, {"op": "eye", "n": 2},
+                                  {"op": "sym", "arg": con.get("expr")}, {"op": "neg"},
+                                  {"op": "T", "arg": con.get("expr")}, 5])
+    elif kind == "name" and cl:
+        cl["name"] = rnd.choice(["", "a" * 300, claims[0].get("name", "") if claims else ""])
+    elif kind == "claim_drop" and claims:
         claims.pop(rnd.randrange(len(claims)))
-    elif kind == "informative":
-        cl["informative"] = not cl["informative"]
+    elif kind == "informative" and cl:
+        cl["informative"] = not cl.get("informative")
+
+
+def _float_value(cert, con, env):
+    """Float value ``V`` of a constraint's matrix and a bound on its error (from the rigorous
+    error bound ``E`` plus rounding slack): an independent numpy check of a proof."""
+    from lmicoop.scale.certificate import StructuredCertificate
+
+    if isinstance(cert, StructuredCertificate):
+        from lmicoop.verification.sparse import eval_float_sparse
+
+        V, E = eval_float_sparse(con.expr, env)
+        V = V.toarray() if hasattr(V, "toarray") else np.asarray(V)
+        E = E.toarray() if hasattr(E, "toarray") else np.asarray(E)
+    else:
+        from lmicoop.verification.expr import eval_float
+
+        V, E = eval_float(con.expr, env)
+    return np.asarray(V, dtype=float), float(np.linalg.norm(np.asarray(E, dtype=float)))
 
 
 def _true_by_floats(cert, rep):
     """Independent float sanity check of every proved constraint (eigenvalues via numpy)."""
-    from lmicoop.verification.expr import eval_exact
+    from lmicoop.verification.numbers import parse_number
 
-    env = {k: decode_matrix(v, k) for k, v in cert.matrices.items()}
+    env = cert.environment() if hasattr(cert, "environment") else {
+        k: decode_matrix(v, k) for k, v in cert.matrices.items()}
+    checked = 0
     for c in cert.claims:
         r = rep[c.name]
         for con, res in zip(c.constraints, r.constraints):
             if res.status != "proved":
                 continue
-            F = eval_exact(con.expr, env).to_float()
-            m = float(Fraction(con.margin)) if "/" in con.margin or "x" not in con.margin \
-                else float.fromhex(con.margin)
+            F, err = _float_value(cert, con, env)
+            if not np.all(np.isfinite(F)) or not np.isfinite(err):
+                continue  # a proof over numbers beyond double range: not checkable by floats
+            m = float(parse_number(con.margin))
             # float eigenvalues are only accurate to ~ n eps ||F||: allow that much
-            slack = 1e-9 * max(1, abs(m)) + 64 * F.shape[0] * 2.0**-52 * np.linalg.norm(F)
+            slack = err + 1e-9 * max(1, abs(m)) + 64 * F.shape[0] * 2.0**-52 * np.linalg.norm(F)
             if con.sense == "norm<=":
-                assert np.linalg.norm(F) <= m * (1 + 1e-9) + 1e-300
+                assert np.linalg.norm(F) <= m * (1 + 1e-9) + err + 1e-300, (c.name, con.name)
             elif con.sense in ("<", "<="):
-                assert np.max(np.linalg.eigvalsh((F + F.T) / 2)) <= -m + slack
+                assert np.max(np.linalg.eigvalsh((F + F.T) / 2)) <= -m + slack, (c.name,
+                                                                                 con.name)
             else:
-                assert np.min(np.linalg.eigvalsh((F + F.T) / 2)) >= m - slack
+                assert np.min(np.linalg.eigvalsh((F + F.T) / 2)) >= m - slack, (c.name,
+                                                                                con.name)
+            checked += 1
+    return checked
 
 
-FUZZ_EXAMPLES = int(os.environ.get("LMICOOP_FUZZ_EXAMPLES", "60"))
+#: errors verification may raise on purpose (documented); anything else is a failure
+DOCUMENTED = (lc.CertificateFormatError, lc.VerificationError)
+FUZZ_SCALE = float(os.environ.get("LMICOOP_FUZZ_SCALE", "1"))
 
 
-@settings(max_examples=FUZZ_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow],
-          phases=[Phase.explicit, Phase.reuse, Phase.generate])
-@given(kinds=st.lists(MUTATIONS, min_size=1, max_size=3), num=_numbers(None),
-       seed=st.integers(0, 2**32 - 1), rehash=st.booleans())
-def test_fuzzed_certificates_never_crash_or_lie(kinds, num, seed, rehash):
+def _fuzz_case(kind, kinds, num, seed, rehash):
     import random
 
     rnd = random.Random(seed)
-    d = copy.deepcopy(cert_of("ch2-state").to_dict())
-    try:
-        for k in kinds:
-            _mutate(d, k, rnd, num)
-    except (KeyError, IndexError, TypeError, AttributeError, ValueError):
-        return  # the mutation itself did not apply to this structure
+    d = copy.deepcopy(cert_of(kind).to_dict())
+    for k in kinds:
+        _mutate(d, k, rnd, num)
     if rehash and isinstance(d, dict):
         try:
             d["sha256"] = canonical_hash(d)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError):  # a mutation put a non-JSON value: keep the old hash
             pass
     try:
-        cert = lc.Certificate.from_json(json.dumps(d))
+        cert = _from_json(json.dumps(d))
     except lc.CertificateFormatError as exc:
         assert str(exc) and "\n" not in str(exc)
         return
     try:
         fast = cert.verify(mode="fast")
         exact = cert.verify(mode="exact")
-    except lc.CertificateFormatError as exc:  # rejected cleanly at verification time
+    except DOCUMENTED as exc:  # rejected cleanly at verification time
         assert str(exc) and "\n" not in str(exc)
         return
-    # no false accept: whatever fast proves, exact proves too; both are true by floats
     for cf, ce in zip(fast.claims, exact.claims):
-        if cf.holds:
-            assert ce.holds or ce.status == "unknown", (cf.name, cf, ce)
+        # the two modes never contradict each other ...
+        assert not (cf.holds and ce.status == "fails"), (cf.name, cf, ce)
+        assert not (ce.holds and cf.status == "fails"), (ce.name, cf, ce)
+    # ... and whatever either proves is true by an independent float check; an exact
+    # "unknown" next to a fast proof is not taken as agreement: the fast proof is checked
     _true_by_floats(cert, exact)
+    _true_by_floats(cert, fast)
     if fast.ok or exact.ok:
         assert cert.hash_ok
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_fuzzed_certificates_never_crash_or_lie(kind):
+    n = max(1, int(SUITE[kind][3] * FUZZ_SCALE))
+
+    @settings(max_examples=n, deadline=None, database=None,
+              suppress_health_check=[HealthCheck.too_slow],
+              phases=[Phase.explicit, Phase.reuse, Phase.generate])
+    @given(kinds=st.lists(MUTATIONS, min_size=1, max_size=3), num=_numbers(None),
+           seed=st.integers(0, 2**32 - 1), rehash=st.booleans())
+    def case(kinds, num, seed, rehash):
+        _fuzz_case(kind, kinds, num, seed, rehash)
+
+    case()
+
+
+def test_unmutated_certificate_passes_the_fuzz_oracle():
+    """The oracle is not vacuous: on the true certificate it checks every constraint."""
+    cert = cert_of("ch2-state")
+    assert _true_by_floats(cert, cert.verify(mode="exact")) == sum(
+        len(c.constraints) for c in cert.claims)

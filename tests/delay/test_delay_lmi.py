@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from independent_margin import first_crossing_delay
 
 from lmicoop import sdp
 from lmicoop.claims import Claim, Constraint
@@ -95,7 +96,8 @@ def test_two_constant_delays(ex1):
     """K = 2 delays (ratios 1 and 1/2): certified below the exact margin 4.593338."""
     Ad = ex1.Ad[0]
     s = DelaySystem(ex1.A0, [Ad, 0.3 * Ad], ratios=[1.0, 0.5])
-    hstar = 4.593338
+    hstar = first_crossing_delay(ex1.A0, [Ad, 0.3 * Ad], [1.0, 0.5])  # independent
+    assert hstar == pytest.approx(4.593338, abs=1e-6)
     j = certify_max_delay(s, method="jensen", rtol=1e-3)
     bl = certify_max_delay(s, method="bessel-legendre", order=2, rtol=1e-3)
     assert j.value < bl.value < hstar
@@ -113,7 +115,8 @@ def test_two_constant_delays(ex1):
 
 def test_ch7_constant_delay_certificates(thesis):
     s = thesis.observer_error(0.06, delays="common")
-    exact = 0.562468
+    exact = first_crossing_delay(s.A0, s.Ad, s.ratios)  # independent derivation: 0.562468
+    assert exact == pytest.approx(0.562468, abs=1e-6)
     bl = certify_max_delay(s, method="bessel-legendre", order=2, h_lo=0.3, rtol=2e-3)
     assert 0.995 * exact < bl.value < exact
     assert bl.value / 0.0105566 > 50

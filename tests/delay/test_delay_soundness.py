@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+from independent_margin import first_crossing_delay
 
 import lmicoop.delay as dl
 from lmicoop import delay_cli
@@ -29,24 +30,36 @@ def _random_stable(rng, n, K):
 
 
 CASES = [(seed, n, K) for seed, (n, K) in enumerate([(2, 1)] * 6 + [(3, 1)] * 3 + [(2, 2)] * 3)]
+RUNS = [dict(method="jensen"), dict(method="bessel-legendre", order=1),
+        dict(variation="fast", method="jensen")]
+#: every run certifies on every case here (measured: 3 of 3 on all 12 cases)
+MIN_CERTIFIED_PER_CASE = len(RUNS)
 
 
 @pytest.mark.parametrize("seed, n, K", CASES)
 def test_random_systems_certified_below_exact_margin(seed, n, K):
+    """Sound against an independent upper bound: the first delay with a root on the
+    imaginary axis, derived without lmicoop (tests/delay/independent_margin.py)."""
     rng = np.random.default_rng(1000 + seed)
     s, hstar = _random_stable(rng, n, K)
-    runs = [dict(method="jensen"), dict(method="bessel-legendre", order=1),
-            dict(variation="fast", method="jensen")]
-    for kw in runs:
+    h_indep = first_crossing_delay(s.A0, s.Ad, s.ratios)
+    assert h_indep == pytest.approx(hstar, rel=1e-6)  # the module's margin agrees
+    certified = 0
+    for kw in RUNS:
         # search beyond the exact margin: nothing stops the bisection there but soundness
         b = dl.certify_max_delay(s, h_max=3.0 * hstar, rtol=2e-2, **kw)
         if not b.certified:
             continue
-        assert b.value < hstar, (seed, kw, b.value, hstar)
+        certified += 1
+        assert 0 < b.value < h_indep, (seed, kw, b.value, h_indep)
         for step in b.steps:
-            if step["verdict"] is True and kw.get("variation") is None:
-                assert spectral_abscissa(s, step["h"]) < 0, (seed, kw, step)
+            if step["verdict"] is True:
+                assert step["h"] < h_indep, (seed, kw, step)
+                if kw.get("variation") is None:
+                    assert spectral_abscissa(s, step["h"]) < 0, (seed, kw, step)
         assert b.certificate.verify(mode="fast").ok
+    # a soundness test that certifies nothing proves nothing
+    assert certified >= MIN_CERTIFIED_PER_CASE, (seed, certified)
 
 
 # ---------------------------------------------------------------------------

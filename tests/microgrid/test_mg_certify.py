@@ -39,14 +39,17 @@ def test_known_protocol_certificate_is_sound(g, known_fast):
     v = known_fast.value
     assert v is not None
     thesis = mg.mu_bar_843(g, TAU)
-    assert thesis < v < mg.yorke_mu_limit(g, TAU) < mg.exact_mu_limit(g, TAU)
+    # upper bounds in closed form (chain = cascade of x' = -mu x(t - tau)): fast-varying
+    # delays need mu tau < 3/2 (Yorke), constant ones mu tau < pi/2
+    assert thesis < v < 1.5 / TAU < math.pi / (2 * TAU)
+    assert mg.yorke_mu_limit(g, TAU) == pytest.approx(1.5 / TAU)
     assert v > 2.0  # ~80x the thesis's (8.43)
 
 
 def test_known_protocol_constant_delay_certificate(g):
     b = mg.certify_mu(g, TAU, protocol="known", variation="constant", method="jensen",
                       rtol=5e-2)
-    assert b.value is not None and b.value < mg.exact_mu_limit(g, TAU)
+    assert b.value is not None and b.value < math.pi / (2 * TAU)  # closed form
 
 
 def test_unknown_protocol_lk_certificate(g):

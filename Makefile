@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean certificates
+.PHONY: demo test test-all lint bench clean certificates
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -17,6 +17,9 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q
+
+test-all: $(STAMP)  # also the slow end-to-end tests (every `lmicoop example`)
+	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q --run-slow
 
 lint: $(STAMP)
 	$(BIN)/ruff check lmicoop tests bench examples

@@ -14,7 +14,13 @@ import numpy as np
 
 from .certificate import Certificate
 from .checks import CheckReport, check
-from .errors import AssumptionError, CertificateError, DimensionError, InputValueError
+from .errors import (
+    AssumptionError,
+    CertificateError,
+    DimensionError,
+    InfeasibleError,
+    InputValueError,
+)
 from .model.problems import CORP
 from .sdp import solver_versions
 from .synthesis.closed_loop import closed_loop_blocks, closed_loop_matrix
@@ -28,6 +34,7 @@ from .synthesis.gain_design import (
     observer_gain_lqr,
 )
 from .synthesis.gains import observer_gains, per_agent
+from .synthesis.given_gains import claim_failure, given_gains_failure
 from .synthesis.observer import averaged_matrix, design_observer, fit_lyapunov_for_observer
 from .synthesis.regulator import feedforward_gain, solve_regulator
 from .synthesis.stabilize import observer_gain, spectral_abscissa, state_feedback_gain
@@ -286,6 +293,8 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
     # 3. Lyapunov matrices: P of Lemma 2.4.3 (informative), P_R for R, Xc for the loop
     R = averaged_matrix(problem, G, mu)
     if not spectral_abscissa(R) < 0:
+        if err := given_gains_failure(problem, gains, G, mu, feedback, given):
+            raise err
         raise CertificateError(
             f"R (Lemma 2.4.3, corrected) is not Hurwitz for these observer gains (spectral "
             f"abscissa {spectral_abscissa(R):.4g}); no certificate can be written")
@@ -293,8 +302,15 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
         P = given["P"]
     elif P0 is not None:
         P = _round_dyadic(P0) if rounding else P0
+    elif "G" in given:
+        try:
+            P = fit_lyapunov_for_observer(problem, G, mu)
+        except (InfeasibleError, AssumptionError):
+            if err := given_gains_failure(problem, gains, G, mu, feedback, given):
+                raise err from None
+            raise
     else:
-        P = fit_lyapunov_for_observer(problem, G, mu) if "G" in given else _lyap_of(R)
+        P = _lyap_of(R)
     P_R = None
     if method == "auto" or "G" in given:
         if margin_lt(P @ R + R.T @ P) <= 0:
@@ -302,6 +318,8 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
     Acl = closed_loop_matrix(problem, gains, mu, feedback)
     a_cl = -spectral_abscissa(Acl)
     if not a_cl > 0:
+        if err := given_gains_failure(problem, gains, G, mu, feedback, given):
+            raise err
         raise CertificateError(
             f"the closed loop (2.16) is not Hurwitz (spectral abscissa "
             f"{-a_cl:.4g}); no certificate can be written"
@@ -326,6 +344,8 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
             break
     else:
         ver = None
+    if ver is not None and not ver.ok and (err := claim_failure(ver, given)):
+        raise err
     if ver is None or not ver.ok:
         raise CertificateError(
             "the design's own certificate does not verify; failing claim(s): "

@@ -17,8 +17,9 @@ __all__ = ["CheckItem", "CheckReport", "check", "pbh_defects", "RANK_TOL"]
 
 #: Relative tolerance of the numerical rank tests (singular value / largest).
 RANK_TOL = 1e-9
-#: Tolerance on |Re(lambda)| for "on the imaginary axis".
+#: Tolerance on |Re(lambda)| for "on the imaginary axis" (relative to the spectrum's size).
 AXIS_TOL = 1e-9
+DEFICIENT_STR, FULL_STR = "1e-12", "1e-8"
 
 
 @dataclass(frozen=True)
@@ -29,9 +30,12 @@ class CheckItem:
     reference: str
     ok: bool
     reason: str = ""
+    #: False when floating point cannot decide the test ("cannot decide at this precision");
+    #: such an item does not fail the report: a design's certificate then decides.
+    decided: bool = True
 
     def __str__(self) -> str:
-        mark = "PASS" if self.ok else "FAIL"
+        mark = ("PASS" if self.ok else "FAIL") if self.decided else "????"
         tail = f": {self.reason}" if self.reason else ""
         return f"[{mark}] {self.name} ({self.reference}){tail}"
 
@@ -74,12 +78,65 @@ class CheckReport:
         }
 
 
+def _normalised(M: np.ndarray) -> np.ndarray:
+    """``M`` divided by a power of two near its largest entry (exact; avoids overflow)."""
+    a = np.abs(M)
+    amax = float(np.max(a[np.isfinite(a)])) if M.size and np.any(np.isfinite(a)) else 0.0
+    if amax == 0.0 or not np.isfinite(amax):
+        return M
+    return M * 2.0 ** -int(np.ceil(np.log2(amax)))
+
+
+def _rank_status(M: np.ndarray, need: int) -> tuple[str, float]:
+    """``("full" | "deficient" | "undecided", ratio)`` for ``rank M >= need``.
+
+    ``M`` must already be balanced (see :func:`_balanced`); the ``need``-th singular
+    value relative to the largest decides with two thresholds
+    (:data:`lmicoop.synthesis.numerics.FULL_TOL` / ``DEFICIENT_TOL``).
+    """
+    from .synthesis.numerics import DEFICIENT_TOL, FULL_TOL
+
+    if need <= 0:
+        return "full", 1.0
+    if M.size == 0 or min(M.shape) < need:
+        return "deficient", 0.0
+    Mn = _normalised(M)
+    if not np.all(np.isfinite(Mn)):
+        return "undecided", float("nan")
+    s = np.linalg.svd(Mn, compute_uv=False)
+    if s[0] == 0:
+        return "deficient", 0.0
+    r = float(s[need - 1] / s[0])
+    if r >= FULL_TOL:
+        return "full", r
+    if r <= DEFICIENT_TOL:
+        return "deficient", r
+    return "undecided", r
+
+
 def _rank_deficient(M: np.ndarray, need: int) -> bool:
-    if M.size == 0:
-        return need > 0
-    s = np.linalg.svd(M, compute_uv=False)
-    scale = max(1.0, float(s[0]))
-    return int(np.sum(s > RANK_TOL * scale)) < need
+    return _rank_status(M, need)[0] == "deficient"
+
+
+def _balanced(A: np.ndarray, X: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(T^{-1} A T, T^{-1} X D)`` (input side) or ``(T^{-1} A T, D^{-1} X T)`` (output
+    side) with power-of-two diagonal ``T``, ``D`` from geometric balancing: the PBH tests
+    become independent of the units of the states (a controllable double integrator with
+    ``A[0, 1] = 1e10`` stays controllable)."""
+    from .synthesis.numerics import state_scaling
+
+    A = np.asarray(A, float)
+    X = np.asarray(X, float)
+    if X.size == 0:
+        return A, X
+    ins, outs = ([X], []) if side == "input" else ([], [X])
+    d, din, dout = state_scaling(A, ins, outs)
+    As = np.ldexp(A, (d[None, :] - d[:, None]))
+    if side == "input":
+        Xs = np.ldexp(X, (din[0][None, :] - d[:, None]))
+    else:
+        Xs = np.ldexp(X, (d[None, :] - dout[0][:, None]))
+    return As, Xs
 
 
 def _fmt(lam: complex) -> str:
@@ -90,38 +147,74 @@ def _fmt(lam: complex) -> str:
     return f"{re:g}{'+' if im > 0 else '-'}{abs(im):g}j"
 
 
-def _distinct(eigs: np.ndarray) -> list:
+def _distinct(eigs: np.ndarray, scale: float = 1.0) -> list:
     out = []
     for lam in eigs:
-        if all(abs(lam - mu) > 1e-7 * max(1.0, abs(mu)) for mu in out):
+        if all(abs(lam - mu) > 1e-7 * max(scale, abs(mu)) for mu in out):
             out.append(lam)
     return out
 
 
-def pbh_defects(A: np.ndarray, X: np.ndarray, *, side: str, unstable_only: bool) -> list:
-    """Eigenvalues of ``A`` failing the PBH rank test.
+def _eigvals(A: np.ndarray) -> np.ndarray:
+    """Eigenvalues, computed on a power-of-two normalised copy (no overflow at 1e308)."""
+    A = np.asarray(A, float)
+    if A.size == 0:
+        return np.zeros(0)
+    a = float(np.max(np.abs(A)))
+    if a == 0.0:
+        return np.zeros(A.shape[0], dtype=complex)
+    k = int(np.ceil(np.log2(a)))
+    with np.errstate(all="ignore"):
+        lam = np.linalg.eigvals(A * 2.0**-k)
+    return lam * 2.0**k
+
+
+def pbh_test(A: np.ndarray, X: np.ndarray, *, side: str, unstable_only: bool
+             ) -> tuple[list, list]:
+    """PBH rank test at every eigenvalue of ``A``: ``(failing, undecided)`` eigenvalues.
 
     ``side="input"``: rank ``[A - lam I, X] < n`` (not stabilizable / controllable);
     ``side="output"``: rank ``[A - lam I; X] < n`` (not detectable / observable).
-    With ``unstable_only`` only eigenvalues with ``Re >= 0`` are tested.
+    With ``unstable_only`` only eigenvalues with ``Re >= 0`` (relative to ``||A||``) are
+    tested.  The data are balanced first (:func:`_balanced`), so the verdict does not
+    depend on the units of the states; an eigenvalue whose test cannot be decided in
+    floating point is returned as undecided, never as failing.
     """
-    n = A.shape[0]
-    bad = []
-    for lam in _distinct(np.linalg.eigvals(A)):
-        if unstable_only and lam.real < -AXIS_TOL:
+    As, Xs = _balanced(A, X, side)
+    n = As.shape[0]
+    nrm = float(np.max(np.abs(As))) if As.size else 0.0
+    bad, und = [], []
+    for lam in _distinct(_eigvals(As), max(nrm, 1e-300)):
+        if unstable_only and lam.real < -AXIS_TOL * max(nrm, abs(lam)):
             continue
-        Al = A - lam * np.eye(n)
-        M = np.hstack([Al, X]) if side == "input" else np.vstack([Al, X])
-        if _rank_deficient(M, n):
+        Al = As - lam * np.eye(n)
+        M = np.hstack([Al, Xs]) if side == "input" else np.vstack([Al, Xs])
+        st, _ = _rank_status(M, n)
+        if st == "deficient":
             bad.append(lam)
-    return bad
+        elif st == "undecided":
+            und.append(lam)
+    return bad, und
+
+
+def pbh_defects(A: np.ndarray, X: np.ndarray, *, side: str, unstable_only: bool) -> list:
+    """Eigenvalues of ``A`` failing the PBH rank test (decided failures only; see
+    :func:`pbh_test`)."""
+    return pbh_test(A, X, side=side, unstable_only=unstable_only)[0]
+
+
+def _undecided_note(und: list, what: str) -> str:
+    return (f"cannot decide at this precision ({what}: the PBH singular-value ratio lies "
+            f"between {DEFICIENT_STR} and {FULL_STR}; the design's certificate decides)"
+            if und else "")
 
 
 def _check_exosystem(problem: CORP) -> CheckItem:
-    eigs = np.linalg.eigvals(problem.S)
-    off = [lam for lam in eigs if abs(lam.real) > AXIS_TOL * max(1.0, abs(lam))]
+    eigs = _eigvals(problem.S)
+    scale = float(np.max(np.abs(eigs))) if eigs.size else 0.0
+    off = [lam for lam in eigs if abs(lam.real) > AXIS_TOL * max(scale, abs(lam), 1e-300)]
     if off:
-        lst = ", ".join(_fmt(v) for v in _distinct(np.array(off)))
+        lst = ", ".join(_fmt(v) for v in _distinct(np.array(off), scale))
         return CheckItem(
             "exosystem spectrum on the imaginary axis", "Assumption 2.3.1", False,
             f"eigenvalue(s) {lst} of S are off the imaginary axis",
@@ -129,35 +222,75 @@ def _check_exosystem(problem: CORP) -> CheckItem:
     return CheckItem("exosystem spectrum on the imaginary axis", "Assumption 2.3.1", True)
 
 
-def _check_stabilizable(problem: CORP) -> CheckItem:
-    bad = []
-    for i, ag in enumerate(problem.agents, start=1):
-        d = pbh_defects(ag.A, ag.B, side="input", unstable_only=True)
+def _pbh_item(name, ref, pairs, side, label) -> CheckItem:
+    bad, und = [], []
+    for i, A, X in pairs:
+        d, u = pbh_test(A, X, side=side, unstable_only=True)
         if d:
             bad.append(f"agent {i} at eigenvalue {', '.join(_fmt(v) for v in d)} of A")
-    ok = not bad
-    reason = "" if ok else "(A_i, B_i) not stabilizable: " + "; ".join(bad)
-    return CheckItem("(A_i, B_i) stabilizable", "Assumption 2.3.2", ok, reason)
+        if u:
+            und.append(f"agent {i} at eigenvalue {', '.join(_fmt(v) for v in u)}")
+    if bad:
+        return CheckItem(name, ref, False, f"{label}: " + "; ".join(bad))
+    if und:
+        return CheckItem(name, ref, True, _undecided_note(und, "; ".join(und)), decided=False)
+    return CheckItem(name, ref, True)
+
+
+def _check_stabilizable(problem: CORP) -> CheckItem:
+    return _pbh_item("(A_i, B_i) stabilizable", "Assumption 2.3.2",
+                     [(i, ag.A, ag.B) for i, ag in enumerate(problem.agents, start=1)],
+                     "input", "(A_i, B_i) not stabilizable")
+
+
+def _regulator_matrix(ag, lam) -> np.ndarray:
+    """``[A - lam I, B; C, D]`` with states, inputs and outputs balanced by powers of two."""
+    from .synthesis.numerics import state_scaling
+
+    d, (du,), (de,) = state_scaling(ag.A, [ag.B], [ag.C])
+    n = ag.n
+    As = np.ldexp(ag.A, d[None, :] - d[:, None])
+    Bs = np.ldexp(ag.B, du[None, :] - d[:, None])
+    Cs = np.ldexp(ag.C, d[None, :] - de[:, None])
+    Ds = np.ldexp(ag.D, du[None, :] - de[:, None])
+    top = np.hstack([As - lam * np.eye(n), Bs])
+    if abs(lam) > 1e8 * max(float(np.max(np.abs(As))), 1e-300):
+        # |lam| >> ||A||: scale the state rows by 1/|lam| and the input columns by |lam|
+        # (a row/column scaling, rank preserving) so B is not drowned by lam
+        k = int(np.round(np.log2(abs(lam))))
+        top = np.hstack([np.ldexp(top[:, :n].real, -k) + 1j * np.ldexp(top[:, :n].imag, -k),
+                         Bs.astype(complex)])
+        Ds = np.ldexp(Ds, k)
+    return np.vstack([top, np.hstack([Cs, Ds])])
 
 
 def _check_regulator_rank(problem: CORP) -> CheckItem:
-    bad = []
-    eigs = _distinct(np.linalg.eigvals(problem.S))
+    bad, und = [], []
+    eigs = _eigvals(problem.S)
+    eigs = _distinct(eigs, float(np.max(np.abs(eigs))) if eigs.size else 1.0)
     for i, ag in enumerate(problem.agents, start=1):
         n, p = ag.n, ag.p
-        fails = []
+        fails, unk = [], []
         for lam in eigs:
-            M = np.block([[ag.A - lam * np.eye(n), ag.B], [ag.C, ag.D]])
-            if _rank_deficient(M, n + p):
+            with np.errstate(all="ignore"):
+                st, _ = _rank_status(_regulator_matrix(ag, lam), n + p)
+            if st == "deficient":
                 fails.append(lam)
+            elif st == "undecided":
+                unk.append(lam)
         if fails:
             bad.append(
                 f"agent {i}: rank [A-lam I, B; C, D] < n+p = {n + p} at eigenvalue "
                 f"{', '.join(_fmt(v) for v in fails)} of S (a transmission zero at a leader mode)"
             )
-    ok = not bad
-    reason = "" if ok else "; ".join(bad)
-    return CheckItem("regulator equations solvable", "Assumption 2.3.3 / Remark 2.3.2", ok, reason)
+        if unk:
+            und.append(f"agent {i} at eigenvalue {', '.join(_fmt(v) for v in unk)} of S")
+    name, ref = "regulator equations solvable", "Assumption 2.3.3 / Remark 2.3.2"
+    if bad:
+        return CheckItem(name, ref, False, "; ".join(bad))
+    if und:
+        return CheckItem(name, ref, True, _undecided_note(und, "; ".join(und)), decided=False)
+    return CheckItem(name, ref, True)
 
 
 def _check_combined_detectability(problem: CORP) -> CheckItem:
@@ -165,30 +298,28 @@ def _check_combined_detectability(problem: CORP) -> CheckItem:
     q = problem.q
     Cs = [problem.agent(i).Cw for i in active if problem.agent(i).Cw.size]
     Cwa = np.vstack(Cs) if Cs else np.zeros((0, q))
-    S = problem.S
+    name, ref = "combined detectability of (S, col(Cw_active))", "Assumption 2.3.4"
+    if not active or Cwa.shape[0] == 0:
+        return CheckItem(name, ref, False, "no agent measures the leader (every Cw_i is zero)")
+    Ss, Cws = _balanced(problem.S, Cwa, "output")
+    bad_l, und = pbh_test(problem.S, Cwa, side="output", unstable_only=True)
     bad = []
-    for lam in _distinct(np.linalg.eigvals(S)):
-        if lam.real < -AXIS_TOL:
-            continue
-        M = np.vstack([S - lam * np.eye(q), Cwa])
-        if _rank_deficient(M, q):
-            # the undetected direction: right null vector of M
-            _, _, vh = np.linalg.svd(M)
-            v = vh[-1].conj()
-            v = v / v[np.argmax(np.abs(v))]
-            comps = [int(k) + 1 for k in np.flatnonzero(np.abs(v) > 1e-6)]
-            bad.append(f"leader mode {_fmt(lam)} (involving w components {comps})")
-    if not active:
-        return CheckItem(
-            "combined detectability of (S, col(Cw_active))", "Assumption 2.3.4", False,
-            "no agent measures the leader (every Cw_i is zero)",
-        )
-    ok = not bad
-    reason = "" if ok else (
-        "no active agent detects " + "; ".join(bad) + f" (active agents {active})"
-    )
-    return CheckItem("combined detectability of (S, col(Cw_active))", "Assumption 2.3.4", ok,
-                     reason)
+    for lam in bad_l:
+        M = np.vstack([Ss - lam * np.eye(q), Cws])
+        # the undetected direction: right null vector of M
+        _, _, vh = np.linalg.svd(_normalised(M))
+        v = vh[-1].conj()
+        v = v / v[np.argmax(np.abs(v))]
+        comps = [int(k) + 1 for k in np.flatnonzero(np.abs(v) > 1e-6)]
+        bad.append(f"leader mode {_fmt(lam)} (involving w components {comps})")
+    if bad:
+        return CheckItem(name, ref, False, "no active agent detects " + "; ".join(bad)
+                         + f" (active agents {active})")
+    if und:
+        return CheckItem(name, ref, True,
+                         _undecided_note(und, "leader modes " + ", ".join(map(_fmt, und))),
+                         decided=False)
+    return CheckItem(name, ref, True)
 
 
 def _check_active_connectivity(problem: CORP) -> CheckItem:

@@ -24,7 +24,7 @@ from .errors import (
 from .model.problems import CORP
 from .sdp import solver_versions
 from .synthesis.closed_loop import closed_loop_blocks, closed_loop_matrix
-from .synthesis.corp_certificate import corp_claims
+from .synthesis.corp_certificate import _safe_bounds, corp_claims
 from .synthesis.envelope import SDP_BLOCK_MAX, cascade_lyapunov, conditioned_block_lyapunov
 from .synthesis.evidence import margin_lt
 from .synthesis.gain_design import (
@@ -46,6 +46,18 @@ _OPTIONS = {
     "mu", "gains", "decay_K", "decay_H", "observer_decay", "gain_bound", "decay_fraction",
     "verify_mode", "check_assumptions", "round_gains", "method",
 }
+
+
+def _round_bits(M: np.ndarray, bits: int = 30) -> np.ndarray:
+    """Round every entry to ``bits`` significant bits (relative to *its own* size).
+
+    Used for gains that carry no solver noise (Riccati, pole placement, the observer
+    families): short mantissas keep exact verification cheap, and unlike
+    :func:`_round_dyadic` an entry 1e-8 next to an entry 1 (badly scaled states) survives.
+    """
+    M = np.asarray(M, dtype=float)
+    m, e = np.frexp(M)
+    return np.ldexp(np.round(np.ldexp(m, bits)), e - bits)
 
 
 def _round_dyadic(M: np.ndarray, rel: float = 1e-7) -> np.ndarray:
@@ -253,8 +265,12 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
         G, mu, P0 = oc.G, oc.mu, oc.P0
         info["observer"] = {"family": oc.family, "parameter": oc.parameter,
                             "decay": oc.decay, "mu": oc.mu}
+    rnd = _round_dyadic if method == "lmi" else _round_bits
+    # G and P of the LMI and skew designs carry solver / SVD noise: round it off relative
+    # to the largest entry (structural zeros become exact, Lemma 2.4.3 can hold exactly)
+    rnd_obs = _round_dyadic if (method == "lmi" or P0 is not None) else _round_bits
     if rounding and "G" not in given:
-        G = tuple(_round_dyadic(Gi) for Gi in G)
+        G = tuple(rnd_obs(Gi) for Gi in G)
     a_obs = observer_decay(problem, G, mu)
     # 2. local gains K1 (and H), faster than the observer
     if method == "lmi":
@@ -275,7 +291,7 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
             else:
                 K1 = lqr_gain(ag.A, ag.B, decay=dK, who=f"agent {i}")
             if rounding:
-                K1 = _round_dyadic(K1)
+                K1 = rnd(K1)
         g = {"K1": np.asarray(K1), "K2": feedforward_gain(reg[i - 1], K1), "H": None}
         if feedback == "output":
             H = Hs[i - 1]
@@ -285,7 +301,7 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
                 else:
                     H = observer_gain_lqr(ag.A, ag.Cx, decay=dH, who=f"agent {i}")
                 if rounding:
-                    H = _round_dyadic(H)
+                    H = rnd(H)
             g["H"] = np.asarray(H)
         gains.append(g)
     for g, Gi in zip(gains, G):
@@ -301,7 +317,7 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
     if "P" in given:
         P = given["P"]
     elif P0 is not None:
-        P = _round_dyadic(P0) if rounding else P0
+        P = rnd_obs(P0) if rounding else P0
     elif "G" in given:
         try:
             P = fit_lyapunov_for_observer(problem, G, mu)
@@ -389,11 +405,26 @@ def _closed_loop_certificate(problem, gains, P, P_R, reg, mu, feedback, Acl, fra
                     cands.append(conditioned_block_lyapunov(Acl, alpha))
                 except ValueError:
                     pass
+            # badly scaled loops: the same constructions in balanced coordinates
+            from .synthesis.numerics import state_scaling
+
+            d, _, _ = state_scaling(Acl)
+            if d.max() - d.min() > 10:
+                Ab = np.ldexp(Acl, d[None, :] - d[:, None])
+                try:
+                    Xb = cascade_lyapunov(Ab, closed_loop_blocks(problem, feedback, Ab), alpha)
+                    cands.append(np.ldexp(Xb, -d[None, :] - d[:, None]))
+                except (ValueError, np.linalg.LinAlgError):
+                    pass
             cands = [X for X in cands
                      if margin_lt(X @ Acl + Acl.T @ X + 2 * alpha * X) > 0]
             if not cands:
                 return None, None
-            Xc = min(cands, key=lambda X: np.linalg.cond(X))
+            def kappa_of(X):
+                g, b = _safe_bounds(X)
+                return b / g if g > 0 else np.inf
+
+            Xc = min(cands, key=kappa_of)
         elif how == "cascade":
             Xc = cascade_lyapunov(Acl, closed_loop_blocks(problem, feedback, Acl), alpha)
     except (ValueError, np.linalg.LinAlgError):

@@ -82,6 +82,11 @@ def _safe_bounds(X: np.ndarray) -> tuple[float, float]:
             break
         except np.linalg.LinAlgError:
             gamma *= 0.9
+    from .evidence import _jacobi_extreme
+
+    gj = 0.99 * _jacobi_extreme(X, largest=False)
+    if gj > gamma:
+        gamma = gj
     beta = float(ev[-1]) * (1 + 1e-5)
     return gamma, beta
 
@@ -158,12 +163,19 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5, *
                       E.matmul(E.mat(f"D_{i}"), E.mat(f"U_{i}")), E.mat(f"F_{i}"))
         r_k2 = E.sub(E.mat(f"K2_{i}"), E.sub(E.mat(f"U_{i}"),
                                               E.matmul(E.mat(f"K1_{i}"), E.mat(f"X_{i}"))))
-        tol = number_str(REG_TOL)
+        # the tolerance scales with the data (a residual of 1e-9 is rounding noise when
+        # entries are 1e8); at least REG_TOL, and 1e-12 relative to the equations' size
+        size = max(np.linalg.norm(ag.A) * np.linalg.norm(rs.X), np.linalg.norm(ag.B) *
+                   np.linalg.norm(rs.U), np.linalg.norm(ag.E), np.linalg.norm(ag.F),
+                   np.linalg.norm(rs.X) * np.linalg.norm(S),
+                   np.linalg.norm(g["K1"]) * np.linalg.norm(rs.X), np.linalg.norm(g["K2"]))
+        reg_tol = max(REG_TOL, 1e-12 * float(size))
+        tol = number_str(reg_tol)
         claims.append(Claim(
             name=f"regulator_{i}", reference="eqs. (2.3), (2.9)", kind="residual",
             statement=(f"X_{i} S = A_{i} X_{i} + B_{i} U_{i} + E_{i}, 0 = C_{i} X_{i} + D_{i} U_{i}"
                        f" + F_{i} and K2_{i} = U_{i} - K1_{i} X_{i}, each to Frobenius norm "
-                       f"<= {REG_TOL:g}"),
+                       f"<= {reg_tol:.3g}"),
             constraints=(Constraint("state_equation", r_state, "norm<=", tol),
                          Constraint("output_equation", r_out, "norm<=", tol),
                          Constraint("feedforward_gain", r_k2, "norm<=", tol)),

@@ -84,7 +84,10 @@ def _normalised(M: np.ndarray) -> np.ndarray:
     amax = float(np.max(a[np.isfinite(a)])) if M.size and np.any(np.isfinite(a)) else 0.0
     if amax == 0.0 or not np.isfinite(amax):
         return M
-    return M * 2.0 ** -int(np.ceil(np.log2(amax)))
+    k = -int(np.ceil(np.log2(amax)))
+    if np.iscomplexobj(M):
+        return np.ldexp(M.real, k) + 1j * np.ldexp(M.imag, k)
+    return np.ldexp(M, k)
 
 
 def _rank_status(M: np.ndarray, need: int) -> tuple[str, float]:
@@ -165,8 +168,8 @@ def _eigvals(A: np.ndarray) -> np.ndarray:
         return np.zeros(A.shape[0], dtype=complex)
     k = int(np.ceil(np.log2(a)))
     with np.errstate(all="ignore"):
-        lam = np.linalg.eigvals(A * 2.0**-k)
-    return lam * 2.0**k
+        lam = np.linalg.eigvals(np.ldexp(A, -k)).astype(complex)
+        return np.ldexp(lam.real, k) + 1j * np.ldexp(lam.imag, k)
 
 
 def pbh_test(A: np.ndarray, X: np.ndarray, *, side: str, unstable_only: bool
@@ -264,6 +267,30 @@ def _regulator_matrix(ag, lam) -> np.ndarray:
     return np.vstack([top, np.hstack([Cs, Ds])])
 
 
+def _far_regulator_status(ag, lam) -> str:
+    """Rank of ``[A - lam I, B; C, D]`` for ``|lam| >> ||A||`` via the invariant zeros.
+
+    For a square system (``p == m``) the rank drops exactly at the invariant zeros, the
+    finite generalised eigenvalues of the pencil ``[[A, B], [C, D]] - s [[I, 0], [0, 0]]``;
+    ``lam`` is a zero only if one of them is close to it.  Otherwise: undecided.
+    """
+    from scipy.linalg import eigvals
+
+    n, m, p = ag.n, ag.m, ag.p
+    if p != m:
+        return "undecided"
+    Mp = np.block([[ag.A, ag.B], [ag.C, ag.D]])
+    Np = np.zeros_like(Mp)
+    Np[:n, :n] = np.eye(n)
+    z = eigvals(Mp, Np)
+    z = z[np.isfinite(z)]
+    if z.size and np.min(np.abs(z - lam)) <= 1e-6 * abs(lam):
+        return "deficient"
+    if not z.size or np.max(np.abs(z)) < 1e-3 * abs(lam):
+        return "full"
+    return "undecided"
+
+
 def _check_regulator_rank(problem: CORP) -> CheckItem:
     bad, und = [], []
     eigs = _eigvals(problem.S)
@@ -274,6 +301,10 @@ def _check_regulator_rank(problem: CORP) -> CheckItem:
         for lam in eigs:
             with np.errstate(all="ignore"):
                 st, _ = _rank_status(_regulator_matrix(ag, lam), n + p)
+            if st == "deficient" and abs(lam) > 1e8 * max(float(np.max(np.abs(ag.A))), 1e-300):
+                # far outside A's spectrum the rank rests on terms ~||A|| / |lam| below
+                # double precision: decide by the invariant zeros instead (square case)
+                st = _far_regulator_status(ag, lam)
             if st == "deficient":
                 fails.append(lam)
             elif st == "undecided":
@@ -399,6 +430,11 @@ def check(problem: CORP, *, feedback: str = "state") -> CheckReport:
         from .errors import InputValueError
 
         raise InputValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
+    with np.errstate(all="ignore"):  # overflow at extreme scales -> inf -> "undecided"
+        return _check_all(problem, feedback)
+
+
+def _check_all(problem: CORP, feedback: str) -> CheckReport:
     items = [
         _check_exosystem(problem),
         _check_stabilizable(problem),

@@ -169,6 +169,12 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
         Coupling gain of the observer (2.4)-(2.5).  Default 1.0 (the thesis's); when not
         given and no observer exists at 1.0 (e.g. a leader with a Jordan block), larger
         values are searched and the one used is reported in ``design.mu``.
+    path : {"auto", "dense", "structured"}, default "auto"
+        ``"auto"``: problems with at least :data:`STRUCTURED_MIN_AGENTS` agents (or a
+        :class:`~lmicoop.scale.LargeCORP`) go the structured path of
+        :func:`lmicoop.scale.design_corp_large` (per agent type SDPs, sparse structured
+        certificate) and return its ``LargeDesign``; ``design.info["path"]`` says which
+        path was taken and why.
     method : {"auto", "lmi"}, default "auto"
         ``"auto"``: observer gains by the skew / high-gain families of
         :mod:`lmicoop.synthesis.gain_design` (the better true decay wins), ``K1`` and
@@ -215,7 +221,13 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
     >>> design.verification.ok  # doctest: +SKIP
     True
     """
-    check_options(options, _OPTIONS, where="design_corp")
+    check_options(options, _OPTIONS | {"path"}, where="design_corp")
+    path = options.pop("path", "auto")
+    if path not in ("auto", "dense", "structured"):
+        raise InputValueError(f"path must be 'auto', 'dense' or 'structured', got {path!r}")
+    structured = _wants_structured(problem, path)
+    if structured:
+        return _design_structured(problem, feedback, options, reason=structured)
     if not isinstance(problem, CORP):
         raise InputValueError("design_corp needs an lmicoop.CORP problem")
     if feedback not in ("state", "output"):
@@ -249,7 +261,7 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
 
     reg = tuple(solve_regulator(ag, problem.S, who=f"agent {i}")
                 for i, ag in enumerate(problem.agents, start=1))
-    info: dict = {"method": method}
+    info: dict = {"method": method, "path": "dense"}
     # 1. distributed observer (the network sets the pace, so it comes first)
     P0 = None
     if "G" in given:
@@ -372,6 +384,49 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
                   regulator=reg, closed_loop=Acl, decay_rate=vals["decay_rate"],
                   kappa=vals["kappa"], certificate=cert, verification=ver, report=report,
                   info=info)
+
+
+#: From this many agents on, ``design_corp`` takes the structure-exploiting path
+#: (:func:`lmicoop.scale.design_corp_large`: SDPs per agent type, sparse certificate).
+STRUCTURED_MIN_AGENTS = 50
+
+
+def _wants_structured(problem, path: str) -> str:
+    """Why the structured path is taken (``""``: dense path)."""
+    from .scale.problem import LargeCORP
+
+    if isinstance(problem, LargeCORP):
+        if path == "dense":
+            raise InputValueError("a LargeCORP can only be designed on the structured path")
+        return "the problem is a LargeCORP"
+    if not isinstance(problem, CORP):
+        return ""
+    if path == "structured":
+        return "path='structured' was asked for"
+    if path == "auto" and problem.N >= STRUCTURED_MIN_AGENTS:
+        return (f"{problem.N} agents >= {STRUCTURED_MIN_AGENTS}: dense LMIs and a dense "
+                "certificate would cost O(N^3) memory and O(N^6) solver time")
+    return ""
+
+
+def _design_structured(problem, feedback: str, options: dict, reason: str):
+    """``design_corp`` on the structured path; the result says so in ``info['path']``."""
+    import warnings
+
+    from .scale.design import TYPE_OPTIONS, design_corp_large
+
+    opts = {k: v for k, v in options.items() if k in TYPE_OPTIONS}
+    dropped = sorted(set(options) - set(opts))
+    if dropped:
+        raise InputValueError(
+            f"option(s) {dropped} are not available on the structured path ({reason}); "
+            "pass path='dense' to force the dense design")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # cvxpy's 'too many subexpressions' and friends
+        d = design_corp_large(problem, feedback=feedback, **opts)
+    d.info["path"] = "structured"
+    d.info["path_reason"] = reason
+    return d
 
 
 def _lyap_of(R: np.ndarray) -> np.ndarray:

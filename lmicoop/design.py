@@ -341,7 +341,10 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
         P = _lyap_of(R)
     P_R = None
     if method == "auto" or "G" in given:
-        if margin_lt(P @ R + R.T @ P) <= 0:
+        FR = P @ R + R.T @ P
+        # P of Lemma 2.4.3 proves R Hurwitz only when its decrease is resolved well above
+        # rounding (a semidefinite decrease, common with the skew family, is not a proof)
+        if margin_lt(FR) <= 1e-8 * float(np.linalg.norm(FR, 2)):
             P_R = _lyap_of(R)
     Acl = closed_loop_matrix(problem, gains, mu, feedback)
     a_cl = -spectral_abscissa(Acl)
@@ -430,13 +433,22 @@ def _design_structured(problem, feedback: str, options: dict, reason: str):
 
 
 def _lyap_of(R: np.ndarray) -> np.ndarray:
-    """A well conditioned strict Lyapunov matrix of a Hurwitz ``R``."""
+    """A well conditioned strict Lyapunov matrix of a Hurwitz ``R`` whose decrease the
+    claim builder resolves (:func:`margin_lt` > 0)."""
+    from .synthesis.evidence import lyapunov_evidence
+
     a = -spectral_abscissa(R)
     for f in (0.5, 0.25, 0.05, 0.0):
         try:
-            return conditioned_block_lyapunov(R, f * a)
+            X = conditioned_block_lyapunov(R, f * a)
         except ValueError:
             continue
+        if margin_lt(X @ R + R.T @ X) > 0:
+            return X
+    for f in (0.5, 0.1, 0.0):
+        X = lyapunov_evidence(R, f * a)
+        if margin_lt(X @ R + R.T @ X) > 0:
+            return X
     raise CertificateError("no Lyapunov matrix proves R Hurwitz in floating point "
                            "(R is too ill-conditioned)")
 

@@ -231,7 +231,7 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5, *
         constraints=(
             Constraint("P_pos", E.mat(PRn), ">", number_str(margin_gt(P_R))),
             Constraint("lyapunov_decrease", E.sym(E.matmul(E.mat(PRn), R_tree)), "<",
-                       number_str(margin_lt(P_R @ R + R.T @ P_R))),
+                       number_str(margin_lt(P_R @ R + R.T @ P_R) or 2.0**-60)),
         ),
     ))
     # observer Lyapunov function of the proof of Lemma 2.4.3 (informative)

@@ -65,7 +65,8 @@ def _sdp_X(As: np.ndarray) -> np.ndarray | None:
     X = cp.Variable((n, n), symmetric=True)
     s = cp.Variable()
     cons = [X >> s * np.eye(n), X << np.eye(n), sdp.sym(X @ Asn) << 0]
-    res = sdp.solve(cp.Maximize(s), cons, variables={"X": X}, solvers=("CLARABEL",))
+    res = sdp.solve(cp.Maximize(s), cons, variables={"X": X},
+                    solvers=("CLARABEL",) if n > 12 else ("CLARABEL", "SCS"))
     if "X" not in res.values:
         return None
     Xv = res.values["X"]

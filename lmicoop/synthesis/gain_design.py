@@ -401,6 +401,16 @@ def design_distributed_observer(problem, *, mu: float | None = None, mu_given: b
             f"the distributed observer design is infeasible: no gain makes the observer "
             f"error (2.10) Hurwitz at mu = {mu:g}")
     ok = [c for c in cands if gmax(c) <= cap]
-    best = max(ok, key=lambda c: c.decay) if ok else min(cands, key=gmax)
+    # the coupling gain asked for (or the thesis's 1.0) is kept when it gives at least a
+    # twentieth of the best rate found; otherwise the smallest raised mu that does
+    top = max((c.decay for c in ok), default=0.0)
+    good = [c for c in ok if c.decay >= 0.05 * top]
+    at_mu = [c for c in good if c.mu == mu]
+    if at_mu:
+        best = max(at_mu, key=lambda c: c.decay)
+    elif good:
+        best = min(good, key=lambda c: (c.mu, -c.decay))
+    else:
+        best = min(cands, key=gmax)
     return ObserverChoice(best.G, best.mu, best.family, best.decay, best.parameter, best.P0,
                           tuple(tried))

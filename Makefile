@@ -28,4 +28,4 @@ clean:
 	rm -rf out .pytest_cache
 
 certificates: $(STAMP)
-	$(BIN)/python -m lmicoop.reports
+	$(BIN)/python -m lmicoop.corp.thesis

@@ -11,10 +11,11 @@ Public API (see README)::
     traj = lc.simulate(design, t_final=30.0)
 """
 
-from . import examples
+from . import _imports, examples
 from .certificate import Certificate
-from .checks import CheckItem, CheckReport, check
 from .claims import Claim, Constraint
+from .corp.checks import CheckItem, CheckReport, check
+from .corp.simulate import Trajectory, simulate
 from .errors import (
     AssumptionError,
     CertificateError,
@@ -28,17 +29,19 @@ from .errors import (
 )
 from .model import CORP, Agent, Digraph, Exosystem
 from .model.io import load_problem_file
-from .simulation.static import Trajectory, simulate
 from .verify import VerificationReport, verify
 
 __version__ = "0.1.0"
 
+_imports.install()  # old import paths (lmicoop.design, lmicoop.synthesis.*, ...) warn
+
 # Names whose modules import cvxpy are loaded on first use, so that verifying a
 # certificate (``lmicoop.Certificate.load(...).verify()``) never imports a solver.
 _LAZY = {
-    "Design": ("lmicoop.design", "Design"),
-    "design_corp": ("lmicoop.design", "design_corp"),
+    "Design": ("lmicoop.corp.design", "Design"),
+    "design_corp": ("lmicoop.corp.design", "design_corp"),
     # sub-packages of the later chapters, as namespaces: lc.delay.certify_max_delay(...)
+    "corp": ("lmicoop.corp", None),
     "delay": ("lmicoop.delay", None),
     "scale": ("lmicoop.scale", None),
     "microgrid": ("lmicoop.microgrid", None),
@@ -65,6 +68,6 @@ __all__ = [
     "CertificateFormatError", "CheckItem", "CheckReport", "Claim", "Constraint", "Design",
     "Digraph", "DimensionError", "Exosystem", "InfeasibleError", "InputValueError",
     "LmicoopError", "SolverError", "Trajectory", "VerificationError", "VerificationReport",
-    "check", "delay", "design_corp", "examples", "load_problem_file", "microgrid", "scale",
+    "check", "corp", "delay", "design_corp", "examples", "load_problem_file", "microgrid", "scale",
     "simulate", "verify",
 ]

@@ -33,7 +33,7 @@ def _load_problem(path: str):
 
 
 def cmd_check(args) -> int:
-    from .checks import check
+    from .corp.checks import check
 
     pf = _load_problem(args.problem)
     rep = check(pf.problem, feedback=args.feedback)
@@ -45,7 +45,7 @@ def cmd_check(args) -> int:
 
 
 def _design_from_file(pf, feedback: str, use_thesis: bool):
-    from .design import design_corp
+    from .corp.design import design_corp
 
     opts = dict(pf.design)
     opts.pop("feedback", None)
@@ -107,8 +107,8 @@ def cmd_verify(args) -> int:
 
 def cmd_simulate(args) -> int:
     from .certificate import Certificate
+    from .corp.simulate import simulate
     from .plots import plot_error_envelope, plot_regulated_errors
-    from .simulation.static import simulate
 
     cert = Certificate.load(args.certificate)
     rep = cert.verify(mode="auto")
@@ -128,7 +128,7 @@ def cmd_simulate(args) -> int:
 
 #: built-in examples: name -> (module, runner function)
 EXAMPLES = {
-    "ch2": ("lmicoop.reports", "run_ch2_example"),
+    "ch2": ("lmicoop.corp.thesis", "run_ch2_example"),
     "ch3": ("lmicoop.reports_ch3", "run_ch3_example"),
     "ch4": ("lmicoop.reports_ch45", "run_ch4_example"),
     "ch5": ("lmicoop.reports_ch45", "run_ch5_example"),

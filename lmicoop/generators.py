@@ -142,7 +142,7 @@ def thesis_exosystem() -> Exosystem:
 
 def combined_detectable(S: np.ndarray, Cws) -> bool:
     """PBH test of ``(S, col(Cw_1, ..., Cw_k))`` (Assumption 2.3.4)."""
-    from .checks import pbh_defects
+    from .corp.checks import pbh_defects
 
     q = S.shape[0]
     Cs = [np.atleast_2d(C) for C in Cws if np.size(C)]

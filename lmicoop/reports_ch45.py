@@ -101,7 +101,7 @@ def ch4_thesis_gains(feedback: str = "state") -> dict:
 
 def ch4_reproduction() -> dict:
     """Thesis numbers of Example 4.5 recomputed (``K2_i``, ``R`` both ways, Floquet data)."""
-    from .synthesis.regulator import feedforward_gain, solve_regulator
+    from .corp.regulator import feedforward_gain, solve_regulator
     from .synthesis.switching import (
         averaged_matrix,
         monodromy,
@@ -406,8 +406,8 @@ def ch5_tracking(t_final: float = 20.0, *, delay: float = 1e-3, error: float = 0
     ``error``: motor parameters perturbed by ``+-error`` (``A22``, ``B``) per motor;
     ``delay``: communication delay of the observer data.  Returns tail maxima in percent.
     """
+    from .corp.regulator import feedforward_gain, solve_regulator
     from .simulation.switched import SwitchedLoop, simulate_switched
-    from .synthesis.regulator import feedforward_gain, solve_regulator
 
     top = ch5_topology()
     K1 = ch5_thesis_gains()["K1"]
@@ -433,8 +433,8 @@ def ch5_tracking(t_final: float = 20.0, *, delay: float = 1e-3, error: float = 0
 
 def run_ch5_example(out_dir: Path, *, t_final: float = 20.0) -> bool:
     """Section 5: networked Qube-Servo 2 motors; certificates, prior method, tracking errors."""
+    from .corp.regulator import feedforward_gain, solve_regulator
     from .model.switching import check_switching
-    from .synthesis.regulator import feedforward_gain, solve_regulator
     from .synthesis.switching import design_switching, prior_method_applicable
 
     out = Path(out_dir)

@@ -51,8 +51,8 @@ def followers_ch6(ex=None):
     Returns ``(A, B, K1, K2)`` with ``K1 = [-8, -4]`` and ``K2 = U - K1 X`` from the
     regulator equations (6.55) solved by :func:`lmicoop.synthesis.regulator.solve_regulator`.
     """
+    from .corp.regulator import feedforward_gain, solve_regulator
     from .synthesis.delay_thesis import thesis_example_ch6
-    from .synthesis.regulator import feedforward_gain, solve_regulator
 
     ex = ex or thesis_example_ch6()
     agent = ex.corp.agents[0]

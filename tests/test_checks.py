@@ -14,7 +14,7 @@ def test_ch2_example_passes_every_check(ch2):
 
 def test_no_agent_detects_leader_individually(ch2):
     # the point of chapter 2: no (S, Cw_i) is detectable, only the combination is
-    from lmicoop.checks import pbh_defects
+    from lmicoop.corp.checks import pbh_defects
 
     for i in (1, 2):
         assert pbh_defects(ch2.S, ch2.agent(i).Cw, side="output", unstable_only=True)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import lmicoop as lc
-from lmicoop.synthesis.stabilize import spectral_abscissa
+from lmicoop.corp.stabilize import spectral_abscissa
 
 
 @pytest.mark.parametrize("fixture", ["ch2_state_design", "ch2_output_design"])
@@ -131,7 +131,7 @@ def test_simulation_from_certificate_matches_design(tmp_path, ch2_state_design):
 @pytest.mark.parametrize("fixture", ["ch2_state_design", "ch2_output_design"])
 def test_simulator_matrix_is_the_certified_closed_loop(fixture, request):
     """The simulated (original-coordinate) system, minus the leader, is A_c of (2.16)."""
-    from lmicoop.simulation.static import _from_design, closed_loop_system
+    from lmicoop.corp.simulate import _from_design, closed_loop_system
 
     d = request.getfixturevalue(fixture)
     Z, _, _ = closed_loop_system(_from_design(d))

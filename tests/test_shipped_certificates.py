@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import lmicoop as lc
-from lmicoop.reports import write_ch2_certificates
+from lmicoop.corp.thesis import write_ch2_certificates
 
 FOLDER = Path(__file__).resolve().parents[1] / "certificates"
 SHIPPED = sorted(FOLDER.glob("*.json"))

@@ -6,15 +6,15 @@ from corp_data import A2, B2
 
 import lmicoop as lc
 from lmicoop import sdp
-from lmicoop.reports import ch2_reproduction
-from lmicoop.synthesis.observer import (
+from lmicoop.corp.observer import (
     averaged_matrix,
     design_observer,
     observer_error_matrix,
     thesis_averaged_matrix,
 )
-from lmicoop.synthesis.regulator import feedforward_gain, solve_regulator
-from lmicoop.synthesis.stabilize import observer_gain, spectral_abscissa, state_feedback_gain
+from lmicoop.corp.regulator import feedforward_gain, solve_regulator
+from lmicoop.corp.stabilize import observer_gain, spectral_abscissa, state_feedback_gain
+from lmicoop.corp.thesis import ch2_reproduction
 
 
 def _sorted(ev):

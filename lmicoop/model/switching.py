@@ -470,7 +470,7 @@ def signal_modes(signal) -> list:
 
 def joint_connectivity_item(topology: SwitchingTopology, labels: Sequence):
     """Assumption 4.2.1, first bullet: followers strongly connected in the union of ``labels``."""
-    from ..checks import CheckItem
+    from ..corp.checks import CheckItem
 
     name, ref = "joint strong connectivity of the followers", "Assumption 4.2.1 (i)"
     U = topology.union_graph(labels)
@@ -492,7 +492,7 @@ def joint_connectivity_item(topology: SwitchingTopology, labels: Sequence):
 
 def combined_detectability_item(topology: SwitchingTopology, signal):
     """Assumption 4.2.1, second bullet: ``(S, int C_w dt)`` detectable over the window."""
-    from ..checks import AXIS_TOL, CheckItem, _distinct, _fmt, _rank_deficient
+    from ..corp.checks import AXIS_TOL, CheckItem, _distinct, _fmt, _rank_deficient
 
     name, ref = "integrated combined detectability of (S, int C_w dt)", "Assumption 4.2.1 (ii)"
     Cst = topology.integrated_Cw(signal)
@@ -516,7 +516,7 @@ def combined_detectability_item(topology: SwitchingTopology, signal):
 
 def individual_detectability(topology: SwitchingTopology, labels: Sequence | None = None) -> list:
     """``(mode, agent)`` pairs with ``(S, C_wi(k))`` detectable: what the prior methods need."""
-    from ..checks import pbh_defects
+    from ..corp.checks import pbh_defects
 
     labels = topology.labels if labels is None else list(labels)
     out = []
@@ -543,7 +543,7 @@ def check_switching(topology: SwitchingTopology, signal, *, feedback: str = "sta
     -------
     lmicoop.checks.CheckReport
     """
-    from ..checks import CheckItem, CheckReport, check
+    from ..corp.checks import CheckItem, CheckReport, check
     from .problems import CORP
 
     if feedback not in ("state", "output"):

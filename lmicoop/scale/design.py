@@ -444,8 +444,8 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
 
     # ---- per-type synthesis ------------------------------------------------------
     t0 = time.perf_counter()
-    from ..synthesis.regulator import feedforward_gain, solve_regulator
-    from ..synthesis.stabilize import observer_gain, spectral_abscissa, state_feedback_gain
+    from ..corp.regulator import feedforward_gain, solve_regulator
+    from ..corp.stabilize import observer_gain, spectral_abscissa, state_feedback_gain
 
     used = sorted(set(p.type_of.tolist()))
     reg, gains = {}, {}

@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from ..checks import (
+from ..corp.checks import (
     AXIS_TOL,
     CheckItem,
     CheckReport,

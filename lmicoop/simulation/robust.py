@@ -20,10 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
+from ..corp.simulate import add_observer_rows
 from ..errors import InputValueError
 from ..synthesis.robust import robust_closed_loop, spectral_abscissa
 from ..validation import check_scalar
-from .static import add_observer_rows
 
 __all__ = ["RobustTrajectory", "ResidualMatch", "simulate_robust", "residual_match",
            "robust_loop_matrix"]

@@ -22,7 +22,7 @@ from fractions import Fraction
 import numpy as np
 import sympy as sp
 
-from ..checks import RANK_TOL, CheckItem, pbh_defects
+from ..corp.checks import RANK_TOL, CheckItem, pbh_defects
 from ..errors import AssumptionError, InputValueError
 from ..model.systems import Agent
 from ..validation import check_matrix

@@ -52,8 +52,12 @@ from scipy.optimize import brentq
 
 from .. import sdp
 from ..certificate import Certificate
-from ..checks import CheckItem, CheckReport, check, pbh_defects
 from ..claims import Claim, Constraint, number_str
+from ..corp.checks import CheckItem, CheckReport, check, pbh_defects
+from ..corp.evidence import lyapunov_evidence, margin_gt, margin_lt, sel
+from ..corp.gains import observer_gains, per_agent
+from ..corp.observer import design_observer, fit_lyapunov_for_observer, observer_error_matrix
+from ..corp.stabilize import observer_gain, spectral_abscissa, state_feedback_gain
 from ..errors import (
     AssumptionError,
     CertificateError,
@@ -64,8 +68,6 @@ from ..model.problems import CORP
 from ..model.systems import Agent
 from ..model.uncertainty import Uncertainty
 from ..validation import check_matrix, check_options, check_scalar
-from .evidence import lyapunov_evidence, margin_gt, margin_lt, sel
-from .gains import observer_gains, per_agent
 from .internal_model import (
     InternalModel,
     augmented_pair,
@@ -73,8 +75,6 @@ from .internal_model import (
     internal_model,
     internal_model_checks,
 )
-from .observer import design_observer, fit_lyapunov_for_observer, observer_error_matrix
-from .stabilize import observer_gain, spectral_abscissa, state_feedback_gain
 
 __all__ = [
     "RobustDesign",

@@ -287,7 +287,7 @@ def observer_error_system(topology: SwitchingTopology, G, mu: float) -> Switched
 
 
 def _regulator_claims(topology, gains, reg, mats) -> list:
-    from .corp_certificate import REG_TOL
+    from ..corp.claims import REG_TOL
 
     claims = []
     tol = number_str(REG_TOL)
@@ -413,7 +413,7 @@ def prior_method_applicable(topology: SwitchingTopology, signal):
     (a) the leader reaches every follower in the union over the window, and (b) some leader
     child detects ``w`` from its own measurement, ``(S, C_wi(k))`` detectable.
     """
-    from ..checks import CheckItem
+    from ..corp.checks import CheckItem
     from ..model.switching import signal_modes
 
     labels = signal_modes(signal)
@@ -1782,10 +1782,10 @@ def design_switching(topology: SwitchingTopology, signal: PeriodicSignal, feedba
     CertificateError (the switched loop is not stable for the given mu / period, or the own
     certificate fails)
     """
-    from ..design import _given_gains
+    from ..corp.design import _given_gains
+    from ..corp.regulator import feedforward_gain, solve_regulator
+    from ..corp.stabilize import observer_gain, state_feedback_gain
     from ..model.problems import CORP
-    from .regulator import feedforward_gain, solve_regulator
-    from .stabilize import observer_gain, state_feedback_gain
 
     check_options(options, _OPTIONS, where="design_switching")
     if not isinstance(topology, SwitchingTopology):

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import lmicoop as lc
+from lmicoop.corp.regulator import solve_regulator
 from lmicoop.reports_ch3 import THESIS_RESIDUALS, best_norm, ch3_perturbation, residual_table
 from lmicoop.simulation.robust import residual_match, simulate_robust
-from lmicoop.synthesis.regulator import solve_regulator
 
 # OUR values (w(0) = (1, 1, 1, 1)); the thesis prints 0.789, 1.4, 1.913, 2.367
 PEAK = [0.806826, 1.408455, 1.893037, 2.306701]

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import lmicoop as lc
+from lmicoop.corp.simulate import simulate
 from lmicoop.scale import design_corp_large
-from lmicoop.simulation.static import simulate
 from lmicoop.simulation.vectorized import simulate_large, simulate_network
 
 

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from lmicoop.corp.regulator import feedforward_gain, solve_regulator
 from lmicoop.reports_ch45 import (
     ch4_reproduction,
     ch5_motor_parameters,
     ch5_thesis_gains,
     ch5_topology,
 )
-from lmicoop.synthesis.regulator import feedforward_gain, solve_regulator
 
 
 @pytest.fixture(scope="module")

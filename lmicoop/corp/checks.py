@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .model.problems import CORP
+from ..model.problems import CORP
 
 __all__ = ["CheckItem", "CheckReport", "check", "pbh_defects", "RANK_TOL"]
 

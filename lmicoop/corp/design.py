@@ -12,18 +12,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .certificate import Certificate
+from ..certificate import Certificate
+from ..errors import AssumptionError, CertificateError, DimensionError, InputValueError
+from ..model.problems import CORP
+from ..sdp import solver_versions
+from ..validation import check_matrix, check_options, check_scalar
 from .checks import CheckReport, check
-from .errors import AssumptionError, CertificateError, DimensionError, InputValueError
-from .model.problems import CORP
-from .sdp import solver_versions
-from .synthesis.closed_loop import closed_loop_matrix
-from .synthesis.corp_certificate import corp_claims
-from .synthesis.gains import observer_gains, per_agent
-from .synthesis.observer import design_observer, fit_lyapunov_for_observer
-from .synthesis.regulator import feedforward_gain, solve_regulator
-from .synthesis.stabilize import observer_gain, spectral_abscissa, state_feedback_gain
-from .validation import check_matrix, check_options, check_scalar
+from .claims import corp_claims
+from .closed_loop import closed_loop_matrix
+from .gains import observer_gains, per_agent
+from .observer import design_observer, fit_lyapunov_for_observer
+from .regulator import feedforward_gain, solve_regulator
+from .stabilize import observer_gain, spectral_abscissa, state_feedback_gain
 
 __all__ = ["Design", "design_corp"]
 

@@ -11,9 +11,9 @@ __all__ = ["run_ch2_example", "ch2_reproduction"]
 
 def ch2_reproduction() -> dict:
     """Numbers of Section 2.6 recomputed: ``K2``, eigenvalues of R (printed and corrected)."""
-    from .examples import ch2_problem, ch2_thesis_gains
-    from .synthesis.observer import averaged_matrix, thesis_averaged_matrix
-    from .synthesis.regulator import feedforward_gain, solve_regulator
+    from ..examples import ch2_problem, ch2_thesis_gains
+    from .observer import averaged_matrix, thesis_averaged_matrix
+    from .regulator import feedforward_gain, solve_regulator
 
     prob = ch2_problem()
     tg = ch2_thesis_gains()
@@ -34,11 +34,11 @@ def _fmt_eigs(ev) -> str:
 
 def run_ch2_example(out: Path, *, t_final: float = 40.0) -> bool:
     """Design -> certificate -> verify -> simulate -> plots for Example 2.6. Returns overall ok."""
+    from ..examples import ch2_problem, ch2_thesis_gains
+    from ..plots import save_all
     from .checks import check
     from .design import design_corp
-    from .examples import ch2_problem, ch2_thesis_gains
-    from .plots import save_all
-    from .simulation.static import simulate
+    from .simulate import simulate
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -88,8 +88,8 @@ def run_ch2_example(out: Path, *, t_final: float = 40.0) -> bool:
 
 def write_ch2_certificates(folder) -> list:
     """Write the three ch. 2 certificates (designed state/output, thesis gains) into ``folder``."""
+    from ..examples import ch2_problem, ch2_thesis_gains
     from .design import design_corp
-    from .examples import ch2_problem, ch2_thesis_gains
 
     folder = Path(folder)
     prob = ch2_problem()
@@ -101,6 +101,6 @@ def write_ch2_certificates(folder) -> list:
     return out
 
 
-if __name__ == "__main__":  # pragma: no cover - `python -m lmicoop.reports`
+if __name__ == "__main__":  # pragma: no cover - `python -m lmicoop.corp.thesis`
     for p in write_ch2_certificates(Path(__file__).resolve().parents[1] / "certificates"):
         print(f"wrote {p}")

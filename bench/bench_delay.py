@@ -9,7 +9,7 @@ implementation ("new": rigorous point check, compiled cvxpy problem with
 Parameters for the powers of h, search starting at 95 % of the range) and the
 previous one ("old": numpy floating-point check, cp.Problem rebuilt per point,
 plain bisection from the bottom), emulated by swapping those three pieces of
-:mod:`lmicoop.synthesis.delay_lmi` (the LMIs are the same).  ``check [s]`` is
+:mod:`lmicoop.delay.lk` (the LMIs are the same).  ``check [s]`` is
 the total time of the point checks.  One BLAS thread: on a shared 2-core
 machine OpenBLAS threads otherwise fight other processes.
 """
@@ -29,7 +29,7 @@ import numpy as np  # noqa: E402
 
 from lmicoop import delay as dl  # noqa: E402
 from lmicoop import sdp  # noqa: E402
-from lmicoop.synthesis import delay_lmi as D  # noqa: E402
+from lmicoop.delay import lk as D  # noqa: E402
 
 # ---------------------------------------------------------------------------
 # the previous implementation's pieces (for the side-by-side timing)

@@ -36,9 +36,9 @@ def main(argv=None) -> int:
     ap.add_argument("--mono", default="10,25", help="N values for the monolithic comparison")
     ap.add_argument("--sizes", default="10,100,1000,5000")
     args = ap.parse_args(argv)
-    from lmicoop.generators import random_large_problem
     from lmicoop.scale import design_corp_large
-    from lmicoop.simulation.vectorized import simulate_large
+    from lmicoop.scale.generators import random_large_problem
+    from lmicoop.scale.simulate import simulate_large
 
     sizes = [int(x) for x in args.sizes.split(",")]
     monos = [int(x) for x in args.mono.split(",")]

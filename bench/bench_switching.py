@@ -19,7 +19,17 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from lmicoop.reports_ch45 import (  # noqa: E402
+from lmicoop.switching.design import (  # noqa: E402
+    SwitchedSystem,
+    design_switching,
+    minimum_dwell_time,
+    monodromy_certificate,
+    observer_error_system,
+    periodic_certificate,
+    periodic_instability_certificate,
+)
+from lmicoop.switching.simulate import simulate_switched  # noqa: E402
+from lmicoop.switching.thesis import (  # noqa: E402
     averaging_counterexamples,
     ch4_signal,
     ch4_thesis_gains,
@@ -28,16 +38,6 @@ from lmicoop.reports_ch45 import (  # noqa: E402
     ch5_thesis_gains,
     ch5_topology,
     ch5_tracking,
-)
-from lmicoop.simulation.switched import simulate_switched  # noqa: E402
-from lmicoop.synthesis.switching import (  # noqa: E402
-    SwitchedSystem,
-    design_switching,
-    minimum_dwell_time,
-    monodromy_certificate,
-    observer_error_system,
-    periodic_certificate,
-    periodic_instability_certificate,
 )
 
 

@@ -9,7 +9,7 @@ Run:  .venv/bin/python examples/ch7_delay_observers.py [OUT_DIR] [T_FINAL]
 import sys
 from pathlib import Path
 
-from lmicoop.reports_delay import run_ch7_example
+from lmicoop.delay.thesis import run_ch7_example
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("out/ch7")
 t_final = float(sys.argv[2]) if len(sys.argv) > 2 else 300.0

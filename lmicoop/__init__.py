@@ -40,8 +40,10 @@ _imports.install()  # old import paths (lmicoop.design, lmicoop.synthesis.*, ...
 _LAZY = {
     "Design": ("lmicoop.corp.design", "Design"),
     "design_corp": ("lmicoop.corp.design", "design_corp"),
-    # sub-packages of the later chapters, as namespaces: lc.delay.certify_max_delay(...)
+    # one room per problem class, as namespaces: lc.delay.certify_max_delay(...)
     "corp": ("lmicoop.corp", None),
+    "robust": ("lmicoop.robust", None),
+    "switching": ("lmicoop.switching", None),
     "delay": ("lmicoop.delay", None),
     "scale": ("lmicoop.scale", None),
     "microgrid": ("lmicoop.microgrid", None),
@@ -68,6 +70,6 @@ __all__ = [
     "CertificateFormatError", "CheckItem", "CheckReport", "Claim", "Constraint", "Design",
     "Digraph", "DimensionError", "Exosystem", "InfeasibleError", "InputValueError",
     "LmicoopError", "SolverError", "Trajectory", "VerificationError", "VerificationReport",
-    "check", "corp", "delay", "design_corp", "examples", "load_problem_file", "microgrid", "scale",
-    "simulate", "verify",
+    "check", "corp", "delay", "design_corp", "examples", "load_problem_file", "microgrid",
+    "robust", "scale", "simulate", "switching", "verify",
 ]

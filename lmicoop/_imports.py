@@ -38,6 +38,32 @@ MOVED: dict[str, str] = {
     "lmicoop.synthesis.evidence": "lmicoop.corp.evidence",
     "lmicoop.simulation.static": "lmicoop.corp.simulate",
     "lmicoop.reports": "lmicoop.corp.thesis",
+    # ch. 3 -> robust/
+    "lmicoop.model.uncertainty": "lmicoop.robust.uncertainty",
+    "lmicoop.synthesis.internal_model": "lmicoop.robust.internal_model",
+    "lmicoop.synthesis.robust": "lmicoop.robust.design",
+    "lmicoop.simulation.robust": "lmicoop.robust.simulate",
+    "lmicoop.reports_ch3": "lmicoop.robust.thesis",
+    # ch. 4-5 -> switching/
+    "lmicoop.model.switching": "lmicoop.switching.topology",
+    "lmicoop.synthesis.switching": "lmicoop.switching.design",
+    "lmicoop.analysis.switching": "lmicoop.switching.floquet",
+    "lmicoop.simulation.switched": "lmicoop.switching.simulate",
+    "lmicoop.reports_ch45": "lmicoop.switching.thesis",
+    # ch. 6-7 -> delay/
+    "lmicoop.model.delays": "lmicoop.delay.systems",
+    "lmicoop.synthesis.delay_lmi": "lmicoop.delay.lk",
+    "lmicoop.synthesis.delay_thesis": "lmicoop.delay.closed_forms",
+    "lmicoop.analysis.delay_spectrum": "lmicoop.delay.spectrum",
+    "lmicoop.simulation.delay": "lmicoop.delay.simulate",
+    "lmicoop.delay_cli": "lmicoop.delay.cli",
+    "lmicoop.reports_delay": "lmicoop.delay.thesis",
+    # ch. 8 -> microgrid/
+    "lmicoop.reports_ch8": "lmicoop.microgrid.thesis",
+    # many agents -> scale/
+    "lmicoop.simulation.vectorized": "lmicoop.scale.simulate",
+    "lmicoop.generators": "lmicoop.scale.generators",
+    "lmicoop.sweep": "lmicoop.scale.sweep",
 }
 
 #: old packages that no longer exist: importing them gives an empty namespace whose

@@ -129,12 +129,12 @@ def cmd_simulate(args) -> int:
 #: built-in examples: name -> (module, runner function)
 EXAMPLES = {
     "ch2": ("lmicoop.corp.thesis", "run_ch2_example"),
-    "ch3": ("lmicoop.reports_ch3", "run_ch3_example"),
-    "ch4": ("lmicoop.reports_ch45", "run_ch4_example"),
-    "ch5": ("lmicoop.reports_ch45", "run_ch5_example"),
-    "ch6": ("lmicoop.reports_delay", "run_ch6_example"),
-    "ch7": ("lmicoop.reports_delay", "run_ch7_example"),
-    "ch8": ("lmicoop.reports_ch8", "run_ch8_example"),
+    "ch3": ("lmicoop.robust.thesis", "run_ch3_example"),
+    "ch4": ("lmicoop.switching.thesis", "run_ch4_example"),
+    "ch5": ("lmicoop.switching.thesis", "run_ch5_example"),
+    "ch6": ("lmicoop.delay.thesis", "run_ch6_example"),
+    "ch7": ("lmicoop.delay.thesis", "run_ch7_example"),
+    "ch8": ("lmicoop.microgrid.thesis", "run_ch8_example"),
 }
 
 
@@ -195,7 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=cmd_example)
     sub.add_parser("sweep", help="run a parameter sweep (lmicoop sweep SPEC --help)",
                    add_help=False)
-    from .delay_cli import add_delay_parsers  # delay-margin, certify-delay (thesis ch. 6-7)
+    from .delay.cli import add_delay_parsers  # delay-margin, certify-delay (thesis ch. 6-7)
 
     add_delay_parsers(sub)
     return p
@@ -203,8 +203,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["sweep"]:  # `lmicoop sweep SPEC ...` has its own parser (lmicoop.sweep)
-        from .sweep import cli_main
+    if argv[:1] == ["sweep"]:  # `lmicoop sweep SPEC ...` has its own parser (lmicoop.scale.sweep)
+        from .scale.sweep import cli_main
 
         return cli_main(argv[1:])
     parser = build_parser()

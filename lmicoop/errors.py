@@ -36,7 +36,7 @@ class InputValueError(LmicoopError, ValueError):
 class AssumptionError(LmicoopError, ValueError):
     """A standing assumption of the thesis fails (detectability, connectivity, ...).
 
-    ``report`` holds the :class:`lmicoop.checks.CheckReport` when available.
+    ``report`` holds the :class:`lmicoop.corp.checks.CheckReport` when available.
     """
 
     def __init__(self, message: str, report=None):

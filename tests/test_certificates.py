@@ -32,8 +32,8 @@ def _ch2(feedback, thesis=False):
 
 def _ch3(feedback):
     def make():
-        from lmicoop.reports_ch3 import ch3_problem, ch3_thesis_gains, ch3_uncertainty
-        from lmicoop.synthesis.robust import design_robust_corp
+        from lmicoop.robust.design import design_robust_corp
+        from lmicoop.robust.thesis import ch3_problem, ch3_thesis_gains, ch3_uncertainty
 
         prob = ch3_problem()
         return design_robust_corp(prob, feedback, ch3_uncertainty(prob),
@@ -57,8 +57,8 @@ def _delay_ex1():
 
 
 def _ch4_state():
-    from lmicoop.reports_ch45 import ch4_signal, ch4_thesis_gains, ch4_topology
-    from lmicoop.synthesis.switching import design_switching
+    from lmicoop.switching.design import design_switching
+    from lmicoop.switching.thesis import ch4_signal, ch4_thesis_gains, ch4_topology
 
     return design_switching(ch4_topology(), ch4_signal(), "state", mu=1.5,
                             gains=ch4_thesis_gains("state")).certificate

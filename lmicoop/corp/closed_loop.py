@@ -27,7 +27,7 @@ def closed_loop_matrix(problem: CORP, gains, mu: float, feedback: str) -> np.nda
                [0,              blkdiag(A+HCx), blkdiag(E)   ],
                [0,              0,              M            ]]
 
-    where ``M`` is :func:`~lmicoop.synthesis.observer.observer_error_matrix`.
+    where ``M`` is :func:`~lmicoop.corp.observer.observer_error_matrix`.
     """
     ags = problem.agents
     M = observer_error_matrix(problem, [g["G"] for g in gains], mu)

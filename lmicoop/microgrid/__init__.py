@@ -15,7 +15,9 @@ Modules: :mod:`~lmicoop.microgrid.params` (8.59), :mod:`~lmicoop.microgrid.comm`
 (8.48)), :mod:`~lmicoop.microgrid.bounds` ((8.43), (8.58)),
 :mod:`~lmicoop.microgrid.certify` (LK certificates, exact limits),
 :mod:`~lmicoop.microgrid.positive` (LP certificates of positive delay systems),
-:mod:`~lmicoop.microgrid.network` (large-signal model (8.2)-(8.19)).
+:mod:`~lmicoop.microgrid.network` (large-signal model (8.2)-(8.19)),
+:mod:`~lmicoop.microgrid.plots`, :mod:`~lmicoop.microgrid.thesis` (the ch. 8 example,
+``lmicoop example ch8``).
 """
 
 from .bounds import (

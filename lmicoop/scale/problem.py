@@ -249,7 +249,7 @@ def _who(p: LargeCORP, t: int) -> str:
 def check_large(problem: LargeCORP, *, feedback: str = "state") -> CheckReport:
     """Assumptions 2.3.1-2.3.5 (and 2.5.1) checked per agent type; sparse graph checks.
 
-    Returns a :class:`~lmicoop.checks.CheckReport` with the items of :func:`lmicoop.check`.
+    Returns a :class:`~lmicoop.corp.checks.CheckReport` with the items of :func:`lmicoop.check`.
     """
     p = problem
     items = [_check_exosystem(p)]

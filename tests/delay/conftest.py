@@ -14,8 +14,8 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from lmicoop.model.delays import DelaySystem
-from lmicoop.synthesis.delay_thesis import thesis_example_ch6
+from lmicoop.delay.closed_forms import thesis_example_ch6
+from lmicoop.delay.systems import DelaySystem
 
 
 def _openblas_handles():

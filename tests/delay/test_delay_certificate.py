@@ -8,8 +8,8 @@ import pytest
 import lmicoop.delay as dl
 from lmicoop.certificate import Certificate, canonical_hash
 from lmicoop.cli import main as cli_main
+from lmicoop.delay import lk as D
 from lmicoop.errors import CertificateError
-from lmicoop.synthesis import delay_lmi as D
 from lmicoop.verification.numbers import parse_number
 
 

@@ -7,15 +7,15 @@ import pytest
 
 from lmicoop import sdp
 from lmicoop.claims import Claim, Constraint
-from lmicoop.errors import InputValueError, LmicoopError
-from lmicoop.model.delays import DelaySystem
-from lmicoop.synthesis import delay_lmi as D
-from lmicoop.synthesis.delay_lmi import (
+from lmicoop.delay import lk as D
+from lmicoop.delay.lk import (
     DelayBound,
     certify_delay,
     certify_max_delay,
     certify_max_gain,
 )
+from lmicoop.delay.systems import DelaySystem
+from lmicoop.errors import InputValueError, LmicoopError
 from lmicoop.verification.numbers import parse_number
 
 # ---------------------------------------------------------------------------

@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from lmicoop.errors import DimensionError, InputValueError, LmicoopError
-from lmicoop.model.delays import (
+from lmicoop.delay.systems import (
     DelaySystem,
     check_variation,
     observer_error_system,
     predictor_error_system,
 )
+from lmicoop.errors import DimensionError, InputValueError, LmicoopError
 
 
 def test_delay_system_basics(ex1):

@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from lmicoop.analysis.delay_spectrum import spectral_abscissa
+from lmicoop.delay.lk import certify_delay
+from lmicoop.delay.simulate import simulate_delay
+from lmicoop.delay.spectrum import spectral_abscissa
+from lmicoop.delay.systems import DelaySystem
 from lmicoop.errors import DimensionError, InputValueError
-from lmicoop.model.delays import DelaySystem
-from lmicoop.simulation.delay import simulate_delay
-from lmicoop.synthesis.delay_lmi import certify_delay
 
 
 def _peak(t, x, a, b):

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import lmicoop.delay as dl
-from lmicoop import delay_cli
-from lmicoop.analysis.delay_spectrum import spectral_abscissa
 from lmicoop.cli import main as cli_main
+from lmicoop.delay import cli as delay_cli
+from lmicoop.delay.spectrum import spectral_abscissa
 from lmicoop.errors import AssumptionError, DimensionError, InputValueError, LmicoopError
 
 
@@ -190,12 +190,12 @@ def test_cli_bad_rate_and_missing_file(tmp_path):
 
 
 # ---------------------------------------------------------------------------
-# the example models of lmicoop.reports_delay
+# the example models of lmicoop.delay.thesis
 # ---------------------------------------------------------------------------
 
 
 def test_followers_K2_from_regulator_equations(thesis):
-    from lmicoop.reports_delay import K2_THESIS, followers_ch6
+    from lmicoop.delay.thesis import K2_THESIS, followers_ch6
 
     _A, _B, K1, K2 = followers_ch6(thesis)
     np.testing.assert_allclose(K2, K2_THESIS, atol=1e-10)
@@ -203,7 +203,7 @@ def test_followers_K2_from_regulator_equations(thesis):
 
 
 def _eta_error(thesis, t, z):
-    from lmicoop.reports_delay import _errors
+    from lmicoop.delay.thesis import _errors
 
     eta, _e = _errors(thesis, t, z)
     return eta.reshape(len(t), -1)
@@ -211,7 +211,7 @@ def _eta_error(thesis, t, z):
 
 def test_closed_loops_contain_the_observer_error_systems(thesis):
     """eta~ of the closed loops (6.3)/(7.3) follows the error systems (6.34)/(7.4)."""
-    from lmicoop.reports_delay import W0, _history, closed_loop_ch6, closed_loop_ch7
+    from lmicoop.delay.thesis import W0, _history, closed_loop_ch6, closed_loop_ch7
 
     loop = closed_loop_ch6(thesis, 0.3, tau1=0.8, tau2=1.2)
     t, z = dl.simulate_delay(loop, h=1.2, history=_history(thesis, loop.n), t_final=4.0,

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from lmicoop.analysis.delay_spectrum import (
+from lmicoop.delay.spectrum import (
     delay_crossings,
     exact_delay_margin,
     exact_gain_margin,
@@ -11,8 +11,8 @@ from lmicoop.analysis.delay_spectrum import (
     spectral_abscissa,
     stability_windows,
 )
+from lmicoop.delay.systems import DelaySystem
 from lmicoop.errors import InputValueError
-from lmicoop.model.delays import DelaySystem
 
 
 def test_ex1_margin(ex1, h_star):

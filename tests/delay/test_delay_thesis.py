@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
+from lmicoop.delay import closed_forms as T
 from lmicoop.errors import InputValueError
-from lmicoop.synthesis import delay_thesis as T
 
 ALPHA = (5 - math.sqrt(17)) / 4  # 0.21922..., exact value of alpha/mu for this example
 

@@ -2,13 +2,13 @@
 
 import pytest
 
-from lmicoop.reports_ch3 import (
+from lmicoop.robust.design import design_robust_corp
+from lmicoop.robust.thesis import (
     ch3_cdf_uncertainty,
     ch3_problem,
     ch3_thesis_gains,
     ch3_uncertainty,
 )
-from lmicoop.synthesis.robust import design_robust_corp
 
 
 @pytest.fixture(scope="session")

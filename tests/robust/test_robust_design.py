@@ -7,15 +7,15 @@ import pytest
 
 import lmicoop as lc
 from lmicoop.errors import AssumptionError, DimensionError, InputValueError
-from lmicoop.model.uncertainty import Uncertainty
-from lmicoop.reports_ch3 import ch3_thesis_gains, ch3_uncertainty
-from lmicoop.synthesis.internal_model import internal_model
-from lmicoop.synthesis.robust import (
+from lmicoop.robust.design import (
     design_robust_corp,
     robust_closed_loop,
     spectral_abscissa,
     stability_limit_along,
 )
+from lmicoop.robust.internal_model import internal_model
+from lmicoop.robust.thesis import ch3_thesis_gains, ch3_uncertainty
+from lmicoop.robust.uncertainty import Uncertainty
 
 
 def test_thesis_gains_make_Anc_hurwitz(prob3):

@@ -1,7 +1,7 @@
 """``run_ch3_example`` end to end (prints the report, writes plots and certificates)."""
 
 from lmicoop.certificate import Certificate
-from lmicoop.reports_ch3 import run_ch3_example
+from lmicoop.robust.thesis import run_ch3_example
 
 
 def test_run_ch3_example(tmp_path, capsys):

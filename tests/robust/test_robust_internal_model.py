@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from scipy.linalg import block_diag
 
 from lmicoop.errors import AssumptionError, InputValueError
-from lmicoop.synthesis.internal_model import (
+from lmicoop.robust.internal_model import (
     augmented_pair,
     exosystem_spectrum_on_axis,
     internal_model,

@@ -5,8 +5,8 @@ import pytest
 
 import lmicoop as lc
 from lmicoop.corp.regulator import solve_regulator
-from lmicoop.reports_ch3 import THESIS_RESIDUALS, best_norm, ch3_perturbation, residual_table
-from lmicoop.simulation.robust import residual_match, simulate_robust
+from lmicoop.robust.simulate import residual_match, simulate_robust
+from lmicoop.robust.thesis import THESIS_RESIDUALS, best_norm, ch3_perturbation, residual_table
 
 # OUR values (w(0) = (1, 1, 1, 1)); the thesis prints 0.789, 1.4, 1.913, 2.367
 PEAK = [0.806826, 1.408455, 1.893037, 2.306701]
@@ -40,8 +40,8 @@ def test_residual_is_dD_U_plus_dF_of_the_perturbed_plant(thesis_output_cdf, prob
 
 
 def test_residual_independent_of_gains(thesis_output_cdf, prob3):
-    from lmicoop.reports_ch3 import ch3_cdf_uncertainty
-    from lmicoop.synthesis.robust import design_robust_corp
+    from lmicoop.robust.design import design_robust_corp
+    from lmicoop.robust.thesis import ch3_cdf_uncertainty
 
     d = design_robust_corp(prob3, "output", ch3_cdf_uncertainty(prob3), eps_range=(0.0, 3.0))
     for k in (0, 1):  # designed gains keep agents 1, 2 stable under this perturbation

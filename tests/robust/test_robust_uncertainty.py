@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from lmicoop.errors import DimensionError, InputValueError
-from lmicoop.model.uncertainty import Uncertainty
-from lmicoop.reports_ch3 import CH3_FIXED, ch3_perturbation, ch3_uncertainty
+from lmicoop.robust.thesis import CH3_FIXED, ch3_perturbation, ch3_uncertainty
+from lmicoop.robust.uncertainty import Uncertainty
 
 
 def test_direction_327(prob3):

@@ -7,8 +7,8 @@ import pytest
 
 import lmicoop as lc
 from lmicoop.errors import CertificateFormatError, InputValueError
-from lmicoop.generators import random_large_problem
 from lmicoop.scale import StructuredCertificate, design_corp_large, load_certificate
+from lmicoop.scale.generators import random_large_problem
 from lmicoop.verification.numbers import encode_matrix
 
 

@@ -8,7 +8,7 @@ import pytest
 import lmicoop as lc
 from lmicoop.corp.simulate import simulate
 from lmicoop.scale import design_corp_large
-from lmicoop.simulation.vectorized import simulate_large, simulate_network
+from lmicoop.scale.simulate import simulate_large, simulate_network
 
 
 @pytest.fixture(scope="module")

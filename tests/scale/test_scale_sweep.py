@@ -6,15 +6,15 @@ import json
 import pytest
 
 from lmicoop.errors import InputValueError
-from lmicoop.generators import (
+from lmicoop.scale import check_large
+from lmicoop.scale.generators import (
     combined_detectable,
     random_digraph,
     random_large_problem,
     random_measurement_split,
     thesis_exosystem,
 )
-from lmicoop.scale import check_large
-from lmicoop.sweep import cli_main, run_sweep
+from lmicoop.scale.sweep import cli_main, run_sweep
 
 
 def _rows(out):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from lmicoop.reports_ch45 import (
+from lmicoop.switching.thesis import (
     averaging_counterexamples,
     ch4_signal,
     ch4_thesis_gains,
@@ -34,6 +34,6 @@ def counterexamples():
 
 @pytest.fixture(scope="session")
 def state_design(top4, sig4):
-    from lmicoop.synthesis.switching import design_switching
+    from lmicoop.switching.design import design_switching
 
     return design_switching(top4, sig4, "state", mu=1.5, gains=ch4_thesis_gains("state"))

@@ -5,17 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lmicoop.analysis.switching import averaged_R_certificate, averaging_report, rigorous_floquet
 from lmicoop.errors import AssumptionError
-from lmicoop.reports_ch45 import ch4_signal
-from lmicoop.simulation.switched import simulate_switched
-from lmicoop.synthesis.switching import (
+from lmicoop.switching.design import (
     averaged_matrix,
     nonconvergence_certificate,
     observer_error_system,
     periodic_certificate,
     periodic_instability_certificate,
 )
+from lmicoop.switching.floquet import averaged_R_certificate, averaging_report, rigorous_floquet
+from lmicoop.switching.simulate import simulate_switched
+from lmicoop.switching.thesis import ch4_signal
 
 
 def test_R_hurwitz_but_switched_observer_unstable(top4, counterexamples):

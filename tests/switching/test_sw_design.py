@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from lmicoop.errors import AssumptionError, CertificateError, DimensionError, InputValueError
-from lmicoop.model.switching import DwellTimeClass
-from lmicoop.reports_ch45 import ch4_signal, ch4_thesis_gains
-from lmicoop.synthesis.switching import design_switching
+from lmicoop.switching.design import design_switching
+from lmicoop.switching.thesis import ch4_signal, ch4_thesis_gains
+from lmicoop.switching.topology import DwellTimeClass
 
 
 def _claims(d):

@@ -7,14 +7,14 @@ import pytest
 from scipy.linalg import expm
 
 from lmicoop.errors import AssumptionError, CertificateError
-from lmicoop.model.switching import DwellTimeClass
-from lmicoop.synthesis.switching import (
+from lmicoop.switching.design import (
     SwitchedSystem,
     dwell_time_certificate,
     maximum_dwell_time,
     minimum_dwell_time,
     observer_error_system,
 )
+from lmicoop.switching.topology import DwellTimeClass
 
 A1 = np.array([[0.0, 1.0], [-10.0, -1.0]])
 A2 = np.array([[0.0, 1.0], [-0.1, -0.5]])

@@ -7,7 +7,8 @@ import pytest
 
 import lmicoop as lc
 from lmicoop.errors import DimensionError, InputValueError
-from lmicoop.model.switching import (
+from lmicoop.switching.thesis import CH4_EDGES, ch4_signal, ch5_signal, ch5_topology
+from lmicoop.switching.topology import (
     DwellTimeClass,
     PeriodicSignal,
     SwitchingTimes,
@@ -15,7 +16,6 @@ from lmicoop.model.switching import (
     check_switching,
     individual_detectability,
 )
-from lmicoop.reports_ch45 import CH4_EDGES, ch4_signal, ch5_signal, ch5_topology
 
 
 def _agents(top4):
@@ -74,7 +74,7 @@ def test_modes_with_different_agent_counts(top4):
 def test_sequence_naming_an_unknown_mode(top4):
     with pytest.raises(InputValueError, match="unknown mode 7"):
         check_switching(top4, PeriodicSignal.uniform((1, 2, 7), 1.0))
-    from lmicoop.synthesis.switching import design_switching
+    from lmicoop.switching.design import design_switching
 
     with pytest.raises(InputValueError, match="unknown mode 7"):
         design_switching(top4, PeriodicSignal.uniform((1, 7), 1.0))

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lmicoop.model.switching import check_switching
-from lmicoop.reports_ch45 import ch5_signal, ch5_thesis_gains, ch5_topology, ch5_tracking
-from lmicoop.synthesis.switching import design_switching, prior_method_applicable
+from lmicoop.switching.design import design_switching, prior_method_applicable
+from lmicoop.switching.thesis import ch5_signal, ch5_thesis_gains, ch5_topology, ch5_tracking
+from lmicoop.switching.topology import check_switching
 
 
 @pytest.fixture(scope="module")

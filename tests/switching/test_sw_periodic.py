@@ -10,15 +10,15 @@ import pytest
 from scipy.linalg import expm
 from sw_helpers import rebuilt
 
-from lmicoop.analysis.switching import floquet, rigorous_floquet
 from lmicoop.certificate import Certificate
 from lmicoop.errors import CertificateError
-from lmicoop.reports_ch45 import ch4_signal
-from lmicoop.synthesis.switching import (
+from lmicoop.switching.design import (
     monodromy_certificate,
     observer_error_system,
     periodic_certificate,
 )
+from lmicoop.switching.floquet import floquet, rigorous_floquet
+from lmicoop.switching.thesis import ch4_signal
 
 
 def _phi_independent(top, G, mu, sig):

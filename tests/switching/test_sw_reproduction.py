@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lmicoop.corp.regulator import feedforward_gain, solve_regulator
-from lmicoop.reports_ch45 import (
+from lmicoop.switching.thesis import (
     ch4_reproduction,
     ch5_motor_parameters,
     ch5_thesis_gains,

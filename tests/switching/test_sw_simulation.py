@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from lmicoop.errors import InputValueError
-from lmicoop.model.switching import DwellTimeClass, SwitchingTimes
-from lmicoop.simulation.switched import SwitchedLoop, loop_from_design, simulate_switched
-from lmicoop.synthesis.switching import monodromy
+from lmicoop.switching.design import monodromy
+from lmicoop.switching.simulate import SwitchedLoop, loop_from_design, simulate_switched
+from lmicoop.switching.topology import DwellTimeClass, SwitchingTimes
 
 
 def test_observer_error_follows_the_monodromy(state_design, sig4):

@@ -18,8 +18,8 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import DimensionError, InputValueError
-from ..model.delays import DelaySystem
 from ..validation import check_options, check_scalar
+from .systems import DelaySystem
 
 __all__ = ["DelayTrajectory", "simulate_delay"]
 
@@ -93,7 +93,7 @@ def simulate_delay(
 
     Examples
     --------
-    >>> from lmicoop.model.delays import DelaySystem
+    >>> from lmicoop.delay.systems import DelaySystem
     >>> sys = DelaySystem([[-1.0]], [[[-0.5]]])
     >>> t, x = simulate_delay(sys, h=1.0, x0=[1.0], t_final=5.0, dt=0.01)
     >>> x.shape

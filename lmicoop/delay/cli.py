@@ -26,7 +26,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .errors import AssumptionError, DimensionError, InfeasibleError, InputValueError
+from ..errors import AssumptionError, DimensionError, InfeasibleError, InputValueError
 
 __all__ = [
     "DELAY_FILE_KEYS",
@@ -56,7 +56,7 @@ def load_delay_file(path) -> tuple:
     """
     import yaml
 
-    from .model.delays import DelaySystem
+    from .systems import DelaySystem
 
     path = Path(path)
     try:
@@ -117,7 +117,7 @@ def cmd_delay_margin(args) -> int:
     """
     import numpy as np
 
-    from .analysis.delay_spectrum import exact_delay_margin, stability_windows
+    from .spectrum import exact_delay_margin, stability_windows
 
     system, _opts = load_delay_file(args.file)
     ev = np.linalg.eigvals(system.delay_free_matrix())
@@ -154,8 +154,8 @@ def cmd_certify_delay(args) -> int:
     """
     import numpy as np
 
-    from .analysis.delay_spectrum import exact_delay_margin
-    from .synthesis.delay_lmi import certify_max_delay
+    from .lk import certify_max_delay
+    from .spectrum import exact_delay_margin
 
     system, opts = load_delay_file(args.file)
     for key in ("variation", "rate", "method", "order", "h_max", "h_lo", "rtol"):

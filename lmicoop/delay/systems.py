@@ -8,8 +8,8 @@ A :class:`DelaySystem` is
     \\qquad \\tau_k(t) \\in [r_k h_{\\min},\\; r_k h],
 
 with fixed *ratios* ``r_k`` (default 1) and one scalar delay scale ``h``: the
-certificates of :mod:`lmicoop.synthesis.delay_lmi` and the exact analysis of
-:mod:`lmicoop.analysis.delay_spectrum` search over ``h``.  How the delays may
+certificates of :mod:`lmicoop.delay.lk` and the exact analysis of
+:mod:`lmicoop.delay.spectrum` search over ``h``.  How the delays may
 vary in time is a separate choice, the *variation*:
 
 ``"constant"``  ``tau_k(t) = r_k h`` for all ``t`` (``h_min`` is ignored);
@@ -36,8 +36,8 @@ import numpy as np
 from scipy.linalg import block_diag, expm
 
 from ..errors import DimensionError, InputValueError
+from ..model.problems import CORP
 from ..validation import check_matrix, check_scalar
-from .problems import CORP
 
 __all__ = [
     "DelaySystem",

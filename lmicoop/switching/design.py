@@ -66,7 +66,8 @@ from ..errors import (
     InfeasibleError,
     InputValueError,
 )
-from ..model.switching import (
+from ..validation import check_matrix, check_options, check_scalar
+from .topology import (
     DwellTimeClass,
     PeriodicSignal,
     SwitchingTimes,
@@ -74,7 +75,6 @@ from ..model.switching import (
     check_switching,
     individual_detectability,
 )
-from ..validation import check_matrix, check_options, check_scalar
 
 __all__ = [
     "SwitchedSystem",
@@ -414,7 +414,7 @@ def prior_method_applicable(topology: SwitchingTopology, signal):
     child detects ``w`` from its own measurement, ``(S, C_wi(k))`` detectable.
     """
     from ..corp.checks import CheckItem
-    from ..model.switching import signal_modes
+    from .topology import signal_modes
 
     labels = signal_modes(signal)
     U = topology.union_graph(labels)
@@ -1580,7 +1580,7 @@ def nonconvergence_certificate(topology: SwitchingTopology, signal, G, mu: float
     AssumptionError
         When the agent does receive from a follower or every leader mode is measured.
     """
-    from ..model.switching import signal_modes
+    from .topology import signal_modes
 
     labels = signal_modes(signal)
     topology.require_modes(labels)

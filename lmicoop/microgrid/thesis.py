@@ -41,7 +41,7 @@ def _f(x, nd=4):
 def bounds_table(graph=None, tau_bar: float = TAU_BAR, mu: float = MU_THESIS, *,
                  verbose: bool = True) -> dict:
     """Compute every number of the bounds table; returns a dict (also the certified bounds)."""
-    from .microgrid import (
+    from . import (
         certify_mu,
         certify_tau,
         chain_graph,
@@ -111,9 +111,10 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
     large-signal run (|V_od - 380| < 1 V, |f - 60| < 0.01 Hz, P sharing within 5 %)
     are judged only when ``t_final >= T_CONVERGE`` (60 s), else reported.
     """
-    from .certificate import Certificate
-    from .errors import AssumptionError, CertificateFormatError
-    from .microgrid import (
+    from ..certificate import Certificate
+    from ..errors import AssumptionError, CertificateFormatError
+    from ..model import Digraph
+    from . import (
         MicrogridModel,
         SecondaryControl,
         certify_positive,
@@ -126,8 +127,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
         table_8_1,
         thesis_microgrid,
     )
-    from .microgrid import plots as mplots
-    from .model import Digraph
+    from . import plots as mplots
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -210,10 +210,10 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
         print(f"  known-delay protocol (8.25): {exc}")
     # tampering: the stored graph replaced by the no-spanning-tree graph
     d = certs["ch8_positive_unknown"].to_dict()
-    from .verification.numbers import encode_matrix
+    from ..verification.numbers import encode_matrix
 
     d["matrices"]["Adj"] = encode_matrix(bad_g.adjacency)
-    from .certificate import canonical_hash
+    from ..certificate import canonical_hash
 
     d["sha256"] = canonical_hash(d)
     try:

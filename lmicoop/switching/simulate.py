@@ -2,7 +2,7 @@
 
 The simulated system is the *original* loop: leader ``w' = S w``, agents (2.1), distributed
 observers (4.2) (or the prior method's observer, see
-:func:`lmicoop.synthesis.switching.prior_observer_matrices`), the control laws (4.3) or
+:func:`lmicoop.switching.design.prior_observer_matrices`), the control laws (4.3) or
 (4.25)-(4.26).  Between switches the system is linear time-invariant and is propagated exactly
 with ``scipy.linalg.expm`` (cached per mode and step length).
 
@@ -40,7 +40,7 @@ class SwitchedLoop:
 
 
 def loop_from_design(design) -> SwitchedLoop:
-    """A :class:`SwitchedLoop` from a :class:`~lmicoop.synthesis.switching.SwitchingDesign`."""
+    """A :class:`SwitchedLoop` from a :class:`~lmicoop.switching.design.SwitchingDesign`."""
     return SwitchedLoop(design.topology, tuple(design.gains), design.mu, design.feedback)
 
 
@@ -226,7 +226,7 @@ def simulate_switched(
     -------
     SwitchedTrajectory
     """
-    from ..model.switching import DwellTimeClass
+    from .topology import DwellTimeClass
 
     if not isinstance(loop, SwitchedLoop):
         loop = loop_from_design(loop)

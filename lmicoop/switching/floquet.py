@@ -47,7 +47,7 @@ class FloquetReport:
 
 def floquet(system, signal) -> FloquetReport:
     """Floating-point Floquet data of ``system`` under the periodic ``signal``."""
-    from ..synthesis.switching import monodromy
+    from .design import monodromy
 
     Phi = monodromy(system, signal)
     mult = np.linalg.eigvals(Phi)
@@ -72,8 +72,8 @@ def rigorous_floquet(system, signal, *, prec: int = 128) -> tuple[float, float]:
     Independent of the certificates: the mode matrices are evaluated exactly from the stored
     data, ``Phi`` is enclosed with ``arb_mat.exp`` and its eigenvalues with ``acb_mat.eig``.
     """
-    from ..synthesis.switching import _segments
     from ..verification.rigorous_expm import monodromy_enclosure, spectral_radius_bounds
+    from .design import _segments
 
     segs = _segments(signal)
     modes = _exact_modes(system)
@@ -89,7 +89,7 @@ def averaging_report(topology, signal, G, mu: float) -> dict:
     matrix ``M_bar = (1/T) int M dt`` and its abscissa, the monodromy spectral radius and the
     Floquet exponent ``ln(rho)/T`` (negative: converges).
     """
-    from ..synthesis.switching import (
+    from .design import (
         _segments,
         averaged_matrix,
         observer_error_system,
@@ -132,7 +132,7 @@ def averaged_R_certificate(topology, signal, G, mu: float, *, verify_mode: str =
     """
     from scipy.linalg import solve_continuous_lyapunov
 
-    from ..synthesis.switching import (
+    from .design import (
         E,
         _certify,
         _one,

@@ -1,6 +1,6 @@
 """Lyapunov–Krasovskii LMI certificates for linear delay systems.
 
-For a :class:`~lmicoop.model.delays.DelaySystem`
+For a :class:`~lmicoop.delay.systems.DelaySystem`
 ``x' = A0 x + sum_k A_k x(t - tau_k(t))`` this module finds the largest delay
 scale ``h`` (:func:`certify_max_delay`) or the largest gain ``mu`` of a family
 (:func:`certify_max_gain`) for which a Lyapunov–Krasovskii (LK) LMI is
@@ -46,10 +46,10 @@ import numpy as np
 from .. import sdp
 from ..claims import Claim, Constraint, number_str
 from ..errors import AssumptionError, CertificateError, InputValueError, LmicoopError
-from ..model.delays import DelaySystem, check_variation
 from ..validation import check_options, check_scalar
 from ..verification.definiteness import decide_constraint
 from ..verification.numbers import ExactMatrix
+from .systems import DelaySystem, check_variation
 
 __all__ = [
     "DelayBound",
@@ -1012,7 +1012,7 @@ class DelayBound:
     gain : float or None
         Certified gain (gain bounds only); also :attr:`mu`.
     variation, rate, method, order
-        What was certified (see :mod:`lmicoop.model.delays`).
+        What was certified (see :mod:`lmicoop.delay.systems`).
     delays : dict
         Delay values at the certified point (floats of the exact values in the trees).
     bracket : tuple
@@ -1191,7 +1191,7 @@ def _build_certificate(bound: DelayBound, system: DelaySystem, point: _Point, ki
                  "multiplied by powers of h where they contain 1/h (named matrix 'h')"),
     }
     provenance = {
-        "generator": "lmicoop.synthesis.delay_lmi",
+        "generator": "lmicoop.delay.lk",
         "solver_versions": sdp.solver_versions(),
         "solver_settings": _jsonable(SOLVER_SETTINGS),
         "solver_attempts_at_certified_point": _jsonable(point.attempts),
@@ -1401,7 +1401,7 @@ def _default_h_max(system: DelaySystem) -> tuple[float, bool]:
     Returns ``(h_max, is_exact_margin)``.
     """
     try:
-        from ..analysis.delay_spectrum import exact_delay_margin
+        from .spectrum import exact_delay_margin
 
         hstar = exact_delay_margin(system)
     except LmicoopError:
@@ -1493,7 +1493,7 @@ def certify_max_delay(
         Bessel–Legendre order ``N`` (default 2).
     h_max : float, optional
         Upper end of the search; default: the exact constant-delay margin
-        (:func:`lmicoop.analysis.delay_spectrum.exact_delay_margin`) when
+        (:func:`lmicoop.delay.spectrum.exact_delay_margin`) when
         finite, else 100.
     h_lo : float, optional
         Lower end (tested first); default ``1e-3 h_max`` (above ``h_min`` for
@@ -1512,7 +1512,7 @@ def certify_max_delay(
     Bisection presumes the certifiable set is an interval starting at
     ``h_lo``; a constant-delay certificate at ``h`` speaks of that ``h`` only
     (stability can be lost and regained as ``h`` grows, see
-    :func:`lmicoop.analysis.delay_spectrum.stability_windows`).
+    :func:`lmicoop.delay.spectrum.stability_windows`).
 
     References
     ----------
@@ -1521,7 +1521,7 @@ def certify_max_delay(
 
     Examples
     --------
-    >>> from lmicoop.model.delays import DelaySystem
+    >>> from lmicoop.delay.systems import DelaySystem
     >>> sys = DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]])
     >>> b = certify_max_delay(sys, method="jensen", h_max=5.0)
     >>> round(b.value, 2)
@@ -1583,7 +1583,7 @@ def certify_max_gain(
     ``mu in [mu_min, mu_max]`` (default ``mu_min = 1e-3 mu_max``);
     ``mu_max_is_limit=True`` says ``mu_max`` is known not to be certifiable
     (e.g. the exact gain margin of
-    :func:`lmicoop.analysis.delay_spectrum.exact_gain_margin`), so it is not
+    :func:`lmicoop.delay.spectrum.exact_gain_margin`), so it is not
     tried.  Typical use: the low-gain parameter of the Chapter 6/7
     observers, e.g. ``builder = lambda mu: predictor_error_system(corp, G, mu,
     tau1=1.2, tau2=1.2)`` at ``h = 1.2``.

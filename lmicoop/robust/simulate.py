@@ -22,8 +22,8 @@ from scipy.linalg import expm
 
 from ..corp.simulate import add_observer_rows
 from ..errors import InputValueError
-from ..synthesis.robust import robust_closed_loop, spectral_abscissa
 from ..validation import check_scalar
+from .design import robust_closed_loop, spectral_abscissa
 
 __all__ = ["RobustTrajectory", "ResidualMatch", "simulate_robust", "residual_match",
            "robust_loop_matrix"]
@@ -163,7 +163,7 @@ def robust_loop_matrix(design, perturbation: tuple):
 def simulate_robust(design, *, perturbation="given", scale: float = 1.0, t_final: float = 40.0,
                     dt: float = 0.01, w0=None, x0=None, eta0=None, c0=None,
                     seed: int = 0) -> RobustTrajectory:
-    """Simulate the robust CORP loop of a :class:`~lmicoop.synthesis.robust.RobustDesign`.
+    """Simulate the robust CORP loop of a :class:`~lmicoop.robust.design.RobustDesign`.
 
     Parameters
     ----------
@@ -254,7 +254,7 @@ def residual_match(design, *, t_final: float | None = None, dt: float = 0.01,
     slowest spectral abscissa of the perturbed loops and of the observer, so the
     transient has decayed by about ``e^-12``.
     """
-    from ..synthesis.robust import common_period
+    from .design import common_period
 
     if not design.residuals or any(r is None for r in design.residuals):
         raise InputValueError("the design has no residual for every agent (no uncertainty, "

@@ -37,7 +37,7 @@ CH3_FIXED = {"A": [(0, 0), (0, 1)], "B": [(0, 0)], "E": [(0, 0), (0, 1), (0, 2),
 
 def ch3_problem():
     """Example 3.6: the nominal data of Example 2.6 (same agents, leader and digraph)."""
-    from .examples import ch2_problem
+    from ..examples import ch2_problem
 
     return ch2_problem()
 
@@ -45,7 +45,7 @@ def ch3_problem():
 def ch3_thesis_gains(feedback: str = "state") -> dict:
     """Gains printed in Section 3.6 (``K1``, ``K2``; ``J`` for output feedback) plus the
     ch. 2 observer gains ``G`` (transposed to ``q x p_i``) and ``P = 1.5 I``."""
-    from .examples import ch2_thesis_gains
+    from ..examples import ch2_thesis_gains
 
     tg = ch2_thesis_gains()
     out = {"K1": np.array([[-40.0, -13.0]]), "K2": np.array([[-14.0, -39.0, -27.0, -36.0]]),
@@ -69,7 +69,7 @@ def ch3_perturbation(i: int, *, cdf: bool = False) -> dict:
 
 def ch3_uncertainty(problem=None, *, symmetric: bool = False):
     """The direction (3.27), ``theta in [0, 1]`` (``eps = 1`` is (3.27) itself)."""
-    from .model.uncertainty import Uncertainty
+    from .uncertainty import Uncertainty
 
     problem = problem or ch3_problem()
     return Uncertainty.along(problem, {i: ch3_perturbation(i) for i in range(1, problem.N + 1)},
@@ -78,7 +78,7 @@ def ch3_uncertainty(problem=None, *, symmetric: bool = False):
 
 def ch3_cdf_uncertainty(problem=None):
     """(3.27) together with the uncertain ``C, D, F`` of Section 3.6, one direction."""
-    from .model.uncertainty import Uncertainty
+    from .uncertainty import Uncertainty
 
     problem = problem or ch3_problem()
     return Uncertainty.along(problem, {i: ch3_perturbation(i, cdf=True)
@@ -88,7 +88,7 @@ def ch3_cdf_uncertainty(problem=None):
 
 def residual_table(design, *, w0=None) -> list:
     """Per agent: the residual map ``R_i`` and its candidate norms (see
-    :meth:`~lmicoop.synthesis.robust.ResidualError.norms`), next to the thesis value."""
+    :meth:`~lmicoop.robust.design.ResidualError.norms`), next to the thesis value."""
     rows = []
     for k, res in enumerate(design.residuals):
         if res is None:
@@ -209,8 +209,8 @@ def _margin_table(design) -> str:
 def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
     """Example 3.6: internal model, gains, certificates (exact and fast), margins, residuals,
     simulations and plots.  Prints a report; returns overall success."""
-    from .simulation.robust import residual_match, simulate_robust
-    from .synthesis.robust import design_robust_corp, robust_closed_loop
+    from .design import design_robust_corp, robust_closed_loop
+    from .simulate import residual_match, simulate_robust
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -107,7 +107,7 @@ def simulate_network(problem, type_gains, mu: float, feedback: str = "state", *,
     (``N x n``, agents of equal ``n``) and ``eta0`` (``N x q``) override the random
     initial states.
     """
-    from ..scale.problem import as_large
+    from .problem import as_large
 
     p = as_large(problem)
     t_final = check_scalar(t_final, name="t_final", low=0.0, strict_low=True)

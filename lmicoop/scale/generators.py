@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .errors import InputValueError
-from .model.systems import Agent, Exosystem
+from ..errors import InputValueError
+from ..model.systems import Agent, Exosystem
 
 __all__ = [
     "Topology",
@@ -142,7 +142,7 @@ def thesis_exosystem() -> Exosystem:
 
 def combined_detectable(S: np.ndarray, Cws) -> bool:
     """PBH test of ``(S, col(Cw_1, ..., Cw_k))`` (Assumption 2.3.4)."""
-    from .corp.checks import pbh_defects
+    from ..corp.checks import pbh_defects
 
     q = S.shape[0]
     Cs = [np.atleast_2d(C) for C in Cws if np.size(C)]
@@ -225,7 +225,7 @@ def random_large_problem(N: int, *, n_dyn_types: int = 2, n_meas_groups: int = 2
     Measuring agents (a fraction of the active ones, at least one per group) get a leader
     link of weight ``leader_weight``; the measurement split is combined-detectable.
     """
-    from .scale.problem import LargeCORP
+    from .problem import LargeCORP
 
     rng = _rng(seed)
     top = random_digraph(N, mean_degree=mean_degree, kind=kind, passive_fraction=passive_fraction,

@@ -1,7 +1,7 @@
 """Exact (non-conservative) analysis of linear systems with constant delays.
 
 For ``x' = A0 x + sum_k A_k x(t - r_k h)`` (a
-:class:`~lmicoop.model.delays.DelaySystem` with constant delays) the
+:class:`~lmicoop.delay.systems.DelaySystem` with constant delays) the
 characteristic equation is
 
 .. math::
@@ -37,8 +37,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import InputValueError
-from ..model.delays import DelaySystem
 from ..validation import check_scalar
+from .systems import DelaySystem
 
 __all__ = [
     "Crossing",
@@ -459,7 +459,7 @@ def exact_delay_margin(system: DelaySystem, *, h_max: float | None = None) -> fl
 
     Examples
     --------
-    >>> from lmicoop.model.delays import DelaySystem
+    >>> from lmicoop.delay.systems import DelaySystem
     >>> sys = DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]])
     >>> round(exact_delay_margin(sys), 6)
     6.172581
@@ -490,7 +490,7 @@ def stability_windows(system: DelaySystem, h_max: float) -> list[tuple[float, fl
 
     Examples
     --------
-    >>> from lmicoop.model.delays import DelaySystem
+    >>> from lmicoop.delay.systems import DelaySystem
     >>> sys = DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]])
     >>> [(round(a, 4), round(b, 4)) for a, b in stability_windows(sys, 10.0)]
     [(0.0, 6.1726)]
@@ -532,7 +532,7 @@ def exact_gain_margin(
     Returns ``0.0`` when ``builder(mu_min)`` is not stable and ``mu_max`` when no
     loss of stability is seen up to ``mu_max``.  A numerical measurement (the
     grid may step over a narrow unstable gap), used to rate certificates of
-    :func:`lmicoop.synthesis.delay_lmi.certify_max_gain`.
+    :func:`lmicoop.delay.lk.certify_max_gain`.
     """
     h = check_scalar(h, name="h", low=0.0)
     mu_max = check_scalar(mu_max, name="mu_max", low=0.0, strict_low=True)

@@ -11,34 +11,17 @@ bounds, in one place::
     ex = dl.thesis_example_ch6()
     err = ex.observer_error(0.06)                       # observer error (7.4), 4 delay groups
     dl.certify_max_delay(err, variation="fast", method="jensen")   # vs (7.11): 0.0106
+
+Modules: :mod:`~lmicoop.delay.systems` (delay systems; observer error (7.4), predictor errors
+(6.4), (6.17), (6.34)), :mod:`~lmicoop.delay.lk` (Lyapunov-Krasovskii programs, the search
+and the certificate), :mod:`~lmicoop.delay.spectrum` (exact delay margins, characteristic
+roots), :mod:`~lmicoop.delay.closed_forms` (the thesis's closed-form bounds of ch. 6-7),
+:mod:`~lmicoop.delay.simulate` (delay-differential simulation), :mod:`~lmicoop.delay.cli`
+(``lmicoop delay-margin`` / ``certify-delay``), :mod:`~lmicoop.delay.thesis` (the ch. 6 and 7
+examples, ``lmicoop example ch6|ch7``).
 """
 
-from .analysis.delay_spectrum import (
-    Crossing,
-    delay_crossings,
-    exact_delay_margin,
-    exact_gain_margin,
-    rightmost_roots,
-    spectral_abscissa,
-    stability_windows,
-)
-from .model.delays import (
-    VARIATIONS,
-    DelaySystem,
-    check_variation,
-    observer_error_system,
-    predictor_error_system,
-)
-from .simulation.delay import DelayTrajectory, simulate_delay
-from .synthesis.delay_lmi import (
-    METHODS,
-    DelayBound,
-    certify_delay,
-    certify_max_delay,
-    certify_max_gain,
-    evaluate_expr,
-)
-from .synthesis.delay_thesis import (
+from .closed_forms import (
     D_bar_711,
     ThesisDelayExample,
     alpha_lmi,
@@ -60,6 +43,31 @@ from .synthesis.delay_thesis import (
     thesis_bounds_ch7,
     thesis_example_ch6,
     thesis_example_ch7,
+)
+from .lk import (
+    METHODS,
+    DelayBound,
+    certify_delay,
+    certify_max_delay,
+    certify_max_gain,
+    evaluate_expr,
+)
+from .simulate import DelayTrajectory, simulate_delay
+from .spectrum import (
+    Crossing,
+    delay_crossings,
+    exact_delay_margin,
+    exact_gain_margin,
+    rightmost_roots,
+    spectral_abscissa,
+    stability_windows,
+)
+from .systems import (
+    VARIATIONS,
+    DelaySystem,
+    check_variation,
+    observer_error_system,
+    predictor_error_system,
 )
 
 __all__ = [

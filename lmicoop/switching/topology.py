@@ -31,9 +31,9 @@ from numbers import Real
 import numpy as np
 
 from ..errors import DimensionError, InputValueError
+from ..model.graphs import Digraph
+from ..model.systems import Agent, Exosystem
 from ..validation import check_matrix
-from .graphs import Digraph
-from .systems import Agent, Exosystem
 
 __all__ = [
     "SwitchingTopology",
@@ -541,10 +541,10 @@ def check_switching(topology: SwitchingTopology, signal, *, feedback: str = "sta
 
     Returns
     -------
-    lmicoop.checks.CheckReport
+    lmicoop.corp.checks.CheckReport
     """
     from ..corp.checks import CheckItem, CheckReport, check
-    from .problems import CORP
+    from ..model.problems import CORP
 
     if feedback not in ("state", "output"):
         raise InputValueError(f"feedback must be 'state' or 'output', got {feedback!r}")

@@ -37,8 +37,8 @@ from scipy.linalg import block_diag, expm
 
 from ..errors import DimensionError, InputValueError
 from ..model import CORP, Agent, Digraph, Exosystem
-from ..model.delays import DelaySystem, observer_error_system, predictor_error_system
 from ..validation import check_matrix, check_scalar
+from .systems import DelaySystem, observer_error_system, predictor_error_system
 
 __all__ = [
     "gamma_star",
@@ -359,7 +359,7 @@ class ThesisDelayExample:
         """Ch. 7 observer error (7.4); ``delays="thesis"``: the four delay functions of (7.29)ff.
 
         Other values of ``delays`` are passed to
-        :func:`lmicoop.model.delays.observer_error_system` (e.g. ``"common"``).
+        :func:`lmicoop.delay.systems.observer_error_system` (e.g. ``"common"``).
         """
         groups = self.delay_groups if (isinstance(delays, str) and delays == "thesis") else delays
         return observer_error_system(self.corp, self.gains, mu, delays=groups)

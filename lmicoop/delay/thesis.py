@@ -8,7 +8,7 @@ errors and the tracking errors of the leader-follower synchronization like the
 thesis's Figs. 6.2-6.4 and 7.1-7.2, plus the noisy-measurement case (6.47)
 against the bound (6.51) of Section 6.3.
 
-Simulations (:func:`lmicoop.simulation.delay.simulate_delay`) integrate the
+Simulations (:func:`lmicoop.delay.simulate.simulate_delay`) integrate the
 whole closed loop ``z = [w; eta_1..eta_N; x_1..x_N]`` of (6.1), (6.3),
 (6.52)-(6.56) (resp. (7.2), (7.3), (7.24)-(7.27)) as one linear delay system;
 the noise ``xi_i = 0.3 sin^2 t`` of (6.47) is generated exactly by three extra
@@ -49,10 +49,10 @@ def followers_ch6(ex=None):
     """Followers of Example 6.5 / (7.30): double integrators, ``e = x1 - (w1 + w3)``.
 
     Returns ``(A, B, K1, K2)`` with ``K1 = [-8, -4]`` and ``K2 = U - K1 X`` from the
-    regulator equations (6.55) solved by :func:`lmicoop.synthesis.regulator.solve_regulator`.
+    regulator equations (6.55) solved by :func:`lmicoop.corp.regulator.solve_regulator`.
     """
-    from .corp.regulator import feedforward_gain, solve_regulator
-    from .synthesis.delay_thesis import thesis_example_ch6
+    from ..corp.regulator import feedforward_gain, solve_regulator
+    from .closed_forms import thesis_example_ch6
 
     ex = ex or thesis_example_ch6()
     agent = ex.corp.agents[0]
@@ -97,7 +97,7 @@ def closed_loop_ch6(ex, mu: float, *, tau1: float, tau2: float, K1=None, K2=None
     measurement channel of (6.47)).  Delays: term 1 is ``tau1`` (inter-agent),
     term 2 is ``tau2`` (measurements); ``h = max(tau1, tau2)``.
     """
-    from .model.delays import DelaySystem
+    from .systems import DelaySystem
 
     if K1 is None or K2 is None:
         _A, _B, K1, K2 = followers_ch6(ex)
@@ -139,7 +139,7 @@ def closed_loop_ch7(ex, mu: float, *, K1=None, K2=None):
     ``tau31``, ``tau10 = tau20``); returns ``(system, keys)`` with the group keys in
     term order (``ex.delay_functions[key]`` is the thesis's ``tau(t)``).
     """
-    from .model.delays import DelaySystem
+    from .systems import DelaySystem
 
     if K1 is None or K2 is None:
         _A, _B, K1, K2 = followers_ch6(ex)
@@ -255,7 +255,7 @@ def _table(title, thesis_rows, rows, exact, unit):
 
 def _save_certificates(out: Path, stem: str, rows, exact) -> bool:
     """Write each certified bound's certificate, re-load and verify it; check bound <= exact."""
-    from .certificate import Certificate
+    from ..certificate import Certificate
 
     ok = True
     for label, b in rows:
@@ -289,10 +289,10 @@ def run_ch6_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
     bound (6.51) of Section 6.3.  Returns True when every certificate verifies
     and lies below the exact limit and every simulation stays finite.
     """
-    from .analysis.delay_spectrum import exact_gain_margin, spectral_abscissa
-    from .simulation.delay import simulate_delay
-    from .synthesis.delay_lmi import certify_max_gain
-    from .synthesis.delay_thesis import thesis_bounds_ch6, thesis_example_ch6
+    from .closed_forms import thesis_bounds_ch6, thesis_example_ch6
+    from .lk import certify_max_gain
+    from .simulate import simulate_delay
+    from .spectrum import exact_gain_margin, spectral_abscissa
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -365,7 +365,7 @@ def _noisy_case(ex, out, mu, tau1, tau2, K1, K2, t_final, family, sa) -> bool:
     """
     from scipy.linalg import block_diag
 
-    from .simulation.delay import simulate_delay
+    from .simulate import simulate_delay
 
     h = max(tau1, tau2)
     free = closed_loop_ch6(ex, mu, tau1=tau1, tau2=tau2, K1=K1, K2=K2)
@@ -429,10 +429,10 @@ def run_ch7_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
     fast-varying bound.  Returns True when every certificate verifies and lies
     below the exact margin and every simulation stays finite.
     """
-    from .analysis.delay_spectrum import exact_delay_margin
-    from .simulation.delay import simulate_delay
-    from .synthesis.delay_lmi import certify_max_delay
-    from .synthesis.delay_thesis import thesis_bounds_ch7, thesis_example_ch6
+    from .closed_forms import thesis_bounds_ch7, thesis_example_ch6
+    from .lk import certify_max_delay
+    from .simulate import simulate_delay
+    from .spectrum import exact_delay_margin
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

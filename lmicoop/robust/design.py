@@ -66,7 +66,6 @@ from ..errors import (
 )
 from ..model.problems import CORP
 from ..model.systems import Agent
-from ..model.uncertainty import Uncertainty
 from ..validation import check_matrix, check_options, check_scalar
 from .internal_model import (
     InternalModel,
@@ -75,6 +74,7 @@ from .internal_model import (
     internal_model,
     internal_model_checks,
 )
+from .uncertainty import Uncertainty
 
 __all__ = [
     "RobustDesign",
@@ -346,7 +346,7 @@ def internal_model_gain(agent: Agent, im: InternalModel, *, decay: float = 0.5,
                         ) -> tuple[np.ndarray, np.ndarray]:
     """``K1, K2`` with ``A_nc`` (3.8) Hurwitz with decay rate ``decay`` (Remark 3.4.1).
 
-    The LMI of :func:`lmicoop.synthesis.stabilize.state_feedback_gain` on the augmented
+    The LMI of :func:`lmicoop.corp.stabilize.state_feedback_gain` on the augmented
     pair ``([[A, 0], [T2 C, T1]], [[B], [T2 D]])``: ``Aa Q + Q Aa^T + Ba Y + Y^T Ba^T +
     2 decay Q < 0``, ``Q >= I``, ``K = Y Q^{-1} = [K1, K2]``, minimising ``||K||_2``.
     """
@@ -524,7 +524,7 @@ class AgentRobustness:
 # checks
 # --------------------------------------------------------------------------------------
 def check_robust(problem: CORP, *, feedback: str = "state", ims=None) -> CheckReport:
-    """Standing assumptions of Chapter 3 as a :class:`~lmicoop.checks.CheckReport`.
+    """Standing assumptions of Chapter 3 as a :class:`~lmicoop.corp.checks.CheckReport`.
 
     Assumption 2.3.1 (exact, on the minimal polynomial), 2.3.2, the rank condition (3.7),
     the augmented pair of Remark 3.4.1, 2.3.3-2.3.5, the spanning tree and, for output
@@ -988,7 +988,7 @@ def design_robust_corp(problem: CORP, feedback: str = "state",
     decay_J : float, default 2.0
         Decay rate of ``A_i + J_i C_i`` when designing ``J``.
     observer_decay, observer_gain_bound : float, default 1.0, 20.0
-        Options of :func:`~lmicoop.synthesis.observer.design_observer`.
+        Options of :func:`~lmicoop.corp.observer.design_observer`.
     gain_bound : float, optional
         Bound on ``||[K1, K2]||_2`` in the gain LMI (default: minimised, unbounded).
     decay_fraction : float, default 0.5
@@ -1017,7 +1017,7 @@ def design_robust_corp(problem: CORP, feedback: str = "state",
     Examples
     --------
     >>> import lmicoop as lc  # doctest: +SKIP
-    >>> from lmicoop.reports_ch3 import ch3_problem, ch3_uncertainty  # doctest: +SKIP
+    >>> from lmicoop.robust.thesis import ch3_problem, ch3_uncertainty  # doctest: +SKIP
     >>> d = design_robust_corp(ch3_problem(), "output", ch3_uncertainty())  # doctest: +SKIP
     >>> d.verification.ok, d.eps_certified <= d.eps_exact  # doctest: +SKIP
     (True, True)

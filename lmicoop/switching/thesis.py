@@ -65,8 +65,8 @@ def _blk(*Ms):
 
 def ch4_topology(*, output_feedback: bool = True):
     """Example 4.5: three double integrators, leader ``S = blkdiag(S1, 2 S1)``, six graphs."""
-    from .model import Agent, Digraph, Exosystem
-    from .model.switching import SwitchingTopology
+    from ..model import Agent, Digraph, Exosystem
+    from .topology import SwitchingTopology
 
     S = _blk(S1, 2 * S1)
     A = np.array([[0.0, 1.0], [0.0, 0.0]])
@@ -86,7 +86,7 @@ def ch4_topology(*, output_feedback: bool = True):
 
 def ch4_signal(sequence=(1, 2, 3, 4, 5, 6), period: float = 1.0):
     """Eq. (4.29): the sequence repeated uniformly over the period ``T* = 1 s``."""
-    from .model.switching import PeriodicSignal
+    from .topology import PeriodicSignal
 
     return PeriodicSignal.uniform(sequence, period)
 
@@ -101,8 +101,8 @@ def ch4_thesis_gains(feedback: str = "state") -> dict:
 
 def ch4_reproduction() -> dict:
     """Thesis numbers of Example 4.5 recomputed (``K2_i``, ``R`` both ways, Floquet data)."""
-    from .corp.regulator import feedforward_gain, solve_regulator
-    from .synthesis.switching import (
+    from ..corp.regulator import feedforward_gain, solve_regulator
+    from .design import (
         averaged_matrix,
         monodromy,
         observer_error_system,
@@ -155,8 +155,8 @@ def ch5_topology(*, A22: float = -7.6932, B2: float = 176.9231, output_feedback:
 
     ``scale``: optional per-agent ``(a, b)`` factors on ``A22`` and ``B`` (parameter errors).
     """
-    from .model import Agent, Digraph, Exosystem
-    from .model.switching import SwitchingTopology
+    from ..model import Agent, Digraph, Exosystem
+    from .topology import SwitchingTopology
 
     S = _blk(S1, 10 * S1)
     agents = []
@@ -174,7 +174,7 @@ def ch5_topology(*, A22: float = -7.6932, B2: float = 176.9231, output_feedback:
 
 
 def ch5_signal(sequence=(1, 2, 3, 4, 5), period: float = 0.005):
-    from .model.switching import PeriodicSignal
+    from .topology import PeriodicSignal
 
     return PeriodicSignal.uniform(sequence, period)
 
@@ -274,11 +274,8 @@ def _thesis_loop_gains(top, feedback: str, thesis: dict) -> dict:
 
 def run_ch4_example(out_dir: Path, *, t_final: float = 120.0) -> bool:
     """Example 4.5: reproduce, design, certify (exact), verify, simulate, plot.  Returns ok."""
-    from .analysis.switching import averaged_R_certificate, averaging_report, rigorous_floquet
-    from .errors import AssumptionError
-    from .model.switching import DwellTimeClass, check_switching
-    from .simulation.switched import simulate_switched
-    from .synthesis.switching import (
+    from ..errors import AssumptionError
+    from .design import (
         SwitchedSystem,
         design_switching,
         dwell_time_certificate,
@@ -288,6 +285,9 @@ def run_ch4_example(out_dir: Path, *, t_final: float = 120.0) -> bool:
         periodic_certificate,
         periodic_instability_certificate,
     )
+    from .floquet import averaged_R_certificate, averaging_report, rigorous_floquet
+    from .simulate import simulate_switched
+    from .topology import DwellTimeClass, check_switching
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -406,8 +406,8 @@ def ch5_tracking(t_final: float = 20.0, *, delay: float = 1e-3, error: float = 0
     ``error``: motor parameters perturbed by ``+-error`` (``A22``, ``B``) per motor;
     ``delay``: communication delay of the observer data.  Returns tail maxima in percent.
     """
-    from .corp.regulator import feedforward_gain, solve_regulator
-    from .simulation.switched import SwitchedLoop, simulate_switched
+    from ..corp.regulator import feedforward_gain, solve_regulator
+    from .simulate import SwitchedLoop, simulate_switched
 
     top = ch5_topology()
     K1 = ch5_thesis_gains()["K1"]
@@ -433,9 +433,9 @@ def ch5_tracking(t_final: float = 20.0, *, delay: float = 1e-3, error: float = 0
 
 def run_ch5_example(out_dir: Path, *, t_final: float = 20.0) -> bool:
     """Section 5: networked Qube-Servo 2 motors; certificates, prior method, tracking errors."""
-    from .corp.regulator import feedforward_gain, solve_regulator
-    from .model.switching import check_switching
-    from .synthesis.switching import design_switching, prior_method_applicable
+    from ..corp.regulator import feedforward_gain, solve_regulator
+    from .design import design_switching, prior_method_applicable
+    from .topology import check_switching
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -30,12 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputValueError, LmicoopError
+from ..errors import InputValueError, LmicoopError
 
 __all__ = ["PROBLEM_PARAMS", "DESIGN_PARAMS", "SIM_PARAMS", "load_spec", "validate_spec",
            "expand_points", "run_point", "run_sweep", "cli_main"]
 
-#: Parameters of the problem family (:func:`lmicoop.generators.random_large_problem`).
+#: Parameters of the problem family (:func:`lmicoop.scale.generators.random_large_problem`).
 PROBLEM_PARAMS = {
     "N": int, "kind": str, "mean_degree": float, "passive_fraction": float, "window": int,
     "n_dyn_types": int, "n_meas_groups": int, "measuring_fraction": float,
@@ -47,7 +47,7 @@ DESIGN_PARAMS = {
     "gain_bound": float, "decay_fraction": float, "envelope_fraction": float, "feedback": str,
     "verify_mode": str, "observer_rtol": float,
 }
-#: Options of :func:`lmicoop.simulation.vectorized.simulate_large`.
+#: Options of :func:`lmicoop.scale.simulate.simulate_large`.
 SIM_PARAMS = {"t_final": float, "dt": float, "delay": float, "sim_seed": int}
 ALL_PARAMS = {**PROBLEM_PARAMS, **DESIGN_PARAMS, **SIM_PARAMS}
 TASKS = ("design", "simulation")
@@ -259,8 +259,8 @@ def run_point(point: dict, tasks=("design",)) -> dict:
     row = {k: v for k, v in point.items()}
     row.update(status="ok", error="")
     try:
+        from .design import design_corp_large
         from .generators import random_large_problem
-        from .scale.design import design_corp_large
 
         pargs = {k: point[k] for k in PROBLEM_PARAMS if k in point and k != "weight_noise"}
         prob = random_large_problem(**pargs)
@@ -276,7 +276,7 @@ def run_point(point: dict, tasks=("design",)) -> dict:
                    verified=bool(d.verification.ok) if d.verification is not None else None,
                    design_s=sum(d.timings.values()))
         if "simulation" in tasks:
-            from .simulation.vectorized import simulate_large
+            from .simulate import simulate_large
 
             tr = simulate_large(d, t_final=point.get("t_final", 10.0),
                                 dt=point.get("dt", 0.02), delay=point.get("delay", 0.0),
@@ -298,7 +298,7 @@ def _perturb_weights(prob, rel, seed):
     """Multiply every follower edge weight by ``1 + rel * U(-1, 1)`` (kept positive)."""
     import scipy.sparse as sp
 
-    from .scale.problem import LargeCORP
+    from .problem import LargeCORP
 
     rng = np.random.default_rng(10_000 + int(seed or 0))
     A = prob.adjacency.tolil()

@@ -1,1 +1,0 @@
-"""Simulators: static-graph closed loops (static.py) and delay systems (delay.py)."""

@@ -1,1 +1,0 @@
-"""Synthesis: regulator equations, stabilizing gains, distributed observer gains."""

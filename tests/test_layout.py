@@ -1,0 +1,71 @@
+"""The layout: one room per problem class over a small kernel; old import paths warn."""
+
+import importlib
+import re
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import pytest
+
+from lmicoop._imports import MOVED, REMOVED_PACKAGES
+
+ROOT = Path(__file__).resolve().parents[1]
+PKG = ROOT / "lmicoop"
+ROOMS = ("corp", "robust", "switching", "delay", "microgrid", "scale")
+
+
+def test_at_most_twelve_modules_at_the_package_root():
+    mods = sorted(p.name for p in PKG.glob("*.py"))
+    assert len(mods) <= 12, mods
+
+
+@pytest.mark.parametrize("old", sorted(MOVED))
+def test_old_path_warns_and_is_the_new_module(old):
+    sys.modules.pop(old, None)
+    with pytest.warns(DeprecationWarning, match=re.escape(MOVED[old])):
+        mod = importlib.import_module(old)
+    assert mod is importlib.import_module(MOVED[old])
+    assert mod.__spec__.name == MOVED[old]  # the alias did not rename the real module
+
+
+def test_nothing_in_the_project_uses_an_old_path():
+    old = sorted(set(MOVED) | set(REMOVED_PACKAGES), key=len, reverse=True)
+    rx = re.compile(r"(?<![\w.])(" + "|".join(map(re.escape, old)) + r")(?![\w])")
+    rel = re.compile(r"^\s*from \.+(synthesis|simulation|analysis|reports\w*|delay_cli|sweep|"
+                     r"generators|design|checks)\b", re.M)
+    bad = []
+    for folder in ("lmicoop", "tests", "bench", "examples"):
+        for f in (ROOT / folder).rglob("*.py"):
+            if f.name in ("_imports.py", "test_layout.py"):
+                continue
+            text = "\n".join(ln.split("#")[0] for ln in f.read_text().splitlines())
+            for m in rx.finditer(text):
+                if m.group(1) != "lmicoop.delay":
+                    bad.append(f"{f.relative_to(ROOT)}: {m.group(1)}")
+            if f.is_relative_to(PKG) and f.parent == PKG:
+                bad += [f"{f.relative_to(ROOT)}: .{m.group(1)}" for m in rel.finditer(text)]
+    assert not bad, bad
+
+
+def test_importing_the_rooms_and_verifying_imports_no_solver():
+    code = ("import sys, lmicoop as lc, lmicoop.certificate, lmicoop.verify;"
+            "[getattr(lc, r) for r in ('corp', 'robust', 'switching', 'scale')];"
+            "lc.robust.Uncertainty; lc.switching.PeriodicSignal; lc.corp.check;"
+            "bad = [m for m in ('cvxpy', 'clarabel', 'scs') if m in sys.modules];"
+            "print(bad); sys.exit(1 if bad else 0)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+@pytest.mark.parametrize("room", ROOMS)
+def test_every_name_of_a_room_resolves(room):
+    import lmicoop as lc
+
+    ns = getattr(lc, room)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        for name in ns.__all__:
+            assert getattr(ns, name) is not None, name
+    assert (ns.__doc__ or "").count("Modules:") == 1, f"{room}/__init__ docstring is not a map"

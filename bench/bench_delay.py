@@ -30,6 +30,7 @@ import numpy as np  # noqa: E402
 from lmicoop import delay as dl  # noqa: E402
 from lmicoop import sdp  # noqa: E402
 from lmicoop.delay import lk as D  # noqa: E402
+from lmicoop.delay import search, solve  # noqa: E402
 
 # ---------------------------------------------------------------------------
 # the previous implementation's pieces (for the side-by-side timing)
@@ -53,11 +54,11 @@ def _old_check_point(prog, values, margin, **_kw):
     return ok, slack
 
 
-class _OldCache(D._SolverCache):
+class _OldCache(solve._SolverCache):
     """No reuse: a new cp.Problem (with constants, no Parameters) at every point."""
 
     def get(self, i, prog):
-        return D._PartSolver(prog, parametrized=False)
+        return solve._PartSolver(prog, parametrized=False)
 
 
 def _old_search(test, lo, hi, *, rtol, max_steps, test_hi=True, tries=6):
@@ -79,12 +80,13 @@ def _old_search(test, lo, hi, *, rtol, max_steps, test_hi=True, tries=6):
 
 @contextlib.contextmanager
 def old_implementation():
-    saved = D._check_point, D._SolverCache, D._search
-    D._check_point, D._SolverCache, D._search = _old_check_point, _OldCache, _old_search
+    saved = solve._check_point, search._SolverCache, search._search
+    solve._check_point, search._SolverCache, search._search = (
+        _old_check_point, _OldCache, _old_search)
     try:
         yield
     finally:
-        D._check_point, D._SolverCache, D._search = saved
+        solve._check_point, search._SolverCache, search._search = saved
 
 
 # ---------------------------------------------------------------------------

@@ -19,16 +19,15 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from lmicoop.switching.design import (  # noqa: E402
-    SwitchedSystem,
-    design_switching,
-    minimum_dwell_time,
+from lmicoop.switching.design import design_switching
+from lmicoop.switching.dwell import minimum_dwell_time
+from lmicoop.switching.periodic import (
     monodromy_certificate,
-    observer_error_system,
     periodic_certificate,
     periodic_instability_certificate,
 )
 from lmicoop.switching.simulate import simulate_switched  # noqa: E402
+from lmicoop.switching.systems import SwitchedSystem, observer_error_system
 from lmicoop.switching.thesis import (  # noqa: E402
     averaging_counterexamples,
     ch4_signal,

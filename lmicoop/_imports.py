@@ -41,18 +41,18 @@ MOVED: dict[str, str] = {
     # ch. 3 -> robust/
     "lmicoop.model.uncertainty": "lmicoop.robust.uncertainty",
     "lmicoop.synthesis.internal_model": "lmicoop.robust.internal_model",
-    "lmicoop.synthesis.robust": "lmicoop.robust.design",
+    "lmicoop.synthesis.robust": "lmicoop.robust",  # split: every public name
     "lmicoop.simulation.robust": "lmicoop.robust.simulate",
     "lmicoop.reports_ch3": "lmicoop.robust.thesis",
     # ch. 4-5 -> switching/
     "lmicoop.model.switching": "lmicoop.switching.topology",
-    "lmicoop.synthesis.switching": "lmicoop.switching.design",
+    "lmicoop.synthesis.switching": "lmicoop.switching",  # split: every public name
     "lmicoop.analysis.switching": "lmicoop.switching.floquet",
     "lmicoop.simulation.switched": "lmicoop.switching.simulate",
     "lmicoop.reports_ch45": "lmicoop.switching.thesis",
     # ch. 6-7 -> delay/
     "lmicoop.model.delays": "lmicoop.delay.systems",
-    "lmicoop.synthesis.delay_lmi": "lmicoop.delay.lk",
+    "lmicoop.synthesis.delay_lmi": "lmicoop.delay",  # split: every public name
     "lmicoop.synthesis.delay_thesis": "lmicoop.delay.closed_forms",
     "lmicoop.analysis.delay_spectrum": "lmicoop.delay.spectrum",
     "lmicoop.simulation.delay": "lmicoop.delay.simulate",

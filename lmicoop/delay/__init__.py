@@ -13,14 +13,18 @@ bounds, in one place::
     dl.certify_max_delay(err, variation="fast", method="jensen")   # vs (7.11): 0.0106
 
 Modules: :mod:`~lmicoop.delay.systems` (delay systems; observer error (7.4), predictor errors
-(6.4), (6.17), (6.34)), :mod:`~lmicoop.delay.lk` (Lyapunov-Krasovskii programs, the search
-and the certificate), :mod:`~lmicoop.delay.spectrum` (exact delay margins, characteristic
-roots), :mod:`~lmicoop.delay.closed_forms` (the thesis's closed-form bounds of ch. 6-7),
+(6.4), (6.17), (6.34)), :mod:`~lmicoop.delay.lk` (Lyapunov-Krasovskii programs),
+:mod:`~lmicoop.delay.solve` (solve a program, re-check its point without the solver),
+:mod:`~lmicoop.delay.bound` (:class:`DelayBound` and its certificate),
+:mod:`~lmicoop.delay.search` (the certified searches ``certify_*``),
+:mod:`~lmicoop.delay.spectrum` (exact delay margins, characteristic roots),
+:mod:`~lmicoop.delay.closed_forms` (the thesis's closed-form bounds of ch. 6-7),
 :mod:`~lmicoop.delay.simulate` (delay-differential simulation), :mod:`~lmicoop.delay.cli`
 (``lmicoop delay-margin`` / ``certify-delay``), :mod:`~lmicoop.delay.thesis` (the ch. 6 and 7
 examples, ``lmicoop example ch6|ch7``).
 """
 
+from .bound import DelayBound
 from .closed_forms import (
     D_bar_711,
     ThesisDelayExample,
@@ -44,14 +48,8 @@ from .closed_forms import (
     thesis_example_ch6,
     thesis_example_ch7,
 )
-from .lk import (
-    METHODS,
-    DelayBound,
-    certify_delay,
-    certify_max_delay,
-    certify_max_gain,
-    evaluate_expr,
-)
+from .lk import METHODS, delay_lmi_program, evaluate_expr
+from .search import certify_delay, certify_max_delay, certify_max_gain
 from .simulate import DelayTrajectory, simulate_delay
 from .spectrum import (
     Crossing,
@@ -73,7 +71,8 @@ from .systems import (
 __all__ = [
     "Crossing", "D_bar_711", "DelayBound", "DelaySystem", "DelayTrajectory", "METHODS",
     "ThesisDelayExample", "VARIATIONS", "alpha_lmi", "c0_711", "certify_delay",
-    "certify_max_delay", "certify_max_gain", "check_variation", "delay_crossings", "eps_d",
+    "certify_max_delay", "certify_max_gain", "check_variation", "delay_crossings",
+    "delay_lmi_program", "eps_d",
     "evaluate_expr", "exact_delay_margin", "exact_gain_margin", "gamma_star", "mu_bar_623",
     "mu_bar_633", "mu_bar_643", "mu_bar_645", "mu_bar_646", "mu_star_723", "observer_M",
     "observer_error_system", "omega_prop1", "predictor_error_system", "rightmost_roots",

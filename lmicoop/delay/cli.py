@@ -154,7 +154,7 @@ def cmd_certify_delay(args) -> int:
     """
     import numpy as np
 
-    from .lk import certify_max_delay
+    from .search import certify_max_delay
     from .spectrum import exact_delay_margin
 
     system, opts = load_delay_file(args.file)

@@ -290,7 +290,7 @@ def run_ch6_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
     and lies below the exact limit and every simulation stays finite.
     """
     from .closed_forms import thesis_bounds_ch6, thesis_example_ch6
-    from .lk import certify_max_gain
+    from .search import certify_max_gain
     from .simulate import simulate_delay
     from .spectrum import exact_gain_margin, spectral_abscissa
 
@@ -430,7 +430,7 @@ def run_ch7_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
     below the exact margin and every simulation stays finite.
     """
     from .closed_forms import thesis_bounds_ch7, thesis_example_ch6
-    from .lk import certify_max_delay
+    from .search import certify_max_delay
     from .simulate import simulate_delay
     from .spectrum import exact_delay_margin
 

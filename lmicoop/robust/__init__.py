@@ -10,8 +10,10 @@
 
 Modules: :mod:`~lmicoop.robust.uncertainty` (perturbation directions, vertices (3.1)-(3.3)),
 :mod:`~lmicoop.robust.internal_model` (p-copy internal model (3.5), Remark 3.4.1),
-:mod:`~lmicoop.robust.design` (robust regulator, residual error, stability radius,
-:func:`design_robust_corp` and its certificate), :mod:`~lmicoop.robust.simulate` (the
+:mod:`~lmicoop.robust.residual` (closed loop (3.9) / (3.20), robust regulator equations,
+residual error), :mod:`~lmicoop.robust.radius` (stability limits, common Lyapunov radius,
+:func:`check_robust`), :mod:`~lmicoop.robust.claims` (the certificate's claims),
+:mod:`~lmicoop.robust.design` (:func:`design_robust_corp`), :mod:`~lmicoop.robust.simulate` (the
 original perturbed loop, Figs. 3.1-3.2), :mod:`~lmicoop.robust.thesis` (Example 3.6,
 ``lmicoop example ch3``).
 
@@ -27,17 +29,19 @@ _LAZY = {
     "require_marginal_spectrum": ".internal_model",
     "augmented_pair": ".internal_model", "rank_condition_defects": ".internal_model",
     "internal_model_checks": ".internal_model",
-    "RobustDesign": ".design", "design_robust_corp": ".design", "robust_closed_loop": ".design",
-    "internal_model_gain": ".design", "check_robust": ".design",
-    "RobustRegulatorSolution": ".design", "solve_robust_regulator": ".design",
-    "ResidualError": ".design", "residual_error": ".design", "common_period": ".design",
-    "StabilityLimit": ".design", "stability_limit_along": ".design", "AgentRobustness": ".design",
-    "certify_common_lyapunov": ".design", "stability_keys": ".design",
+    "robust_closed_loop": ".residual", "internal_model_gain": ".residual",
+    "RobustRegulatorSolution": ".residual", "solve_robust_regulator": ".residual",
+    "ResidualError": ".residual", "residual_error": ".residual", "common_period": ".residual",
+    "stability_keys": ".residual",
+    "check_robust": ".radius", "StabilityLimit": ".radius", "stability_limit_along": ".radius",
+    "AgentRobustness": ".radius", "certify_common_lyapunov": ".radius",
+    "RobustDesign": ".design", "design_robust_corp": ".design",
     "RobustTrajectory": ".simulate", "ResidualMatch": ".simulate", "simulate_robust": ".simulate",
     "residual_match": ".simulate", "robust_loop_matrix": ".simulate",
     "run_ch3_example": ".thesis",
     # the modules themselves: lc.robust.<module>
-    "design": "", "internal_model": "", "simulate": "", "thesis": "", "uncertainty": "",
+    "claims": "", "design": "", "internal_model": "", "radius": "", "residual": "",
+    "simulate": "", "thesis": "", "uncertainty": "",
 }
 __getattr__, __dir__ = lazy(__name__, _LAZY, globals())
 

@@ -21,9 +21,10 @@ import numpy as np
 from scipy.linalg import expm
 
 from ..corp.simulate import add_observer_rows
+from ..corp.stabilize import spectral_abscissa
 from ..errors import InputValueError
 from ..validation import check_scalar
-from .design import robust_closed_loop, spectral_abscissa
+from .residual import robust_closed_loop
 
 __all__ = ["RobustTrajectory", "ResidualMatch", "simulate_robust", "residual_match",
            "robust_loop_matrix"]
@@ -254,7 +255,7 @@ def residual_match(design, *, t_final: float | None = None, dt: float = 0.01,
     slowest spectral abscissa of the perturbed loops and of the observer, so the
     transient has decayed by about ``e^-12``.
     """
-    from .design import common_period
+    from .residual import common_period
 
     if not design.residuals or any(r is None for r in design.residuals):
         raise InputValueError("the design has no residual for every agent (no uncertainty, "

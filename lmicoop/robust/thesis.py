@@ -88,7 +88,7 @@ def ch3_cdf_uncertainty(problem=None):
 
 def residual_table(design, *, w0=None) -> list:
     """Per agent: the residual map ``R_i`` and its candidate norms (see
-    :meth:`~lmicoop.robust.design.ResidualError.norms`), next to the thesis value."""
+    :meth:`~lmicoop.robust.residual.ResidualError.norms`), next to the thesis value."""
     rows = []
     for k, res in enumerate(design.residuals):
         if res is None:
@@ -209,7 +209,8 @@ def _margin_table(design) -> str:
 def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
     """Example 3.6: internal model, gains, certificates (exact and fast), margins, residuals,
     simulations and plots.  Prints a report; returns overall success."""
-    from .design import design_robust_corp, robust_closed_loop
+    from .design import design_robust_corp
+    from .residual import robust_closed_loop
     from .simulate import residual_match, simulate_robust
 
     out = Path(out_dir)

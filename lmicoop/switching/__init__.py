@@ -10,8 +10,11 @@
     traj = sw.simulate_switched(d, sig, t_final=120.0)
 
 Modules: :mod:`~lmicoop.switching.topology` (topologies, periodic and dwell-time signals,
-the checks), :mod:`~lmicoop.switching.design` (averaged design, Lemma 4.3.2; periodic,
-monodromy and dwell-time certificates; :func:`design_switching`),
+the checks), :mod:`~lmicoop.switching.systems` (switched systems per mode: observer error
+(4.5), closed loop, monodromy), :mod:`~lmicoop.switching.averaged` (averaged observer design,
+Lemma 4.3.2, (4.8), (4.15)), :mod:`~lmicoop.switching.periodic` (clock-dependent Lyapunov
+and monodromy certificates of periodic signals), :mod:`~lmicoop.switching.dwell` (dwell-time
+classes), :mod:`~lmicoop.switching.design` (:func:`design_switching`),
 :mod:`~lmicoop.switching.floquet` (Floquet data and the averaged-matrix certificate),
 :mod:`~lmicoop.switching.simulate` (the original switched loop),
 :mod:`~lmicoop.switching.thesis` (Examples of ch. 4 and 5, ``lmicoop example ch4|ch5``).
@@ -40,21 +43,23 @@ from .topology import (
 )
 
 _LAZY = {
-    "SwitchedSystem": ".design", "observer_error_system": ".design",
-    "closed_loop_system": ".design", "prior_observer_matrices": ".design",
-    "integrated_laplacian": ".design", "averaged_zeta": ".design", "averaged_matrix": ".design",
-    "thesis_averaged_matrix": ".design", "AveragedObserver": ".design",
-    "design_averaged_observer": ".design", "PeriodicCertificate": ".design",
-    "periodic_certificate": ".design", "periodic_instability_certificate": ".design",
-    "monodromy_certificate": ".design", "DwellTimeCertificate": ".design",
-    "DwellBisection": ".design", "dwell_time_certificate": ".design",
-    "minimum_dwell_time": ".design", "maximum_dwell_time": ".design",
+    "SwitchedSystem": ".systems", "observer_error_system": ".systems",
+    "closed_loop_system": ".systems", "prior_observer_matrices": ".systems",
+    "prior_method_applicable": ".systems", "monodromy": ".systems",
+    "integrated_laplacian": ".averaged", "averaged_zeta": ".averaged",
+    "averaged_matrix": ".averaged", "thesis_averaged_matrix": ".averaged",
+    "AveragedObserver": ".averaged", "design_averaged_observer": ".averaged",
+    "PeriodicCertificate": ".periodic", "periodic_certificate": ".periodic",
+    "periodic_instability_certificate": ".periodic", "monodromy_certificate": ".periodic",
+    "DwellTimeCertificate": ".dwell", "DwellBisection": ".dwell",
+    "dwell_time_certificate": ".dwell", "minimum_dwell_time": ".dwell",
+    "maximum_dwell_time": ".dwell",
     "nonconvergence_certificate": ".design", "SwitchingDesign": ".design",
     "design_switching": ".design", "cascade_lyapunov": ".design",
-    "prior_method_applicable": ".design", "monodromy": ".design",
     "run_ch4_example": ".thesis", "run_ch5_example": ".thesis",
     # the modules themselves: lc.switching.<module>
-    "design": "", "simulate": "", "thesis": "", "topology": "",
+    "averaged": "", "design": "", "dwell": "", "periodic": "", "simulate": "",
+    "systems": "", "thesis": "", "topology": "",
 }
 __getattr__, __dir__ = lazy(__name__, _LAZY, globals())
 

@@ -47,7 +47,7 @@ class FloquetReport:
 
 def floquet(system, signal) -> FloquetReport:
     """Floating-point Floquet data of ``system`` under the periodic ``signal``."""
-    from .design import monodromy
+    from .systems import monodromy
 
     Phi = monodromy(system, signal)
     mult = np.linalg.eigvals(Phi)
@@ -73,7 +73,7 @@ def rigorous_floquet(system, signal, *, prec: int = 128) -> tuple[float, float]:
     data, ``Phi`` is enclosed with ``arb_mat.exp`` and its eigenvalues with ``acb_mat.eig``.
     """
     from ..verification.rigorous_expm import monodromy_enclosure, spectral_radius_bounds
-    from .design import _segments
+    from .systems import _segments
 
     segs = _segments(signal)
     modes = _exact_modes(system)
@@ -89,12 +89,8 @@ def averaging_report(topology, signal, G, mu: float) -> dict:
     matrix ``M_bar = (1/T) int M dt`` and its abscissa, the monodromy spectral radius and the
     Floquet exponent ``ln(rho)/T`` (negative: converges).
     """
-    from .design import (
-        _segments,
-        averaged_matrix,
-        observer_error_system,
-        thesis_averaged_matrix,
-    )
+    from .averaged import averaged_matrix, thesis_averaged_matrix
+    from .systems import _segments, observer_error_system
 
     T = signal.period
     R = averaged_matrix(topology, signal, G, mu)
@@ -132,16 +128,10 @@ def averaged_R_certificate(topology, signal, G, mu: float, *, verify_mode: str =
     """
     from scipy.linalg import solve_continuous_lyapunov
 
-    from .design import (
-        E,
-        _certify,
-        _one,
-        _segments,
-        _store_durations,
-        _tok,
-        averaged_matrix,
-        averaged_zeta,
-    )
+    from ..verification import expr as E
+    from .averaged import averaged_matrix, averaged_zeta
+    from .periodic import _store_durations
+    from .systems import _certify, _one, _segments, _tok
 
     segs = _segments(signal)
     N, q = topology.N, topology.q

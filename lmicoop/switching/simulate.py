@@ -2,7 +2,7 @@
 
 The simulated system is the *original* loop: leader ``w' = S w``, agents (2.1), distributed
 observers (4.2) (or the prior method's observer, see
-:func:`lmicoop.switching.design.prior_observer_matrices`), the control laws (4.3) or
+:func:`lmicoop.switching.systems.prior_observer_matrices`), the control laws (4.3) or
 (4.25)-(4.26).  Between switches the system is linear time-invariant and is propagated exactly
 with ``scipy.linalg.expm`` (cached per mode and step length).
 

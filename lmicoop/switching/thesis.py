@@ -102,12 +102,8 @@ def ch4_thesis_gains(feedback: str = "state") -> dict:
 def ch4_reproduction() -> dict:
     """Thesis numbers of Example 4.5 recomputed (``K2_i``, ``R`` both ways, Floquet data)."""
     from ..corp.regulator import feedforward_gain, solve_regulator
-    from .design import (
-        averaged_matrix,
-        monodromy,
-        observer_error_system,
-        thesis_averaged_matrix,
-    )
+    from .averaged import averaged_matrix, thesis_averaged_matrix
+    from .systems import monodromy, observer_error_system
 
     top = ch4_topology()
     sig = ch4_signal()
@@ -275,18 +271,12 @@ def _thesis_loop_gains(top, feedback: str, thesis: dict) -> dict:
 def run_ch4_example(out_dir: Path, *, t_final: float = 120.0) -> bool:
     """Example 4.5: reproduce, design, certify (exact), verify, simulate, plot.  Returns ok."""
     from ..errors import AssumptionError
-    from .design import (
-        SwitchedSystem,
-        design_switching,
-        dwell_time_certificate,
-        minimum_dwell_time,
-        nonconvergence_certificate,
-        observer_error_system,
-        periodic_certificate,
-        periodic_instability_certificate,
-    )
+    from .design import design_switching, nonconvergence_certificate
+    from .dwell import dwell_time_certificate, minimum_dwell_time
     from .floquet import averaged_R_certificate, averaging_report, rigorous_floquet
+    from .periodic import periodic_certificate, periodic_instability_certificate
     from .simulate import simulate_switched
+    from .systems import SwitchedSystem, observer_error_system
     from .topology import DwellTimeClass, check_switching
 
     out = Path(out_dir)
@@ -434,7 +424,8 @@ def ch5_tracking(t_final: float = 20.0, *, delay: float = 1e-3, error: float = 0
 def run_ch5_example(out_dir: Path, *, t_final: float = 20.0) -> bool:
     """Section 5: networked Qube-Servo 2 motors; certificates, prior method, tracking errors."""
     from ..corp.regulator import feedforward_gain, solve_regulator
-    from .design import design_switching, prior_method_applicable
+    from .design import design_switching
+    from .systems import prior_method_applicable
     from .topology import check_switching
 
     out = Path(out_dir)

@@ -8,6 +8,7 @@ import pytest
 import lmicoop.delay as dl
 from lmicoop.certificate import Certificate, canonical_hash
 from lmicoop.cli import main as cli_main
+from lmicoop.delay import bound
 from lmicoop.delay import lk as D
 from lmicoop.errors import CertificateError
 from lmicoop.verification.numbers import parse_number
@@ -123,7 +124,7 @@ def test_uncertified_bound_has_no_certificate(ex1):
 
 def test_certificate_that_does_not_verify_raises(ex1, monkeypatch):
     """A point that passes the point check but whose certificate does not verify is an error."""
-    real = D._build_certificate
+    real = bound._build_certificate
 
     def spoil(bound, system, point, kind, search):
         bad = dict(bound.decision)
@@ -132,7 +133,7 @@ def test_certificate_that_does_not_verify_raises(ex1, monkeypatch):
 
         return real(replace(bound, decision=bad), system, point, kind, search)
 
-    monkeypatch.setattr(D, "_build_certificate", spoil)
+    monkeypatch.setattr(bound, "_build_certificate", spoil)
     with pytest.raises(CertificateError):
         dl.certify_delay(ex1, 2.0, method="jensen")
 

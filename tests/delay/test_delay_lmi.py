@@ -8,12 +8,9 @@ import pytest
 from lmicoop import sdp
 from lmicoop.claims import Claim, Constraint
 from lmicoop.delay import lk as D
-from lmicoop.delay.lk import (
-    DelayBound,
-    certify_delay,
-    certify_max_delay,
-    certify_max_gain,
-)
+from lmicoop.delay import search, solve
+from lmicoop.delay.bound import DelayBound
+from lmicoop.delay.search import certify_delay, certify_max_delay, certify_max_gain
 from lmicoop.delay.systems import DelaySystem
 from lmicoop.errors import InputValueError, LmicoopError
 from lmicoop.verification.numbers import parse_number
@@ -221,11 +218,11 @@ def test_trees_accepted_by_the_verification_parser(ex1, thesis):
 def test_tampered_matrix_fails_the_check(ex1, wirtinger_point):
     b = wirtinger_point
     prog = D.delay_lmi_program(ex1, 5.0, method="wirtinger")
-    ok, _ = D._check_point(prog, b.decision, b.margin)
+    ok, _ = solve._check_point(prog, b.decision, b.margin)
     assert ok
     bad = dict(b.decision)
     bad["R1"] = 0.01 * bad["R1"]
-    ok, slack = D._check_point(prog, bad, b.margin)
+    ok, slack = solve._check_point(prog, bad, b.margin)
     assert not ok and min(slack.values()) < 0
 
 
@@ -268,15 +265,15 @@ def test_non_optimal_status_is_never_verified(ex1, monkeypatch):
         fake.h = h
         return real_build(system, h, spec)
 
-    monkeypatch.setattr(D.sdp, "solve_problem", fake)
-    monkeypatch.setattr(D, "_program_for", build)
+    monkeypatch.setattr(solve.sdp, "solve_problem", fake)
+    monkeypatch.setattr(search, "_program_for", build)
     b = certify_max_delay(ex1, method="jensen", h_max=4.4, rtol=1e-2)
     assert b.value <= 3.0
     assert all(s["verdict"] is None for s in b.steps if s["h"] > 3.0)
 
 
 def test_failed_check_is_never_verified(ex1, monkeypatch):
-    monkeypatch.setattr(D, "_check_point", lambda prog, values, margin: (False, {"x": -1.0}))
+    monkeypatch.setattr(solve, "_check_point", lambda prog, values, margin: (False, {"x": -1.0}))
     b = certify_max_delay(ex1, method="jensen", h_max=4.0)
     assert not b.certified and b.claims() == [] and b.constraints == ()
     assert all(s["verdict"] is not True for s in b.steps)
@@ -363,7 +360,7 @@ def test_search_finds_the_edge_and_reports_only_verified_points(edge, power, tes
             return None, _P(1e-12)  # sporadic "unknown" (solver trouble) near the edge
         return True, _P(min(1.0, (edge - x) ** power))
 
-    res = D._search(test, 1e-3, 1.0, rtol=1e-3, max_steps=60, test_hi=test_hi)
+    res = search._search(test, 1e-3, 1.0, rtol=1e-3, max_steps=60, test_hi=test_hi)
     assert (1.0 in calls) == test_hi
     assert len(calls) == len(set(calls)) <= 25  # no point solved twice
     assert res.best is not None and res.best <= edge
@@ -373,5 +370,5 @@ def test_search_finds_the_edge_and_reports_only_verified_points(edge, power, tes
 
 
 def test_search_with_nothing_verified():
-    res = D._search(lambda x: (None, _P(None)), 0.01, 1.0, rtol=1e-3, max_steps=40)
+    res = search._search(lambda x: (None, _P(None)), 0.01, 1.0, rtol=1e-3, max_steps=40)
     assert res.best is None and res.best_payload is None

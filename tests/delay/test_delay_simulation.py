@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from lmicoop.delay.lk import certify_delay
+from lmicoop.delay.search import certify_delay
 from lmicoop.delay.simulate import simulate_delay
 from lmicoop.delay.spectrum import spectral_abscissa
 from lmicoop.delay.systems import DelaySystem

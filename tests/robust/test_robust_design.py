@@ -6,14 +6,12 @@ import numpy as np
 import pytest
 
 import lmicoop as lc
+from lmicoop.corp.stabilize import spectral_abscissa
 from lmicoop.errors import AssumptionError, DimensionError, InputValueError
-from lmicoop.robust.design import (
-    design_robust_corp,
-    robust_closed_loop,
-    spectral_abscissa,
-    stability_limit_along,
-)
+from lmicoop.robust.design import design_robust_corp
 from lmicoop.robust.internal_model import internal_model
+from lmicoop.robust.radius import stability_limit_along
+from lmicoop.robust.residual import robust_closed_loop
 from lmicoop.robust.thesis import ch3_thesis_gains, ch3_uncertainty
 from lmicoop.robust.uncertainty import Uncertainty
 

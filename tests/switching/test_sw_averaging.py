@@ -6,15 +6,12 @@ import numpy as np
 import pytest
 
 from lmicoop.errors import AssumptionError
-from lmicoop.switching.design import (
-    averaged_matrix,
-    nonconvergence_certificate,
-    observer_error_system,
-    periodic_certificate,
-    periodic_instability_certificate,
-)
+from lmicoop.switching.averaged import averaged_matrix
+from lmicoop.switching.design import nonconvergence_certificate
 from lmicoop.switching.floquet import averaged_R_certificate, averaging_report, rigorous_floquet
+from lmicoop.switching.periodic import periodic_certificate, periodic_instability_certificate
 from lmicoop.switching.simulate import simulate_switched
+from lmicoop.switching.systems import observer_error_system
 from lmicoop.switching.thesis import ch4_signal
 
 

@@ -7,13 +7,8 @@ import pytest
 from scipy.linalg import expm
 
 from lmicoop.errors import AssumptionError, CertificateError
-from lmicoop.switching.design import (
-    SwitchedSystem,
-    dwell_time_certificate,
-    maximum_dwell_time,
-    minimum_dwell_time,
-    observer_error_system,
-)
+from lmicoop.switching.dwell import dwell_time_certificate, maximum_dwell_time, minimum_dwell_time
+from lmicoop.switching.systems import SwitchedSystem, observer_error_system
 from lmicoop.switching.topology import DwellTimeClass
 
 A1 = np.array([[0.0, 1.0], [-10.0, -1.0]])

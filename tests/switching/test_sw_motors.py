@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lmicoop.switching.design import design_switching, prior_method_applicable
+from lmicoop.switching.design import design_switching
+from lmicoop.switching.systems import prior_method_applicable
 from lmicoop.switching.thesis import ch5_signal, ch5_thesis_gains, ch5_topology, ch5_tracking
 from lmicoop.switching.topology import check_switching
 

@@ -12,12 +12,9 @@ from sw_helpers import rebuilt
 
 from lmicoop.certificate import Certificate
 from lmicoop.errors import CertificateError
-from lmicoop.switching.design import (
-    monodromy_certificate,
-    observer_error_system,
-    periodic_certificate,
-)
 from lmicoop.switching.floquet import floquet, rigorous_floquet
+from lmicoop.switching.periodic import monodromy_certificate, periodic_certificate
+from lmicoop.switching.systems import observer_error_system
 from lmicoop.switching.thesis import ch4_signal
 
 

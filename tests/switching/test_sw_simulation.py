@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from lmicoop.errors import InputValueError
-from lmicoop.switching.design import monodromy
 from lmicoop.switching.simulate import SwitchedLoop, loop_from_design, simulate_switched
+from lmicoop.switching.systems import monodromy
 from lmicoop.switching.topology import DwellTimeClass, SwitchingTimes
 
 

@@ -1,0 +1,371 @@
+"""Certified delay and gain bounds: :func:`certify_delay`, :func:`certify_max_delay`,
+:func:`certify_max_gain`.
+
+A bracketing search over the delay scale ``h`` (or the gain ``mu``) in which every accepted
+point is an LK program solved *and* re-checked without the solver
+(:mod:`~lmicoop.delay.solve`); "unknown" or an unverified point counts as a failure, so the
+returned bound is certified, never interpolated. The exact margin of
+:mod:`~lmicoop.delay.spectrum` caps the search where it is known.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from .. import sdp
+from ..errors import AssumptionError, InputValueError, LmicoopError
+from ..validation import check_options, check_scalar
+from .bound import DelayBound, _make_bound
+from .lk import _program_for, _spec
+from .solve import _margin_for, _SolverCache, _test_point
+from .systems import DelaySystem
+
+__all__ = ["certify_max_delay", "certify_max_gain", "certify_delay"]
+
+
+def _check_rtol(rtol) -> float:
+    return check_scalar(rtol, name="rtol", low=0.0, strict_low=True, high=0.5)
+
+
+#: First probe of a search, as a fraction of the way from ``lo`` to ``hi`` (see :func:`_search`).
+FIRST_PROBE = 0.95
+
+
+#: bracket below it.
+TOP_SKEW = 0.2
+
+
+def _search(test, lo: float, hi: float, *, rtol: float, max_steps: int, test_hi: bool = True,
+            tries: int = 6):
+    """Largest verified point of ``test`` in ``[lo, hi]``: a safeguarded bisection.
+
+    ``test(x)`` returns ``(verdict, point)``; only ``verdict is True`` counts
+    (anything else moves the upper end down), and the result is the largest
+    verified point with the bracket and every step, as in
+    :func:`lmicoop.sdp.bisect`.  Only the choice of the points differs:
+
+    * the first probe is ``lo + 0.95 (hi - lo)`` (the good LK methods certify
+      95-99.9 % of the exact limit); when it fails, the search halves towards
+      ``lo`` (up to ``tries`` times, then ``lo`` itself);
+    * ``hi`` is tried first only when ``test_hi``; when it is the exact limit
+      (no strict LMI holds there) it is never tried, and while no point has
+      failed the probes sit ``0.2`` of the bracket below it;
+    * when the two largest verified points have decreasing margins ``t`` below
+      the cap (``t`` is then informative: it vanishes at the edge of
+      feasibility), the next probe is the secant zero of ``t`` plus
+      ``rtol / 2`` (when that zero lies beyond the upper end, ``t`` is concave
+      there and the probe sits ``0.2`` of the bracket below the upper end); a
+      step that does not halve the bracket within two steps forces a bisection
+      step.
+    """
+    cache: dict = {}
+    steps: list = []
+
+    def run(x):
+        x = float(x)
+        if x not in cache:
+            cache[x] = test(x)
+            steps.append({"x": x, "verdict": cache[x][0]})
+        return cache[x]
+
+    def t_of(payload):
+        t = getattr(payload, "t", None)
+        return float(t) if t is not None and np.isfinite(t) else None
+
+    verified: list = []  # (x, t) of verified points
+    top_failed = False
+    if test_hi:
+        ok, payload = run(hi)
+        if ok is True:
+            return sdp.BisectionResult(hi, payload, (hi, hi), steps)
+        top_failed = True
+    a = best = best_payload = None
+    b = hi
+    x = lo + FIRST_PROBE * (hi - lo)
+    ok, payload = run(x)
+    if ok is True:
+        a, best, best_payload = x, x, payload
+        verified.append((x, t_of(payload)))
+    else:
+        b, top_failed = x, True
+        ladder = [lo + (x - lo) * 0.5**k for k in range(1, tries + 1)] + [lo]
+        for y in ladder:
+            ok, payload = run(y)
+            if ok is True:
+                a, best, best_payload = y, y, payload
+                verified.append((y, t_of(payload)))
+                break
+            b = y
+        if a is None:
+            return sdp.BisectionResult(None, None, (lo, lo), steps)
+    widths = [b - a]
+    force_bisect = False
+    for _ in range(max_steps):
+        if b - a <= rtol * max(abs(a), abs(b), 1e-12):
+            break
+        x = None
+        if not force_bisect and len(verified) >= 2:
+            (x1, t1), (x2, t2) = sorted(verified)[-2:]
+            if t1 is not None and t2 is not None and 0 < t2 < t1 < 0.99 and x2 > x1:
+                xs = x2 + t2 * (x2 - x1) / (t1 - t2)  # predicted edge
+                if xs >= b:  # t is concave here: the edge is close to b
+                    x = b - TOP_SKEW * (b - a)
+                elif xs > a:
+                    x = xs + 0.5 * rtol * abs(x2)  # just beyond: a failure closes the bracket
+                    if x >= b:  # the edge is within rtol of b: a success there closes it
+                        x = max(b - 0.9 * rtol * abs(b), 0.5 * (a + b))
+        if x is None:
+            x = 0.5 * (a + b) if top_failed else b - TOP_SKEW * (b - a)
+        ok, payload = run(x)
+        if ok is True:
+            a, best, best_payload = x, x, payload
+            verified.append((x, t_of(payload)))
+        else:
+            b, top_failed = x, True
+        widths.append(b - a)
+        force_bisect = len(widths) >= 3 and widths[-1] > 0.5 * widths[-3]
+    return sdp.BisectionResult(best, best_payload, (a, b), steps)
+
+
+def _default_h_max(system: DelaySystem) -> tuple[float, bool]:
+    """Exact constant-delay margin when finite (no sound certificate exceeds it), else 100.
+
+    Returns ``(h_max, is_exact_margin)``.
+    """
+    try:
+        from .spectrum import exact_delay_margin
+
+        hstar = exact_delay_margin(system)
+    except LmicoopError:
+        return 100.0, False
+    if np.isfinite(hstar) and hstar > 0:
+        return float(hstar), True
+    return 100.0, False
+
+
+def _require_delay_free_stable(system: DelaySystem) -> None:
+    """A search from ``h ~ 0`` needs ``A0 + sum_k A_k`` Hurwitz (stability at ``h = 0``)."""
+    ev = np.linalg.eigvals(system.delay_free_matrix())
+    a = float(np.max(ev.real))
+    if not a < 0:
+        raise AssumptionError(
+            f"{system.name}: the delay-free system A0 + sum_k A_k is not Hurwitz (spectral "
+            f"abscissa {a:.6g}), so it has no delay margin; to search a stability window away "
+            "from h = 0 give h_lo (see stability_windows)")
+
+
+def certify_delay(
+    system: DelaySystem,
+    h: float,
+    *,
+    variation: str = "constant",
+    rate: float | None = None,
+    method: str = "auto",
+    order: int | None = None,
+    margin: float | None = None,
+    **unknown,
+) -> DelayBound:
+    """Certify one delay scale ``h`` (no bisection).
+
+    Returns a :class:`DelayBound` whose ``value`` is ``h`` when the LMI at
+    ``h`` is feasible and passes the rigorous check, else ``None``; a
+    certified point carries its verified certificate (kind ``"delay-at-h"``).
+    """
+    check_options(unknown, (), where="certify_delay")
+    if not isinstance(system, DelaySystem):
+        raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
+    spec = _spec(variation, rate, method, order)
+    h = check_scalar(h, name="h", low=0.0, strict_low=True)
+    m = _margin_for(system, margin)
+    t0 = time.perf_counter()
+    log: list = []
+    verdict, point = _test_point(lambda: _program_for(system, h, spec), m, log, h, "h")
+    bis = sdp.BisectionResult(h if verdict else None, point if verdict else None, (h, h), [])
+    return _make_bound("h", h if verdict else None, bis, log, spec, m, t0, system,
+                       kind="delay-at-h", search={"h": h})
+
+
+def certify_max_delay(
+    system: DelaySystem,
+    *,
+    variation: str = "constant",
+    rate: float | None = None,
+    method: str = "auto",
+    order: int | None = None,
+    h_max: float | None = None,
+    h_lo: float | None = None,
+    rtol: float = 1e-3,
+    max_steps: int = 40,
+    margin: float | None = None,
+    **unknown,
+) -> DelayBound:
+    """Largest verified delay scale ``h`` of a Lyapunov–Krasovskii LMI.
+
+    A bisection that starts high (:func:`_search`) over ``h in [h_lo, h_max]``; at each
+    point the LMI is solved maximising a common margin, and the point counts as
+    verified only if the solver status is optimal, the margin reached is at
+    least ``10 * margin`` and :func:`_check_point` (exact rationals, no solver)
+    proves every LMI with ``margin``.  Any other outcome is "not verified": the bound
+    moves down, never up, and the reported value is the largest verified point
+    (below the bracket's top).
+
+    Parameters
+    ----------
+    system : DelaySystem
+    variation : {"constant", "rate", "fast"}
+        Constant delays ``tau_k = r_k h`` (the certificate is for that ``h``),
+        or time-varying delays ``tau_k(t) in [r_k h_min, r_k h]`` with
+        ``tau_k' <= rate`` (``"rate"``) or no rate bound (``"fast"``).
+    rate : float, optional
+        The rate bound ``d`` (``variation="rate"`` only).
+    method : {"auto", "jensen", "wirtinger", "bessel-legendre"}
+        ``"auto"``: Bessel–Legendre of order 2 for constant delays, Wirtinger
+        with reciprocally convex combination for time-varying ones.
+    order : int, optional
+        Bessel–Legendre order ``N`` (default 2).
+    h_max : float, optional
+        Upper end of the search; default: the exact constant-delay margin
+        (:func:`lmicoop.delay.spectrum.exact_delay_margin`) when
+        finite, else 100.
+    h_lo : float, optional
+        Lower end (tested first); default ``1e-3 h_max`` (above ``h_min`` for
+        time-varying delays).
+    rtol : float
+        Relative width of the final bracket.
+    margin : float, optional
+        Check margin; default ``1e-9 * system.scale``.
+
+    Returns
+    -------
+    DelayBound
+
+    Notes
+    -----
+    Bisection presumes the certifiable set is an interval starting at
+    ``h_lo``; a constant-delay certificate at ``h`` speaks of that ``h`` only
+    (stability can be lost and regained as ``h`` grows, see
+    :func:`lmicoop.delay.spectrum.stability_windows`).
+
+    References
+    ----------
+    Seuret & Gouaisbaut, Automatica 49 (2013) and SCL 81 (2015); Park, Ko & Jeong,
+    Automatica 47 (2011); Fridman & Shaked, IEEE TAC 47 (2002).
+
+    Examples
+    --------
+    >>> from lmicoop.delay.systems import DelaySystem
+    >>> sys = DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]])
+    >>> b = certify_max_delay(sys, method="jensen", h_max=5.0)
+    >>> round(b.value, 2)
+    4.47
+    """
+    check_options(unknown, (), where="certify_max_delay")
+    if not isinstance(system, DelaySystem):
+        raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
+    spec = _spec(variation, rate, method, order)
+    rtol = _check_rtol(rtol)
+    m = _margin_for(system, margin)
+    t0 = time.perf_counter()
+    floor = system.h_min if spec["variation"] != "constant" else 0.0
+    if h_lo is None and floor == 0.0:
+        _require_delay_free_stable(system)
+    exact_top = h_max is None
+    if h_max is None:
+        h_max, exact_top = _default_h_max(system)
+    h_max = check_scalar(h_max, name="h_max", low=0.0, strict_low=True)
+    if h_max <= floor:
+        raise InputValueError(f"h_max = {h_max} must exceed h_min = {floor}")
+    explicit_lo = h_lo is not None
+    if h_lo is None:
+        h_lo = max(1e-3 * h_max, floor + 1e-3 * (h_max - floor))
+    h_lo = check_scalar(h_lo, name="h_lo", low=0.0, strict_low=True)
+    if not floor < h_lo < h_max:
+        raise InputValueError(f"need h_min < h_lo < h_max, got h_lo = {h_lo}, h_max = {h_max}")
+    log: list = []
+    cache = _SolverCache(parametrized=True)
+
+    def test(h):
+        return _test_point(lambda: _program_for(system, h, spec), m, log, h, "h", cache)
+
+    bis = _search(test, h_lo, h_max, rtol=rtol, max_steps=max_steps, test_hi=not exact_top)
+    search = {"h_lo": h_lo, "h_max": h_max, "h_lo_given": explicit_lo, "rtol": rtol,
+              "max_steps": max_steps, "h_max_is_exact_margin": exact_top}
+    return _make_bound("h", bis.best, bis, log, spec, m, t0, system, search=search)
+
+
+def certify_max_gain(
+    builder: Callable[[float], DelaySystem],
+    h: float,
+    *,
+    mu_max: float,
+    mu_min: float | None = None,
+    variation: str = "constant",
+    rate: float | None = None,
+    method: str = "auto",
+    order: int | None = None,
+    rtol: float = 1e-3,
+    max_steps: int = 40,
+    margin: float | None = None,
+    mu_max_is_limit: bool = False,
+    **unknown,
+) -> DelayBound:
+    """Largest verified gain ``mu`` of a family ``mu -> DelaySystem`` at delay scale ``h``.
+
+    Same verification rules and search as :func:`certify_max_delay` over
+    ``mu in [mu_min, mu_max]`` (default ``mu_min = 1e-3 mu_max``);
+    ``mu_max_is_limit=True`` says ``mu_max`` is known not to be certifiable
+    (e.g. the exact gain margin of
+    :func:`lmicoop.delay.spectrum.exact_gain_margin`), so it is not
+    tried.  Typical use: the low-gain parameter of the Chapter 6/7
+    observers, e.g. ``builder = lambda mu: predictor_error_system(corp, G, mu,
+    tau1=1.2, tau2=1.2)`` at ``h = 1.2``.
+
+    Returns
+    -------
+    DelayBound
+        ``parameter="gain"``; ``value`` is the certified ``mu``.
+    """
+    check_options(unknown, (), where="certify_max_gain")
+    if not callable(builder):
+        raise InputValueError("builder must be a callable mu -> DelaySystem")
+    spec = _spec(variation, rate, method, order)
+    h = check_scalar(h, name="h", low=0.0, strict_low=True)
+    mu_max = check_scalar(mu_max, name="mu_max", low=0.0, strict_low=True)
+    if mu_min is None:
+        mu_min = 1e-3 * mu_max
+    mu_min = check_scalar(mu_min, name="mu_min", low=0.0, strict_low=True)
+    if not mu_min < mu_max:
+        raise InputValueError(f"need mu_min < mu_max, got [{mu_min}, {mu_max}]")
+    rtol = _check_rtol(rtol)
+    t0 = time.perf_counter()
+    log: list = []
+    margins: dict = {}
+    systems: dict = {}
+
+    def test(mu):
+        try:
+            system = builder(mu)
+        except LmicoopError:
+            raise
+        except Exception as exc:  # a user callable: report it in one line
+            raise InputValueError(f"builder({mu:g}) failed: {type(exc).__name__}: {exc}") from None
+        if not isinstance(system, DelaySystem):
+            raise InputValueError(
+                f"builder({mu:g}) returned {type(system).__name__}, not a DelaySystem"
+            )
+        margins[mu] = _margin_for(system, margin)
+        systems[mu] = system
+        prog = _program_for(system, h, spec)
+        return _test_point(lambda: prog, margins[mu], log, mu, "gain")
+
+    bis = _search(test, mu_min, mu_max, rtol=rtol, max_steps=max_steps,
+                  test_hi=not mu_max_is_limit)
+    m = margins.get(bis.best, next(iter(margins.values()), 0.0))
+    system = systems.get(bis.best, next(iter(systems.values()), None))
+    search = {"h": h, "mu_min": mu_min, "mu_max": mu_max, "rtol": rtol, "max_steps": max_steps,
+              "mu_max_is_limit": bool(mu_max_is_limit)}
+    return _make_bound("gain", bis.best, bis, log, spec, m, t0, system, fixed_h=h,
+                       search=search)

@@ -1,0 +1,276 @@
+"""Solving a Lyapunov-Krasovskii program and re-checking its point without the solver.
+
+The solver only proposes a point: :func:`_check_point` decides it with the rigorous
+definiteness test of :mod:`lmicoop.verification.definiteness` (fast mode, with an exact
+re-check of any LMI fast mode does not prove). :class:`_SolverCache` compiles a program's
+structure once per search (cvxpy Parameters for the powers of the delay scale), and
+:func:`_test_point` is one probe of the search: solve, then check at the margin.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import cvxpy as cp
+import numpy as np
+
+from .. import sdp
+from ..validation import check_scalar
+from ..verification.definiteness import decide_constraint
+from ..verification.numbers import ExactMatrix
+from .lk import _assemble, _Program
+from .systems import DelaySystem
+
+__all__ = []
+
+
+#: Mode of the rigorous point check (:func:`lmicoop.verification.definiteness.decide_constraint`):
+#: ``"fast"`` (Rump's test with rigorous floating-point error bounds, ~10x faster here),
+#: with an exact re-check of any LMI fast mode does not prove.
+CHECK_MODE = "fast"
+
+
+MARGIN_REL = 1e-9  # symmetric decision matrices: sum of traces <= sum of sizes
+
+
+#: :func:`_check_point` decides, so Clarabel's tolerances are relaxed to 1e-7 (at
+#: 1e-9 it often stops "almost solved" on these badly scaled LMIs, a status we must
+#: treat as unknown), and the SCS fallback gets few iterations.
+SOLVER_SETTINGS = {
+    "CLARABEL": {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7, "max_iter": 200},
+    "SCS": {"max_iters": 2000},
+}
+
+
+SAFETY = 10.0
+
+
+# ---------------------------------------------------------------------------
+# solving and the solver-free check
+# ---------------------------------------------------------------------------
+
+
+# ---------------------------------------------------------------------------
+# solving (cvxpy, compiled once per search) and the rigorous check
+# ---------------------------------------------------------------------------
+
+
+class _PartSolver:
+    """The SDP of one part: maximise the common margin ``t`` of its LMIs.
+
+    Each LMI is ``sum_p g^p F_p(X)`` (divided by ``g^shift``); with
+    ``parametrized=True`` the ``g^p`` are cvxpy Parameters, so the problem is
+    compiled once and re-solved for every ``h`` of a search.  Symmetric
+    decision matrices are normalised by the sum of their traces (the LMIs are
+    homogeneous), and ``t <= 1``.
+    """
+
+    def __init__(self, prog: _Program, parametrized: bool = True):
+        self.signature = _signature(prog)
+        self.parametrized = parametrized
+        self.variables = dict(prog.variables)
+        X = {}
+        for name, (r, c, symm) in prog.variables.items():
+            X[name] = cp.Variable((r, c), symmetric=True) if symm else cp.Variable((r, c))
+        t = cp.Variable()
+        self.X, self.t = X, t
+        self.params: dict = {}
+        gf = float(prog.g)
+        cons = []
+        for lmi in prog.lmis:
+            by_q: dict = {}
+            for term in lmi.terms:
+                Xv = X[term.var]
+                for p, pairs in term.parts().items():
+                    for c, La, Rb in pairs:
+                        e = La.T @ Xv @ Rb
+                        if term.he:
+                            e = e + e.T
+                        by_q.setdefault(p - lmi.shift, []).append(c * e)
+            F = 0
+            for q, exprs in sorted(by_q.items()):
+                Fq = cp.sum(exprs) if len(exprs) > 1 else exprs[0]
+                if q == 0:
+                    F = F + Fq
+                elif parametrized:
+                    if q not in self.params:
+                        self.params[q] = cp.Parameter(nonneg=True, value=gf**q)
+                    F = F + self.params[q] * Fq
+                else:
+                    F = F + gf**q * Fq
+            Fs = sdp.sym(F)
+            eye = np.eye(lmi.size)
+            cons.append(Fs + t * eye << 0 if lmi.sense == "<" else Fs - t * eye >> 0)
+        sym_names = [k for k, (_r, _c, symm) in prog.variables.items() if symm]
+        cons.append(sum(cp.trace(X[k]) for k in sym_names)
+                    <= sum(prog.variables[k][0] for k in sym_names))
+        cons.append(t <= 1)
+        self.prob = cp.Problem(cp.Maximize(t), cons)
+
+    def solve(self, g: Fraction):
+        gf = float(g)
+        for q, par in self.params.items():
+            par.value = gf**q
+        res = sdp.solve_problem(self.prob, variables={**self.X, "t": self.t},
+                                settings=SOLVER_SETTINGS)
+        values = {}
+        for name, (_r, _c, symm) in self.variables.items():
+            if name in res.values:
+                v = np.array(res.values[name], dtype=float)
+                values[name] = (v + v.T) / 2 if symm else v
+        tval = float(res.values["t"]) if "t" in res.values else None
+        return res, values, tval
+
+
+def _signature(prog: _Program):
+    return (tuple(sorted(prog.variables.items())),
+            tuple((lmi.name, lmi.size, lmi.sense, lmi.shift, len(lmi.terms)) for lmi in prog.lmis))
+
+
+class _SolverCache:
+    """Compiled part SDPs of one search (reused while the program structure is the same)."""
+
+    def __init__(self, parametrized: bool = True):
+        self.parametrized = parametrized
+        self.solvers: dict = {}
+
+    def get(self, i: int, prog: _Program) -> _PartSolver:
+        s = self.solvers.get(i)
+        if s is None or s.signature != _signature(prog):
+            s = _PartSolver(prog, self.parametrized)
+            self.solvers[i] = s
+        return s
+
+
+def _solve_program(prog: _Program, cache: _SolverCache | None = None):
+    """Solve every exactly decoupled part; assemble the whole system's decision matrices.
+
+    The status is ``"optimal"`` only when every part's is, and ``t`` is the
+    smallest margin of the parts (in the solver's scaling).
+    """
+    parts = prog.parts or [(list(range(prog.n)), prog)]
+    part_values, ts, statuses, solvers, attempts = [], [], [], [], []
+    for i, (idx, part) in enumerate(parts):
+        solver = cache.get(i, part) if cache is not None else _PartSolver(part, False)
+        res, vals, tval = solver.solve(part.g)
+        part_values.append((idx, vals))
+        ts.append(tval)
+        statuses.append(res.status)
+        solvers.append(res.solver)
+        attempts.extend(res.attempts)
+    status = "optimal" if all(st == "optimal" for st in statuses) else next(
+        st for st in statuses if st != "optimal")
+    tval = None if any(t is None for t in ts) else min(ts)
+    complete = all(set(vals) == set(part.variables) for (_i, vals), (_j, part)
+                   in zip(part_values, parts))
+    if not complete:
+        values = {}
+    elif len(parts) == 1:
+        values = part_values[0][1]
+    else:
+        values = _assemble(prog, part_values)
+    res = sdp.SolveResult(status, {}, None, "+".join(sorted(set(solvers))), attempts)
+    return res, values, tval
+
+
+def _exact_env(prog: _Program, values: dict) -> dict | None:
+    env = {}
+    for name, v in {**prog.data, **values}.items():
+        a = np.atleast_2d(np.asarray(v, dtype=float))
+        if not np.all(np.isfinite(a)):
+            return None
+        env[name] = ExactMatrix.from_floats(a)
+    return env
+
+
+def _check_point(prog: _Program, values: dict, margin: float, *,
+                 mode: str | None = None) -> tuple[bool, dict]:
+    """Rigorous, solver-free check of every LMI of ``prog`` at the decision matrices ``values``.
+
+    The system data and the decision matrices are read as exact rationals
+    (:meth:`ExactMatrix.from_floats`); each LMI's expression tree is decided by
+    :func:`lmicoop.verification.definiteness.decide_constraint` with the margin
+    ``margin * g^shift`` (the tree of a ``shift = 1`` LMI is ``g`` times the
+    solver's LMI).  A point passes only when every LMI is ``"proved"``.
+
+    Returns
+    -------
+    ok : bool
+    slack : dict
+        LMI name -> certified margin (in the solver's scaling; the float
+        estimate when nothing was certified), positive when it holds.
+    """
+    mode = CHECK_MODE if mode is None else mode
+    missing = [k for k in prog.variables if k not in values]
+    if missing:
+        return False, {missing[0]: float("nan")}
+    env = _exact_env(prog, values)
+    if env is None:
+        return False, {"values": float("nan")}
+    slack = {}
+    ok = True
+    for lmi in prog.lmis:
+        scale = prog.g**lmi.shift
+        tree = lmi.tree()
+        d = decide_constraint(tree, env, lmi.sense, Fraction(margin) * scale, mode=mode,
+                              context=f"LMI '{lmi.name}'")
+        if d.status != "proved" and mode == "fast":
+            d = decide_constraint(tree, env, lmi.sense, Fraction(margin) * scale, mode="exact",
+                                  context=f"LMI '{lmi.name}'")
+        if d.certified_margin is not None:
+            s = float(d.certified_margin / scale)
+        elif d.estimate is not None:
+            s = float(d.estimate) / float(scale)
+        else:
+            s = float("nan")
+        slack[lmi.name] = s
+        if d.status != "proved":
+            ok = False
+    return ok, slack
+
+
+@dataclass
+class _Point:
+    program: _Program
+    values: dict
+    t: float | None
+    slack: dict
+    status: str
+    attempts: list = field(default_factory=list)
+
+
+def _test_point(prog_fn: Callable[[], _Program], margin: float, log: list, x: float, label,
+                cache: _SolverCache | None = None):
+    t0 = time.perf_counter()
+    prog = prog_fn()
+    res, values, tval = _solve_program(prog, cache)
+    t1 = time.perf_counter()
+    entry = {label: x, "status": res.status, "t": tval}
+    verdict: bool | None
+    slack: dict = {}
+    if res.status != "optimal" or tval is None:
+        verdict = None
+    elif tval < 0:
+        verdict = False
+    elif tval < SAFETY * margin:
+        verdict = None
+    else:
+        ok, slack = _check_point(prog, values, margin)
+        verdict = True if ok else None
+        finite = [v for v in slack.values() if np.isfinite(v)]
+        entry["min_slack"] = min(finite) if finite else None
+        entry["check_s"] = round(time.perf_counter() - t1, 4)
+    entry["verdict"] = verdict
+    entry["time_s"] = round(time.perf_counter() - t0, 4)
+    entry["solver"] = res.solver
+    log.append(entry)
+    return verdict, _Point(prog, values, tval, slack, res.status, list(res.attempts))
+
+
+def _margin_for(system: DelaySystem, margin) -> float:
+    if margin is None:
+        return MARGIN_REL * system.scale
+    return check_scalar(margin, name="margin", low=0.0, strict_low=True)

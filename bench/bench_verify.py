@@ -24,7 +24,9 @@ import scipy.linalg as sla
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from lmicoop.verification import expr as X  # noqa: E402
-from lmicoop.verification.definiteness import decide  # noqa: E402
+from lmicoop.verification import expr_float as XF  # noqa: E402
+from lmicoop.verification import expr_symmetry as XS  # noqa: E402
+from lmicoop.verification.definiteness import decide
 from lmicoop.verification.numbers import decode_matrix, encode_matrix  # noqa: E402
 
 TARGETS = {60: 0.1, 120: 0.3, 250: 1.5}
@@ -107,8 +109,8 @@ def run_fast_lmi(n: int) -> dict:
     d = None
     for _ in range(RUNS):
         t0 = time.perf_counter()
-        V, E = X.eval_float(tree, env)
-        sym = X.structurally_symmetric(tree, env)
+        V, E = XF.eval_float(tree, env)
+        sym = XS.structurally_symmetric(tree, env)
         d = decide((V, E), "<", "1/2", mode="fast", symmetric=sym)
         times.append(time.perf_counter() - t0)
     return {

@@ -133,14 +133,14 @@ class VerificationReport:
 
 def _decide_constraint(con, env, mode: str):
     """Evaluate one constraint (exactly or with rigorous float error) and decide it."""
-    from .verification import definiteness, expr
+    from .verification import definiteness, expr, expr_float, expr_symmetry
     from .verification.numbers import parse_number
 
     margin = parse_number(con.margin)
     rows, cols = _shape_of(con, env)
     use = mode if mode != "auto" else ("exact" if rows <= EXACT_AUTO_LIMIT else "fast")
     ctx = f"constraint '{con.name}'"
-    from .verification.sparse import maybe_decide  # large sparse blocks (issue 8)
+    from .verification.sparse_decide import maybe_decide  # large sparse blocks (issue 8)
 
     if (d := maybe_decide(con, env, margin, use, rows)) is not None:
         return d, use
@@ -152,8 +152,9 @@ def _decide_constraint(con, env, mode: str):
     if use == "exact":
         F = expr.eval_exact(con.expr, env, context=ctx)
         return definiteness.decide(F, con.sense, margin, mode="exact"), use
-    V, E = expr.eval_float(con.expr, env, context=ctx)
-    symmetric = rows == cols == 1 or expr.structurally_symmetric(con.expr, env, context=ctx)
+    V, E = expr_float.eval_float(con.expr, env, context=ctx)
+    symmetric = rows == cols == 1 or expr_symmetry.structurally_symmetric(con.expr, env,
+                                                                          context=ctx)
     return definiteness.decide((V, E), con.sense, margin, mode="fast", symmetric=symmetric), use
 
 
@@ -165,11 +166,11 @@ def _decide_ball(con, env, margin, ctx):
     ``C <= -(m + rho) I`` proves ``F <= -m I`` (likewise for the other senses), and
     ``||C||_F <= b - rho`` proves ``||F||_F <= b``.  A ball never refutes: failures are unknown.
     """
-    from .verification import definiteness, expr
-    from .verification.definiteness import Decision, _sqrt_up, decimal_floor
+    from .verification import definiteness, expr_float
+    from .verification.decision import Decision, _sqrt_up, decimal_floor
 
     try:
-        C, R = expr.eval_ball(con.expr, env, context=ctx)
+        C, R = expr_float.eval_ball(con.expr, env, context=ctx)
     except VerificationError as exc:  # e.g. the enclosure overflows double precision
         return Decision("unknown", None, None, "exact-ball", "", str(exc), con.sense, margin)
     if not all(map(lambda x: x == x and x != float("inf"), R.ravel().tolist())):

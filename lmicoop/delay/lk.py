@@ -43,6 +43,7 @@ import numpy as np
 from ..errors import InputValueError
 from ..validation import check_scalar
 from ..verification import expr as E
+from ..verification import expr_float as EF
 from ..verification.numbers import ExactMatrix
 from .systems import DelaySystem, check_variation
 
@@ -98,11 +99,11 @@ def evaluate_expr(tree: dict, values: dict) -> np.ndarray:
     """Value of an expression tree for float matrices ``values`` (name -> array).
 
     The floating-point evaluator of :mod:`lmicoop.verification.expr`
-    (:func:`~lmicoop.verification.expr.eval_float`) without its error bound.
+    (:func:`~lmicoop.verification.expr_float.eval_float`) without its error bound.
     """
     env = {k: ExactMatrix.from_floats(np.atleast_2d(np.asarray(v, dtype=float)))
            for k, v in values.items()}
-    return E.eval_float(tree, env)[0]
+    return EF.eval_float(tree, env)[0]
 
 
 # ---------------------------------------------------------------------------

@@ -239,7 +239,7 @@ class StructuredCertificate:
         (exact evaluation everywhere; large sparse blocks are then decided by the banded
         test on the exactly rounded matrix) or ``"fast"``.
         """
-        from ..verification.sparse import decide_constraint_sparse
+        from ..verification.sparse_decide import decide_constraint_sparse
         from ..verify import (
             ClaimResult,
             ConstraintResult,

@@ -8,6 +8,10 @@ import scipy.sparse as sp
 from lmicoop.claims import Constraint
 from lmicoop.verification import expr as E
 from lmicoop.verification import sparse as SX
+from lmicoop.verification import sparse_decide as SD
+from lmicoop.verification import sparse_exact as SE
+from lmicoop.verification import sparse_float as SF
+from lmicoop.verification import sparse_psd as SP
 from lmicoop.verification.numbers import ExactMatrix
 
 
@@ -31,17 +35,17 @@ def test_decide_sparse_proves_and_refutes():
     K = sp.kron(L + 1e-3 * sp.identity(2000), np.eye(3) + 0.1 * np.ones((3, 3))).tocsr()
     F = -K
     E0 = sp.csr_matrix(F.shape)
-    d = SX.decide_sparse(F, E0, "<", Fraction(1, 10**5), symmetric=True)
+    d = SP.decide_sparse(F, E0, "<", Fraction(1, 10**5), symmetric=True)
     assert d.status == "proved" and d.certified_margin >= Fraction(1, 10**5)
     assert float(d.certified_margin) <= 1.001e-3  # a lower bound of lambda_min
-    d = SX.decide_sparse(F, E0, "<", Fraction(1, 100), symmetric=True)
+    d = SP.decide_sparse(F, E0, "<", Fraction(1, 100), symmetric=True)
     assert d.status == "refuted"
     # an error bound that swamps the margin: not proved
     Eb = abs(F) * 1e-2
-    d = SX.decide_sparse(F, Eb, "<", Fraction(1, 10**4), symmetric=True)
+    d = SP.decide_sparse(F, Eb, "<", Fraction(1, 10**4), symmetric=True)
     assert d.status != "proved"
     # asymmetry not established -> never proved
-    d = SX.decide_sparse(F, E0, "<", Fraction(1, 10**5), symmetric=False)
+    d = SP.decide_sparse(F, E0, "<", Fraction(1, 10**5), symmetric=False)
     assert d.status == "unknown"
 
 
@@ -55,14 +59,14 @@ def test_float_bound_encloses_exact_value():
     tree = E.sym(E.matmul(E.kron(E.mat("A"), E.mat("P")),
                           SX.blkdiag_index("idx", E.mat("P"), E.scale("1/3", E.mat("P")))))
     tree = E.add(tree, E.kron({"op": "laplacian", "arg": E.mat("A")}, E.eye(2)))
-    V, Eb = SX.eval_float_sparse(tree, env)
-    X = SX.eval_exact_sparse(tree, env)
+    V, Eb = SF.eval_float_sparse(tree, env)
+    X = SE.eval_exact_sparse(tree, env)
     Xe = X.to_exact_matrix().to_fractions()
     Vd, Ed = V.toarray(), Eb.toarray()
     for i in range(2 * n):
         for j in range(2 * n):
             assert abs(Fraction(Vd[i, j]) - Xe[i][j]) <= Fraction(Ed[i, j])
-    assert SX.structurally_symmetric_sparse(E.sym(E.mat("A")), env)
+    assert SE.structurally_symmetric_sparse(E.sym(E.mat("A")), env)
 
 
 def test_constraint_paths_and_hook():
@@ -72,15 +76,15 @@ def test_constraint_paths_and_hook():
     tree = E.neg(E.add(E.kron(E.mat("L"), E.mat("P")), E.kron(E.mat("eps"), E.eye(1200))))
     con = Constraint("neg", tree, "<", "1/1000")
     for mode in ("fast", "exact"):
-        d, used = SX.decide_constraint_sparse(con, env, mode)
+        d, used = SD.decide_constraint_sparse(con, env, mode)
         assert d.status == "proved", (mode, d.detail)
     # the hook for standard certificates (dense ExactMatrix leaves)
     envd = {"L": ExactMatrix.from_floats(L.toarray()), "P": env["P"], "eps": env["eps"]}
-    assert SX.maybe_decide(con, envd, Fraction(1, 1000), "fast", 1200) is None  # < min rows
-    old = SX.SPARSE_MIN_ROWS
+    assert SD.maybe_decide(con, envd, Fraction(1, 1000), "fast", 1200) is None  # < min rows
+    old = SD.SPARSE_MIN_ROWS
     try:
-        SX.SPARSE_MIN_ROWS = 1000
-        d = SX.maybe_decide(con, envd, Fraction(1, 1000), "fast", 1200)
+        SD.SPARSE_MIN_ROWS = 1000
+        d = SD.maybe_decide(con, envd, Fraction(1, 1000), "fast", 1200)
         assert d is not None and d.status == "proved"
     finally:
-        SX.SPARSE_MIN_ROWS = old
+        SD.SPARSE_MIN_ROWS = old

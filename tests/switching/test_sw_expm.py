@@ -13,6 +13,7 @@ from lmicoop.certificate import Certificate
 from lmicoop.claims import Claim, Constraint
 from lmicoop.errors import CertificateFormatError
 from lmicoop.verification import expr as E
+from lmicoop.verification import expr_float as EF
 from lmicoop.verification.numbers import ExactMatrix
 from lmicoop.verification.rigorous_expm import (
     expm_enclosure,
@@ -59,8 +60,8 @@ def test_expm_op_shape_and_errors():
         E.infer_shape({"op": "expm", "arg": E.mat("A"), "t": 1}, shapes)
     with pytest.raises(CertificateFormatError, match="no exact rational value"):
         E.eval_exact(E.expm(E.mat("A")), env)
-    C, R = E.eval_ball(E.matmul(E.T(E.expm(E.mat("A"))), E.expm(E.mat("A"))), env)
-    V, Ev = E.eval_float(E.matmul(E.T(E.expm(E.mat("A"))), E.expm(E.mat("A"))), env)
+    C, R = EF.eval_ball(E.matmul(E.T(E.expm(E.mat("A"))), E.expm(E.mat("A"))), env)
+    V, Ev = EF.eval_float(E.matmul(E.T(E.expm(E.mat("A"))), E.expm(E.mat("A"))), env)
     exact = np.array([[1.0, 1.0], [1.0, 2.0]])  # e^{A^T} e^{A} for the nilpotent A
     assert np.all(np.abs(C.to_float() - exact) <= R + 1e-15)
     assert np.all(np.abs(V - exact) <= Ev)

@@ -13,10 +13,14 @@ from hypothesis import strategies as st
 from verif_helpers import BACKENDS, with_eigenvalues
 
 from lmicoop.errors import CertificateFormatError, InputValueError
+from lmicoop.verification import decision as DC
 from lmicoop.verification import definiteness as D
+from lmicoop.verification import exact_psd as XP
 from lmicoop.verification import expr as X
 from lmicoop.verification import numbers as nb
-from lmicoop.verification.definiteness import decide, decide_norm_bound, decimal_floor
+from lmicoop.verification import rump as R
+from lmicoop.verification.decision import decimal_floor
+from lmicoop.verification.definiteness import decide, decide_norm_bound
 from lmicoop.verification.numbers import ExactMatrix, parse_number
 
 SKEW = [
@@ -35,9 +39,9 @@ def spd(n, seed=0, shift=1.0):
     return Y @ Y.T / n + shift * np.eye(n)
 
 
-def check_margin(d: D.Decision, true_lmin: Fraction | None = None):
+def check_margin(d: DC.Decision, true_lmin: Fraction | None = None):
     """Invariants of every decision; true_lmin is lambda_min(H) when known exactly."""
-    assert d.status in D.STATUSES
+    assert d.status in DC.STATUSES
     if d.status == "unknown":
         assert d.certified_margin is None and d.margin_decimal is None
     if d.certified_margin is not None:
@@ -193,9 +197,9 @@ def test_exact_ldl_zero_pivot_rule():
         ]:
             M = ExactMatrix.from_rows(rows)
             N, d = M.numer_denom()
-            assert D._psd_ldl(D._IntSym(len(rows), N, d))[0] is psd
+            assert XP._psd_ldl(XP._IntSym(len(rows), N, d))[0] is psd
             if nb.flint_available():
-                assert D._psd_charpoly(D._IntSym(len(rows), N, d))[0] is psd
+                assert XP._psd_charpoly(XP._IntSym(len(rows), N, d))[0] is psd
 
 
 def test_asymmetric_refuted(backend):
@@ -263,8 +267,8 @@ def test_badly_scaled(backend):
 
 
 def test_fp_selftest_gate(monkeypatch):
-    assert D.fp_environment_ok(refresh=True)[0]
-    monkeypatch.setattr(D, "_FP_STATE", (False, "simulated flush-to-zero"))
+    assert DC.fp_environment_ok(refresh=True)[0]
+    monkeypatch.setattr(DC, "_FP_STATE", (False, "simulated flush-to-zero"))
     d = decide((np.eye(2), np.zeros((2, 2))), ">", "1/2", symmetric=True)
     assert d.status == "unknown" and "self-test" in d.detail
     assert decide(ExactMatrix.from_rows([[1, 0], [0, 1]]), ">", "1/2", mode="exact").proved
@@ -496,28 +500,28 @@ def test_residual_bound_uses_true_matrix(backend):
     # residual must expose it (lambda_min of the exact matrix is 1)
     G = ExactMatrix.from_rows([[1, 0], [0, 1]])
     N, d = G.numer_denom()
-    Gi = D._IntSym(2, N, d)
+    Gi = XP._IntSym(2, N, d)
     use_flint = backend == "flint"
-    beta = D._residual_bound(Gi, np.diag([3.0, 3.0]), 2.5, None, use_flint)
+    beta = XP._residual_bound(Gi, np.diag([3.0, 3.0]), 2.5, None, use_flint)
     assert beta is not None and beta <= 1
-    beta = D._residual_bound(Gi, np.eye(2), 0.5, None, use_flint)
+    beta = XP._residual_bound(Gi, np.eye(2), 0.5, None, use_flint)
     assert beta is not None and Fraction(49, 100) <= beta <= Fraction(1, 2)
 
 
 def test_rump_bound_small_cases():
     W = np.array([[2.0, 0.0], [5.0, 2.0]])  # lower triangle defines [[2, 5], [5, 2]]
-    assert D._rump(W, 0.0, Fraction(0)) is None  # indefinite: Cholesky must fail
+    assert R._rump(W, 0.0, Fraction(0)) is None  # indefinite: Cholesky must fail
     W = np.array([[2.0, 0.0], [1.0, 2.0]])  # eigenvalues 1 and 3
-    beta, _ = D._rump(W, 0.5, Fraction(0))
+    beta, _ = R._rump(W, 0.5, Fraction(0))
     assert Fraction(49, 100) < beta <= Fraction(1, 2)
-    beta, _ = D._rump(W, 0.5, Fraction(1, 4))
+    beta, _ = R._rump(W, 0.5, Fraction(1, 4))
     assert beta <= Fraction(1, 4)
 
 
 def test_rump_constant_not_below_the_theorem():
     # Rump (BIT 2006) / Higham Thm 10.3 need at least (n+1)u / (1 - 2(n+1)u)
     for n in (1, 10, 1000, 10**6):
-        assert D._kappa(n) >= Fraction(n + 1, 2**53) / (1 - Fraction(2 * (n + 1), 2**53))
+        assert R._kappa(n) >= Fraction(n + 1, 2**53) / (1 - Fraction(2 * (n + 1), 2**53))
 
 
 @pytest.mark.parametrize("seed", range(12))

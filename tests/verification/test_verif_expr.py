@@ -13,6 +13,8 @@ from hypothesis import strategies as st
 
 from lmicoop.errors import CertificateFormatError
 from lmicoop.verification import expr as X
+from lmicoop.verification import expr_float as XF
+from lmicoop.verification import expr_symmetry as XS
 from lmicoop.verification import numbers as nb
 from lmicoop.verification.numbers import ExactMatrix, parse_number
 
@@ -245,7 +247,7 @@ def test_float_enclosure_contains_exact(be, data):
     env, tree = data
     with nb.use_backend(be):
         exact = X.eval_exact(tree, env)
-    V, E = X.eval_float(tree, env)
+    V, E = XF.eval_float(tree, env)
     assert V.shape == E.shape == exact.shape
     assert not np.any(E < 0) and not np.any(np.isnan(E))
     for (i, j), x in np.ndenumerate(V):
@@ -260,7 +262,7 @@ def test_float_enclosure_cancellation(backend):
     third = ExactMatrix.from_rows([["1/3", "1e-320"], ["2/3", "0.1"]])
     env = {"T": third}
     t = X.sub(X.matmul(X.scale("3", X.mat("T")), X.eye(2)), X.scale("3", X.mat("T")))
-    V, E = X.eval_float(t, env)
+    V, E = XF.eval_float(t, env)
     exact = X.eval_exact(t, env)
     assert exact == ExactMatrix.zeros(2, 2)
     assert np.all(np.abs(V) <= E)
@@ -272,7 +274,7 @@ def test_float_matmul_rounding_is_bounded():
         a, b = rng.standard_normal((4, n)), rng.standard_normal((n, 3))
         env = {"a": ExactMatrix.from_floats(a), "b": ExactMatrix.from_floats(b)}
         t = X.matmul(X.mat("a"), X.mat("b"))
-        V, E = X.eval_float(t, env)
+        V, E = XF.eval_float(t, env)
         exact = X.eval_exact(t, env)
         for (i, j), x in np.ndenumerate(V):
             assert abs(Fraction(float(x)) - exact.entry(i, j)) <= Fraction(float(E[i, j]))
@@ -282,15 +284,15 @@ def test_float_matmul_rounding_is_bounded():
 
 def test_float_exact_leaves_have_zero_error():
     env = {"P": ExactMatrix.from_floats(np.array([[1.5, 0.25], [0.25, 2.0]]))}
-    V, E = X.eval_float(X.neg(X.T(X.mat("P"))), env)
+    V, E = XF.eval_float(X.neg(X.T(X.mat("P"))), env)
     assert not E.any()
-    V, E = X.eval_float(X.matmul(X.mat("P"), X.mat("P")), env)
+    V, E = XF.eval_float(X.matmul(X.mat("P"), X.mat("P")), env)
     assert np.all(E > 0)
 
 
 def test_overflow_gives_infinite_bound():
     env = {"H": ExactMatrix.from_rows([["1e300"]])}
-    V, E = X.eval_float(X.matmul(X.mat("H"), X.mat("H")), env)
+    V, E = XF.eval_float(X.matmul(X.mat("H"), X.mat("H")), env)
     assert np.isinf(E[0, 0])
 
 
@@ -327,10 +329,10 @@ def test_structurally_symmetric_cases(backend):
         X.matmul(X.T(B), A, B),
     ]
     for t in yes:
-        assert X.structurally_symmetric(t, env), t
+        assert XS.structurally_symmetric(t, env), t
         assert X.eval_exact(t, env).is_symmetric()
     for t in no:
-        assert not X.structurally_symmetric(t, env), t
+        assert not XS.structurally_symmetric(t, env), t
 
 
 @given(env_and_tree())
@@ -346,5 +348,5 @@ def test_structural_symmetry_is_sound(data):
         X.add(tree, X.T(tree)) if r == c else tree,
     ]
     for t in candidates:
-        if X.structurally_symmetric(t, env):
+        if XS.structurally_symmetric(t, env):
             assert X.eval_exact(t, env).is_symmetric()

@@ -29,7 +29,8 @@ import numpy as np
 from .claims import Claim, Constraint
 from .errors import CertificateFormatError
 
-__all__ = ["Certificate", "CERTIFICATE_VERSION", "MAX_FILE_BYTES", "canonical_hash"]
+__all__ = ["Certificate", "CERTIFICATE_VERSION", "MAX_FILE_BYTES", "canonical_hash",
+           "claims_from_dicts", "read_limited", "write_atomic"]
 
 CERTIFICATE_VERSION = "1.0"
 #: Files larger than this are rejected before parsing.
@@ -87,6 +88,61 @@ def _versions() -> dict:
     except Exception:  # pragma: no cover - not installed as a distribution
         out["lmicoop"] = "unknown"
     return out
+
+
+def write_atomic(path, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically: a temporary file in the same folder, then
+    ``os.replace`` (never a half-written certificate); the file gets the usual mode."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give a normal file mode
+        with os.fdopen(fd, "w", encoding="ascii") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def read_limited(path) -> bytes:
+    """The bytes of a certificate file, refusing files over :data:`MAX_FILE_BYTES`."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise CertificateFormatError(f"cannot read {path}: {exc.strerror}") from None
+    if size > MAX_FILE_BYTES:
+        raise CertificateFormatError(
+            f"{path}: file is {size} bytes, over the limit of {MAX_FILE_BYTES}"
+        )
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        raise CertificateFormatError(f"cannot read {path}: {exc.strerror}") from None
+
+
+def claims_from_dicts(items, *, source: str = "certificate") -> tuple:
+    """:class:`Claim` objects from their JSON form (the ``claims`` list of a certificate)."""
+    try:
+        return tuple(
+            Claim(
+                name=c["name"], reference=c["reference"], statement=c["statement"],
+                kind=c["kind"], informative=bool(c["informative"]), values=c["values"],
+                constraints=tuple(Constraint(k["name"], k["expr"], k["sense"], k["margin"])
+                                  for k in c["constraints"]),
+            )
+            for c in items
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CertificateFormatError(f"{source}: bad claim ({exc})") from None
 
 
 @dataclass(frozen=True)
@@ -156,24 +212,7 @@ class Certificate:
 
     def save(self, path) -> Path:
         """Write atomically: a temporary file in the same folder, then ``os.replace``."""
-        path = Path(path)
-        text = self.to_json()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give a normal file mode
-            with os.fdopen(fd, "w", encoding="ascii") as fh:
-                fh.write(text)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return path
+        return write_atomic(path, self.to_json())
 
     # loading ------------------------------------------------------------------
     @classmethod
@@ -186,19 +225,7 @@ class Certificate:
             Unreadable, too large, invalid JSON, NaN/Infinity literals, duplicate keys,
             schema violation, unknown version, malformed matrices or expressions.
         """
-        path = Path(path)
-        try:
-            size = path.stat().st_size
-        except OSError as exc:
-            raise CertificateFormatError(f"cannot read {path}: {exc.strerror}") from None
-        if size > MAX_FILE_BYTES:
-            raise CertificateFormatError(
-                f"{path}: file is {size} bytes, over the limit of {MAX_FILE_BYTES}"
-            )
-        try:
-            raw = path.read_bytes()
-        except OSError as exc:
-            raise CertificateFormatError(f"cannot read {path}: {exc.strerror}") from None
+        raw = read_limited(path)
         return cls.from_json(raw, source=str(path))
 
     @classmethod
@@ -225,18 +252,7 @@ class Certificate:
             where = "/".join(str(p) for p in err.absolute_path) or "(top level)"
             raise CertificateFormatError(f"{source}: schema violation at {where}: "
                                          f"{err.message[:200]}")
-        try:
-            claims = tuple(
-                Claim(
-                    name=c["name"], reference=c["reference"], statement=c["statement"],
-                    kind=c["kind"], informative=c["informative"], values=c["values"],
-                    constraints=tuple(Constraint(k["name"], k["expr"], k["sense"], k["margin"])
-                                      for k in c["constraints"]),
-                )
-                for c in data["claims"]
-            )
-        except (ValueError, TypeError) as exc:
-            raise CertificateFormatError(f"{source}: bad claim ({exc})") from None
+        claims = claims_from_dicts(data["claims"], source=source)
         cert = cls(
             kind=data["kind"], title=data["title"], matrices=data["matrices"], claims=claims,
             problem=data["problem"], provenance=data["provenance"], sha256=data["sha256"],

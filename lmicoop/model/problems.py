@@ -15,11 +15,43 @@ from ..errors import DimensionError, InputValueError
 from .graphs import Digraph
 from .systems import Agent, Exosystem
 
-__all__ = ["CORP"]
+__all__ = ["CORP", "LeaderFacts", "check_leader_agents"]
+
+
+def check_leader_agents(leader, agents, *, what: str) -> tuple:
+    """The agents of a problem over ``leader`` as a tuple, checked the same way for every
+    problem class: an :class:`Exosystem`, at least one :class:`Agent`, each with
+    ``E`` of ``q`` columns (``what`` names the problem in the message, e.g. ``"a CORP"``)."""
+    if not isinstance(leader, Exosystem):
+        raise InputValueError("leader must be an lmicoop.Exosystem")
+    agents = tuple(agents)
+    if not agents:
+        raise InputValueError(f"{what} needs at least one agent")
+    q = leader.q
+    for k, ag in enumerate(agents, start=1):
+        if not isinstance(ag, Agent):
+            raise InputValueError(f"agent {k} is not an lmicoop.Agent")
+        if ag.q != q:
+            raise DimensionError(f"agent {k}: E has {ag.q} columns but S is {q}x{q}")
+    return agents
+
+
+class LeaderFacts:
+    """``q`` and ``S`` of a problem that has a ``leader`` (every problem class)."""
+
+    @property
+    def q(self) -> int:
+        """Exosystem dimension."""
+        return self.leader.q
+
+    @property
+    def S(self) -> np.ndarray:
+        """Exosystem matrix."""
+        return self.leader.S
 
 
 @dataclass(frozen=True, eq=False)
-class CORP:
+class CORP(LeaderFacts):
     """Cooperative output regulation problem on a static digraph (Problem 2.3.1).
 
     Parameters
@@ -40,18 +72,7 @@ class CORP:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        if not isinstance(self.leader, Exosystem):
-            raise InputValueError("leader must be an lmicoop.Exosystem")
-        agents = tuple(self.agents)
-        if not agents:
-            raise InputValueError("a CORP needs at least one agent")
-        for k, ag in enumerate(agents, start=1):
-            if not isinstance(ag, Agent):
-                raise InputValueError(f"agent {k} is not an lmicoop.Agent")
-            if ag.q != self.leader.q:
-                raise DimensionError(
-                    f"agent {k}: E has {ag.q} columns but S is {self.leader.q}x{self.leader.q}"
-                )
+        agents = check_leader_agents(self.leader, self.agents, what="a CORP")
         if not isinstance(self.graph, Digraph):
             raise InputValueError("graph must be an lmicoop.Digraph")
         if self.graph.N != len(agents):
@@ -64,16 +85,6 @@ class CORP:
     def N(self) -> int:
         """Number of agents."""
         return len(self.agents)
-
-    @property
-    def q(self) -> int:
-        """Exosystem dimension."""
-        return self.leader.q
-
-    @property
-    def S(self) -> np.ndarray:
-        """Exosystem matrix."""
-        return self.leader.S
 
     @cached_property
     def measuring(self) -> list[int]:

@@ -22,7 +22,7 @@ from fractions import Fraction
 import numpy as np
 import sympy as sp
 
-from ..corp.checks import RANK_TOL, CheckItem, pbh_defects
+from ..corp.checks import RANK_TOL, CheckItem, _fmt, pbh_defects
 from ..errors import AssumptionError, InputValueError
 from ..model.systems import Agent
 from ..validation import check_matrix
@@ -179,14 +179,6 @@ def exosystem_spectrum_on_axis(S) -> tuple[bool, list]:
         roots = np.roots([1.0] + [float(c) for c in coeffs[::-1]]) if d else np.array([])
         off = [complex(r) for r in roots if abs(r.real) > 1e-9 * max(1.0, abs(r))]
     return ok, off
-
-
-def _fmt(z: complex) -> str:
-    z = complex(z)
-    re, im = round(z.real, 6) + 0.0, round(z.imag, 6) + 0.0
-    if im == 0:
-        return f"{re:g}"
-    return f"{re:g}{'+' if im > 0 else '-'}{abs(im):g}j"
 
 
 def require_marginal_spectrum(S) -> None:

@@ -20,15 +20,21 @@ from __future__ import annotations
 
 import copy
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..certificate import MAX_FILE_BYTES, Certificate, _versions, canonical_hash, parse_json_strict
-from ..claims import Claim, Constraint
+from ..certificate import (
+    Certificate,
+    _versions,
+    canonical_hash,
+    claims_from_dicts,
+    parse_json_strict,
+    read_limited,
+    write_atomic,
+)
+from ..claims import Claim
 from ..errors import CertificateFormatError, InputValueError
 
 __all__ = ["StructuredCertificate", "STRUCTURED_VERSION", "load_certificate"]
@@ -98,32 +104,12 @@ class StructuredCertificate:
 
     def save(self, path) -> Path:
         """Write atomically (temporary file in the same folder, then ``os.replace``)."""
-        path = Path(path)
-        text = self.to_json()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w", encoding="ascii") as fh:
-                fh.write(text)
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return path
+        return write_atomic(path, self.to_json())
 
     # loading --------------------------------------------------------------------
     @classmethod
     def load(cls, path) -> StructuredCertificate:
-        path = Path(path)
-        try:
-            size = path.stat().st_size
-            if size > MAX_FILE_BYTES:
-                raise CertificateFormatError(f"{path}: file is {size} bytes, over the limit")
-            raw = path.read_bytes()
-        except OSError as exc:
-            raise CertificateFormatError(f"cannot read {path}: {exc.strerror}") from None
+        raw = read_limited(path)
         return cls.from_json(raw, source=str(path))
 
     @classmethod
@@ -151,15 +137,7 @@ class StructuredCertificate:
                 raise CertificateFormatError(f"{source}: {k} must be an object")
         if not isinstance(data["claims"], list) or not data["claims"]:
             raise CertificateFormatError(f"{source}: claims must be a non-empty list")
-        try:
-            claims = tuple(
-                Claim(name=c["name"], reference=c["reference"], statement=c["statement"],
-                      kind=c["kind"], informative=bool(c["informative"]), values=c["values"],
-                      constraints=tuple(Constraint(k["name"], k["expr"], k["sense"], k["margin"])
-                                        for k in c["constraints"]))
-                for c in data["claims"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise CertificateFormatError(f"{source}: bad claim ({exc})") from None
+        claims = claims_from_dicts(data["claims"], source=source)
         cert = cls(data["kind"], data["title"], data["matrices"], data["sparse_matrices"],
                    claims, data["problem"], data["provenance"], data["sha256"])
         cert.validate_structure(source=source)
@@ -280,13 +258,7 @@ class StructuredCertificate:
 def load_certificate(path):
     """Load a standard (:class:`lmicoop.Certificate`) or structured certificate file."""
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise CertificateFormatError(f"cannot read {path}: {exc.strerror}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise CertificateFormatError(f"{path}: over the size limit of {MAX_FILE_BYTES} bytes")
-    data = parse_json_strict(raw, source=str(path))
+    data = parse_json_strict(read_limited(path), source=str(path))
     if isinstance(data, dict) and data.get("certificate_version") == STRUCTURED_VERSION:
         return StructuredCertificate.from_dict(data, source=str(path))
     return Certificate.from_dict(data, source=str(path))

@@ -28,7 +28,7 @@ from ..corp.checks import (
 )
 from ..errors import DimensionError, InputValueError
 from ..model.graphs import Digraph
-from ..model.problems import CORP
+from ..model.problems import CORP, LeaderFacts
 from ..model.systems import Agent, Exosystem
 
 __all__ = ["LargeCORP", "as_large", "check_large", "agent_key"]
@@ -48,7 +48,7 @@ def agent_key(ag: Agent) -> tuple:
 
 
 @dataclass(frozen=True, eq=False)
-class LargeCORP:
+class LargeCORP(LeaderFacts):
     """CORP with agents grouped by type and a sparse digraph (Problem 2.3.1).
 
     Parameters
@@ -108,14 +108,6 @@ class LargeCORP:
     @property
     def N(self) -> int:
         return int(self.type_of.size)
-
-    @property
-    def q(self) -> int:
-        return self.leader.q
-
-    @property
-    def S(self) -> np.ndarray:
-        return self.leader.S
 
     def agent(self, i: int) -> Agent:
         """Agent ``i`` (1-based): its type."""

@@ -32,6 +32,7 @@ import numpy as np
 
 from ..errors import DimensionError, InputValueError
 from ..model.graphs import Digraph
+from ..model.problems import LeaderFacts, check_leader_agents
 from ..model.systems import Agent, Exosystem
 from ..validation import check_matrix
 
@@ -63,7 +64,7 @@ def _positive_duration(x, what: str) -> float:
 
 
 @dataclass(frozen=True, eq=False)
-class SwitchingTopology:
+class SwitchingTopology(LeaderFacts):
     """Leader, agents and a set of communication modes (graph + ``C_wi(k)``).
 
     Parameters
@@ -99,17 +100,8 @@ class SwitchingTopology:
     name: str = "switching"
 
     def __post_init__(self):
-        if not isinstance(self.leader, Exosystem):
-            raise InputValueError("leader must be an lmicoop.Exosystem")
-        agents = tuple(self.agents)
-        if not agents:
-            raise InputValueError("a switching topology needs at least one agent")
+        agents = check_leader_agents(self.leader, self.agents, what="a switching topology")
         q = self.leader.q
-        for i, ag in enumerate(agents, start=1):
-            if not isinstance(ag, Agent):
-                raise InputValueError(f"agent {i} is not an lmicoop.Agent")
-            if ag.q != q:
-                raise DimensionError(f"agent {i}: E has {ag.q} columns but S is {q}x{q}")
         N = len(agents)
         if not isinstance(self.graphs, Mapping) or not self.graphs:
             raise InputValueError("graphs must be a non-empty mapping mode label -> Digraph")
@@ -184,15 +176,6 @@ class SwitchingTopology:
     def N(self) -> int:
         """Number of agents."""
         return len(self.agents)
-
-    @property
-    def q(self) -> int:
-        """Exosystem dimension."""
-        return self.leader.q
-
-    @property
-    def S(self) -> np.ndarray:
-        return self.leader.S
 
     @property
     def labels(self) -> list:

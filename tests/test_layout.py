@@ -69,3 +69,20 @@ def test_every_name_of_a_room_resolves(room):
         for name in ns.__all__:
             assert getattr(ns, name) is not None, name
     assert (ns.__doc__ or "").count("Modules:") == 1, f"{room}/__init__ docstring is not a map"
+
+
+def test_one_result_protocol():
+    """Designs and bounds answer .certificate, .verify(mode), .summary(), .to_dict()."""
+    import json
+
+    import lmicoop as lc
+    from lmicoop.results import ResultProtocol
+
+    for cls in (lc.robust.RobustDesign, lc.switching.SwitchingDesign, lc.delay.DelayBound):
+        assert issubclass(cls, ResultProtocol)
+    b = lc.delay.certify_delay(lc.delay.DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]]),
+                               1.0, method="jensen")
+    assert b.verify("exact").ok
+    text = b.summary()
+    assert "certified value" in text and "delay-at-h" in text
+    json.dumps(b.to_dict())

@@ -17,6 +17,7 @@ import numpy as np
 from .. import sdp
 from ..claims import Claim, Constraint, number_str
 from ..errors import CertificateError
+from ..results import ResultProtocol
 from .solve import CHECK_MODE, SAFETY, SOLVER_SETTINGS, _Point
 from .systems import DelaySystem
 
@@ -33,7 +34,7 @@ def _short(x):
 
 
 @dataclass(frozen=True, eq=False)
-class DelayBound:
+class DelayBound(ResultProtocol):
     """Largest *verified* delay scale (or gain) of a Lyapunov–Krasovskii LMI.
 
     Attributes
@@ -71,6 +72,9 @@ class DelayBound:
     time_s : float
     system_name : str
     """
+
+    _SUMMARY = (("parameter", "parameter"), ("certified value", "value"), ("h", "h"),
+                ("gain", "gain"), ("variation", "variation"), ("method", "method"))
 
     parameter: str
     value: float | None

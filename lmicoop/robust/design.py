@@ -54,6 +54,7 @@ from ..corp.observer import design_observer, fit_lyapunov_for_observer, observer
 from ..corp.stabilize import observer_gain, spectral_abscissa
 from ..errors import AssumptionError, CertificateError, DimensionError, InputValueError
 from ..model.problems import CORP
+from ..results import ResultProtocol
 from ..validation import check_matrix, check_options, check_scalar
 from .claims import robust_claims
 from .internal_model import InternalModel, internal_model
@@ -75,7 +76,7 @@ _OPTIONS = {
 # the design
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class RobustDesign:
+class RobustDesign(ResultProtocol):
     """A robust CORP design (Chapter 3) with its verified certificate.
 
     Attributes
@@ -109,6 +110,9 @@ class RobustDesign:
     report : CheckReport
     info : dict
     """
+
+    _SUMMARY = (("mu", "mu"), ("certified eps (all agents)", "eps_certified"),
+                ("exact eps limit", "eps_exact"))
 
     problem: CORP
     feedback: str

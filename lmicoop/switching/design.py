@@ -22,6 +22,7 @@ from scipy.linalg import block_diag
 from .. import sdp
 from ..claims import Claim, Constraint, number_str
 from ..errors import AssumptionError, CertificateError, DimensionError, InputValueError
+from ..results import ResultProtocol
 from ..validation import check_matrix, check_options, check_scalar
 from ..verification import expr as E
 from .averaged import (
@@ -194,7 +195,7 @@ def cascade_lyapunov(cl: SwitchedSystem, obs: SwitchedSystem, signal: PeriodicSi
 # ---------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class SwitchingDesign:
+class SwitchingDesign(ResultProtocol):
     """A switching-topology CORP design (ch. 4) with its verified certificate.
 
     Attributes
@@ -210,6 +211,10 @@ class SwitchingDesign:
     spectral_radius : float monodromy of (4.5)
     certificate, verification, report, info
     """
+
+    _SUMMARY = (("mu", "mu"), ("observer decay rate", "observer_rate"),
+                ("closed-loop decay rate", "decay_rate"), ("kappa", "kappa"),
+                ("spectral radius of Phi", "spectral_radius"))
 
     topology: SwitchingTopology
     signal: PeriodicSignal

@@ -169,3 +169,15 @@ def test_options_and_gain_shapes_rejected(prob3):
         design_robust_corp(prob3, "dynamic")
     with pytest.raises(InputValueError, match="Uncertainty"):
         design_robust_corp(prob3, "state", uncertainty={"A": 1})
+
+
+def test_result_protocol(thesis_state):
+    import json
+
+    assert thesis_state.verify("fast").ok
+    text = thesis_state.summary()
+    assert "certified eps" in text and "thesis" in text
+    d = thesis_state.to_dict()
+    json.dumps(d)
+    assert d["certificate"]["kind"] == thesis_state.certificate.kind
+    assert len(d["gains"]) == thesis_state.problem.N

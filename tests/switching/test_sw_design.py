@@ -62,3 +62,11 @@ def test_bad_input(top4, sig4):
         design_switching(top4, ch4_signal((1, 2, 4, 6)))
     with pytest.raises(InputValueError, match="feedback"):
         design_switching(top4, sig4, "magic")
+
+
+def test_result_protocol(state_design):
+    import json
+
+    assert state_design.verify("fast").ok
+    assert "spectral radius of Phi" in state_design.summary()
+    json.dumps(state_design.to_dict())

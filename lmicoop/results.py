@@ -1,0 +1,96 @@
+"""One result protocol for every design or bound (issue 12, item 3).
+
+Every result of a room answers the same names: ``.gains`` (where gains are designed),
+``.certificate``, ``.verify(mode)``, ``.summary()`` (a table a person reads, the thesis value
+beside ours where there is one) and ``.to_dict()`` (JSON-ready numbers). A result class lists
+its headline numbers in ``_SUMMARY`` as ``(label, attribute)`` pairs; thesis values come from
+``thesis_values()`` (empty unless the result knows them)::
+
+    rd = lc.robust.design_robust_corp(problem, "state", unc)
+    rd.verify("exact").ok
+    print(rd.summary())
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["ResultProtocol"]
+
+
+def _plain(x):
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)
+    if isinstance(x, (tuple, list)):
+        return [_plain(v) for v in x]
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    return x
+
+
+def _cell(x) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, bool):
+        return str(x)
+    if isinstance(x, (int, float, np.floating, np.integer)):
+        return f"{float(x):.6g}"
+    return str(x)
+
+
+class ResultProtocol:
+    """Mixin giving a result ``verify``, ``summary`` and ``to_dict`` from its attributes."""
+
+    #: headline numbers of :meth:`summary` / :meth:`to_dict`: (label, attribute name)
+    _SUMMARY: tuple = ()
+
+    def thesis_values(self) -> dict:
+        """Thesis value per attribute name, where the thesis prints one."""
+        info = getattr(self, "info", None)
+        thesis = info.get("thesis") if isinstance(info, dict) else None
+        return dict(thesis) if isinstance(thesis, dict) else {}
+
+    def verify(self, mode: str = "auto"):
+        """Re-check the certificate from its stored data alone (no solver).
+
+        ``mode``: ``"auto"``, ``"exact"`` or ``"fast"`` (see :func:`lmicoop.verify`).
+        """
+        from .errors import CertificateError
+
+        cert = getattr(self, "certificate", None)
+        if cert is None:
+            raise CertificateError(f"this {type(self).__name__} has no certificate "
+                                   "(nothing was certified)")
+        return cert.verify(mode=mode)
+
+    def summary(self) -> str:
+        """A table of the headline numbers: ours, and the thesis value where there is one."""
+        thesis = self.thesis_values()
+        rows = [(label, _cell(getattr(self, attr, None)), _cell(thesis.get(attr)))
+                for label, attr in self._SUMMARY]
+        cert = getattr(self, "certificate", None)
+        rows.append(("certificate", "-" if cert is None else cert.kind, "-"))
+        w = max([len(r[0]) for r in rows] + [8])
+        v = max([len(r[1]) for r in rows] + [4])
+        lines = [f"{type(self).__name__}", f"{'':<{w}}  {'ours':>{v}}  thesis"]
+        lines += [f"{a:<{w}}  {b:>{v}}  {c}" for a, b, c in rows]
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        """The headline numbers, the gains (where designed) and the certificate's hash."""
+        d = {"result": type(self).__name__}
+        for _, attr in self._SUMMARY:
+            d[attr] = _plain(getattr(self, attr, None))
+        gains = getattr(self, "gains", None)
+        if gains is not None:
+            d["gains"] = _plain(gains)
+        cert = getattr(self, "certificate", None)
+        d["certificate"] = None if cert is None else {"kind": cert.kind,
+                                                      "sha256": cert.to_dict()["sha256"]}
+        return d

@@ -27,7 +27,7 @@ from lmicoop.verification import expr as X  # noqa: E402
 from lmicoop.verification import expr_float as XF  # noqa: E402
 from lmicoop.verification import expr_symmetry as XS  # noqa: E402
 from lmicoop.verification.definiteness import decide
-from lmicoop.verification.numbers import decode_matrix, encode_matrix  # noqa: E402
+from lmicoop.verification.exact_matrix import decode_matrix, encode_matrix
 
 TARGETS = {60: 0.1, 120: 0.3, 250: 1.5}
 RUNS = 5

@@ -169,7 +169,7 @@ class Certificate:
     def build(cls, *, kind: str, title: str, matrices: dict, claims, problem: dict | None = None,
               provenance: dict | None = None) -> Certificate:
         """Encode numpy matrices exactly (``float.hex``) and assemble a certificate."""
-        from .verification.numbers import encode_matrix
+        from .verification.exact_matrix import encode_matrix
 
         enc = {}
         for name, M in matrices.items():
@@ -266,8 +266,8 @@ class Certificate:
 
     def validate_structure(self, *, source: str = "certificate") -> None:
         """Decode every matrix and infer every expression's shape (no arithmetic)."""
+        from .verification.exact_matrix import decode_matrix
         from .verification.expr import infer_shape
-        from .verification.numbers import decode_matrix
 
         shapes = {}
         for name, enc in self.matrices.items():
@@ -312,7 +312,7 @@ class Certificate:
     # convenience ----------------------------------------------------------------
     def matrix(self, name: str) -> np.ndarray:
         """A stored matrix as float64 (for simulation and plotting, not for proofs)."""
-        from .verification.numbers import decode_matrix
+        from .verification.exact_matrix import decode_matrix
 
         if name not in self.matrices:
             raise CertificateFormatError(f"certificate has no matrix {name!r}")

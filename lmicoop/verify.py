@@ -227,7 +227,7 @@ def verify(cert, *, mode: str = "auto") -> VerificationReport:
     """
     if mode not in ("auto", "exact", "fast"):
         raise InputValueError(f"verify mode must be 'auto', 'exact' or 'fast', got {mode!r}")
-    from .verification.numbers import decode_matrix
+    from .verification.exact_matrix import decode_matrix
 
     try:
         env = {name: decode_matrix(enc, name) for name, enc in cert.matrices.items()}

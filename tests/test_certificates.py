@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 import lmicoop as lc
 from lmicoop.certificate import MAX_FILE_BYTES, canonical_hash
-from lmicoop.verification.numbers import decode_matrix
+from lmicoop.verification.exact_matrix import decode_matrix
 
 
 def _ch2(feedback, thesis=False):

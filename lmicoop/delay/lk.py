@@ -44,7 +44,7 @@ from ..errors import InputValueError
 from ..validation import check_scalar
 from ..verification import expr as E
 from ..verification import expr_float as EF
-from ..verification.numbers import ExactMatrix
+from ..verification.exact_matrix import ExactMatrix
 from .systems import DelaySystem, check_variation
 
 __all__ = ["METHODS", "delay_lmi_program"]

@@ -20,7 +20,7 @@ import numpy as np
 from .. import sdp
 from ..validation import check_scalar
 from ..verification.definiteness import decide_constraint
-from ..verification.numbers import ExactMatrix
+from ..verification.exact_matrix import ExactMatrix
 from .lk import _assemble, _Program
 from .systems import DelaySystem
 

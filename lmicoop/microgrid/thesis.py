@@ -210,7 +210,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
         print(f"  known-delay protocol (8.25): {exc}")
     # tampering: the stored graph replaced by the no-spanning-tree graph
     d = certs["ch8_positive_unknown"].to_dict()
-    from ..verification.numbers import encode_matrix
+    from ..verification.exact_matrix import encode_matrix
 
     d["matrices"]["Adj"] = encode_matrix(bad_g.adjacency)
     from ..certificate import canonical_hash

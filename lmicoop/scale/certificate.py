@@ -66,7 +66,7 @@ class StructuredCertificate:
     @classmethod
     def build(cls, *, kind, title, matrices: dict, sparse_matrices: dict, claims,
               problem=None, provenance=None) -> StructuredCertificate:
-        from ..verification.numbers import encode_matrix
+        from ..verification.exact_matrix import encode_matrix
         from ..verification.sparse import encode_sparse
 
         enc = {}
@@ -148,7 +148,7 @@ class StructuredCertificate:
     # structure ------------------------------------------------------------------
     def environment(self) -> dict:
         """Decode every matrix: dense ones to ExactMatrix, sparse ones to SparseExact."""
-        from ..verification.numbers import decode_matrix
+        from ..verification.exact_matrix import decode_matrix
         from ..verification.sparse import decode_sparse
 
         env = {}
@@ -190,7 +190,7 @@ class StructuredCertificate:
     # convenience ------------------------------------------------------------------
     def matrix(self, name: str) -> np.ndarray:
         """A stored matrix as a float64 array (dense) or scipy CSR (sparse)."""
-        from ..verification.numbers import decode_matrix
+        from ..verification.exact_matrix import decode_matrix
         from ..verification.sparse import decode_sparse
 
         if name in self.matrices:

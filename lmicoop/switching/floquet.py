@@ -58,8 +58,8 @@ def floquet(system, signal) -> FloquetReport:
 
 def _exact_modes(system):
     """Every mode matrix evaluated exactly from the stored data (what certificates speak of)."""
+    from ..verification.exact_matrix import ExactMatrix
     from ..verification.expr import eval_exact
-    from ..verification.numbers import ExactMatrix
 
     env = {k: ExactMatrix.from_floats(np.asarray(v, dtype=float))
            for k, v in system.matrices.items()}

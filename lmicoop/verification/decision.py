@@ -21,9 +21,10 @@ from scipy.linalg import lapack
 from lmicoop.errors import CertificateFormatError, DimensionError, InputValueError
 from lmicoop.verification import numbers as _nb
 from lmicoop.verification.expr_float import float_up, gamma
-from lmicoop.verification.numbers import ExactMatrix, parse_number
 
+from .exact_matrix import ExactMatrix
 from .expr import ETA
+from .numbers import parse_number
 
 __all__ = ["SENSES", "STATUSES", "Decision", "decimal_floor", "fp_environment_ok"]
 

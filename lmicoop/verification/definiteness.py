@@ -18,7 +18,7 @@ With ``H = -F`` for ``"<"``/``"<="`` and ``H = F`` otherwise, the claim is
 
 Methods
 -------
-*Exact mode* (``F`` an :class:`~lmicoop.verification.numbers.ExactMatrix`):
+*Exact mode* (``F`` an :class:`~lmicoop.verification.exact_matrix.ExactMatrix`):
 
 1. exact symmetry check (an asymmetric ``F`` is *refuted*: the claims are
    only defined for symmetric matrices and a certificate must state them so);
@@ -66,7 +66,6 @@ from typing import Any
 import numpy as np
 
 from lmicoop.errors import CertificateFormatError, InputValueError
-from lmicoop.verification.numbers import ExactMatrix, parse_number
 
 from .decision import (
     DEFAULT_EXACT_LIMIT,
@@ -84,10 +83,12 @@ from .decision import (
     decimal_floor,
     fp_environment_ok,
 )
+from .exact_matrix import ExactMatrix
 from .exact_psd import _decide_exact
 from .expr import eval_exact, infer_shape
 from .expr_float import eval_float, float_up
 from .expr_symmetry import structurally_symmetric
+from .numbers import parse_number
 from .rump import _decide_fast
 
 __all__ = ["decide", "decide_norm_bound", "decide_constraint", "decide_norm_constraint"]

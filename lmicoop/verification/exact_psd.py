@@ -17,9 +17,9 @@ import scipy.linalg as sla
 from scipy.linalg import lapack
 
 from lmicoop.verification import numbers as _nb
-from lmicoop.verification.numbers import ExactMatrix
 
 from .decision import Decision, _ceil_str, _decision, _pow2, _strict_tolerance, decimal_floor
+from .exact_matrix import ExactMatrix
 
 __all__ = []
 

@@ -64,8 +64,11 @@ from fractions import Fraction
 from typing import Any
 
 from lmicoop.errors import CertificateFormatError, DimensionError, InputValueError
+from lmicoop.verification import exact_matrix as _xm
 from lmicoop.verification import numbers as _nb
-from lmicoop.verification.numbers import ExactMatrix, format_fraction, parse_number
+
+from .exact_matrix import ExactMatrix
+from .numbers import format_fraction, parse_number
 
 __all__ = [
     "MAX_DEPTH", "MAX_NODES", "MAX_RESULT_DIM", "MAX_RESULT_ENTRIES", "OPS", "infer_shape",
@@ -562,8 +565,8 @@ def _exact(node: dict, env: Mapping[str, ExactMatrix], backend: str) -> ExactMat
         a, b = (_exact(x, env, backend) for x in node["args"])
         return a.kron(b)
     if op == "blkdiag":
-        return _nb.blkdiag([_exact(a, env, backend) for a in node["args"]])
-    return _nb.block([[_exact(b, env, backend) for b in r] for r in node["rows"]])
+        return _xm.blkdiag([_exact(a, env, backend) for a in node["args"]])
+    return _xm.block([[_exact(b, env, backend) for b in r] for r in node["rows"]])
 
 
 def eval_exact(

@@ -18,10 +18,12 @@ from typing import Any
 import numpy as np
 
 from lmicoop.errors import CertificateFormatError
+from lmicoop.verification import exact_matrix as _xm
 from lmicoop.verification import numbers as _nb
-from lmicoop.verification.numbers import ExactMatrix, parse_number
 
+from .exact_matrix import ExactMatrix
 from .expr import ETA, _backend_of, _exact, _shapes_of, contains_expm, infer_shape
+from .numbers import parse_number
 
 __all__ = ["eval_float", "eval_ball", "float_up", "gamma"]
 
@@ -335,10 +337,10 @@ def _ball(node: dict, env: Mapping[str, ExactMatrix], backend: str):
         Rs = [z(p[1], p[0].shape) for p in parts]
         from scipy.linalg import block_diag
 
-        return _nb.blkdiag(Cs), block_diag(*Rs)
+        return _xm.blkdiag(Cs), block_diag(*Rs)
     if op == "block":
         grid = [[_ball(b, env, backend) for b in r] for r in node["rows"]]
-        C = _nb.block([[p[0] for p in r] for r in grid])
+        C = _xm.block([[p[0] for p in r] for r in grid])
         R = np.block([[z(p[1], p[0].shape) for p in r] for r in grid])
         return C, R
     if op == "select":

@@ -10,9 +10,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from lmicoop.verification.numbers import ExactMatrix, parse_number
-
+from .exact_matrix import ExactMatrix
 from .expr import MAX_DEPTH, _shapes_of, infer_shape, matrix_names
+from .numbers import parse_number
 
 __all__ = ["structurally_symmetric"]
 

@@ -92,10 +92,10 @@ def _arb_of(flint, q: Fraction, rad: float = 0.0):
 def to_arb_mat(M, radius=None, *, prec: int = DEFAULT_PREC):
     """An ``arb_mat`` containing the exact matrix ``M`` (plus ``radius`` entrywise).
 
-    ``M``: an :class:`~lmicoop.verification.numbers.ExactMatrix`, a float array (its doubles
+    ``M``: an :class:`~lmicoop.verification.exact_matrix.ExactMatrix`, a float array (its doubles
     are exact) or a 2-D sequence of ints / Fractions / number strings.
     """
-    from .numbers import ExactMatrix
+    from .exact_matrix import ExactMatrix
 
     if isinstance(M, ExactMatrix):
         rows = M.to_fractions()

@@ -23,7 +23,7 @@ op                 other keys                                    meaning
                    ``cols`` = ``[c0, c1]``
 =================  ============================================  =======================
 
-Leaves (``mat``) are dense :class:`~lmicoop.verification.numbers.ExactMatrix` objects or
+Leaves (``mat``) are dense :class:`~lmicoop.verification.exact_matrix.ExactMatrix` objects or
 :class:`SparseExact` triplet matrices (:func:`decode_sparse`).
 
 Floating-point error model (:func:`eval_float_sparse`)
@@ -69,7 +69,9 @@ from lmicoop.errors import CertificateFormatError
 from lmicoop.verification import expr as _ex
 from lmicoop.verification import expr_float as _exf
 from lmicoop.verification import numbers as _nb
-from lmicoop.verification.numbers import ExactMatrix, parse_number, parse_ratio
+
+from .exact_matrix import ExactMatrix
+from .numbers import parse_number, parse_ratio
 
 __all__ = [
     "EXTRA_OPS", "ALL_OPS", "SparseExact", "encode_sparse", "decode_sparse", "infer_shape_sparse",

@@ -13,9 +13,10 @@ from collections.abc import Mapping
 from lmicoop.errors import CertificateFormatError, InputValueError
 from lmicoop.verification import expr as _ex
 from lmicoop.verification import expr_float as _exf
-from lmicoop.verification.numbers import ExactMatrix, parse_number
 
 from .decision import Decision, _decision
+from .exact_matrix import ExactMatrix
+from .numbers import parse_number
 from .sparse import EXACT_SPARSE_LIMIT, EXTRA_OPS, _int_vectors, _shapes, infer_shape_sparse
 from .sparse_exact import _ExactTooBig, _names, eval_exact_sparse, structurally_symmetric_sparse
 from .sparse_float import eval_float_sparse

@@ -20,8 +20,9 @@ import scipy.sparse as sp
 from lmicoop.errors import CertificateFormatError
 from lmicoop.verification import expr as _ex
 from lmicoop.verification import numbers as _nb
-from lmicoop.verification.numbers import ExactMatrix, parse_number
 
+from .exact_matrix import ExactMatrix
+from .numbers import parse_number
 from .sparse import (
     _U_REL,
     ETA,

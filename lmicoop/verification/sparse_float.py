@@ -19,8 +19,8 @@ import scipy.sparse as sp
 from lmicoop.errors import CertificateFormatError
 from lmicoop.verification import expr_float as _exf
 from lmicoop.verification import numbers as _nb
-from lmicoop.verification.numbers import parse_number
 
+from .numbers import parse_number
 from .sparse import (
     _FLOOR,
     _U_REL,

@@ -20,9 +20,9 @@ from scipy.linalg import lapack
 
 from lmicoop.errors import CertificateFormatError
 from lmicoop.verification import expr_float as _exf
-from lmicoop.verification.numbers import parse_number
 
 from .decision import Decision, _decision, decimal_floor, fp_environment_ok
+from .numbers import parse_number
 from .sparse import _ETAQ, _UQ, DENSE_FALLBACK, MAX_BAND_FLOPS, U
 from .sparse_float import _infl, _row_nnz_max
 

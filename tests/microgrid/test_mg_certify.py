@@ -10,7 +10,7 @@ import pytest
 from lmicoop import microgrid as mg
 from lmicoop.certificate import Certificate, canonical_hash
 from lmicoop.errors import InputValueError
-from lmicoop.verification.numbers import encode_matrix
+from lmicoop.verification.exact_matrix import encode_matrix
 
 TAU = 0.5
 

@@ -10,7 +10,7 @@ from lmicoop.certificate import Certificate, canonical_hash
 from lmicoop.delay import DelaySystem
 from lmicoop.errors import AssumptionError
 from lmicoop.model import Digraph
-from lmicoop.verification.numbers import encode_matrix
+from lmicoop.verification.exact_matrix import encode_matrix
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ import lmicoop as lc
 from lmicoop.errors import CertificateFormatError, InputValueError
 from lmicoop.scale import StructuredCertificate, design_corp_large, load_certificate
 from lmicoop.scale.generators import random_large_problem
-from lmicoop.verification.numbers import encode_matrix
+from lmicoop.verification.exact_matrix import encode_matrix
 
 
 @pytest.fixture(scope="module")

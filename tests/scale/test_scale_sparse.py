@@ -12,7 +12,7 @@ from lmicoop.verification import sparse_decide as SD
 from lmicoop.verification import sparse_exact as SE
 from lmicoop.verification import sparse_float as SF
 from lmicoop.verification import sparse_psd as SP
-from lmicoop.verification.numbers import ExactMatrix
+from lmicoop.verification.exact_matrix import ExactMatrix
 
 
 def _ring_laplacian(N, w=3, seed=0):

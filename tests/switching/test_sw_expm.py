@@ -14,7 +14,7 @@ from lmicoop.claims import Claim, Constraint
 from lmicoop.errors import CertificateFormatError
 from lmicoop.verification import expr as E
 from lmicoop.verification import expr_float as EF
-from lmicoop.verification.numbers import ExactMatrix
+from lmicoop.verification.exact_matrix import ExactMatrix
 from lmicoop.verification.rigorous_expm import (
     expm_enclosure,
     monodromy_enclosure,

@@ -21,7 +21,8 @@ from lmicoop.verification import numbers as nb
 from lmicoop.verification import rump as R
 from lmicoop.verification.decision import decimal_floor
 from lmicoop.verification.definiteness import decide, decide_norm_bound
-from lmicoop.verification.numbers import ExactMatrix, parse_number
+from lmicoop.verification.exact_matrix import ExactMatrix
+from lmicoop.verification.numbers import parse_number
 
 SKEW = [
     [0, 1, 2, -1, 3, 1],

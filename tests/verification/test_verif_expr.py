@@ -16,7 +16,8 @@ from lmicoop.verification import expr as X
 from lmicoop.verification import expr_float as XF
 from lmicoop.verification import expr_symmetry as XS
 from lmicoop.verification import numbers as nb
-from lmicoop.verification.numbers import ExactMatrix, parse_number
+from lmicoop.verification.exact_matrix import ExactMatrix
+from lmicoop.verification.numbers import parse_number
 
 BACKENDS = ["python"] + (["flint"] if nb.flint_available() else [])
 SHAPES = {"A": (2, 2), "B": (2, 3), "P": (2, 2), "c": (3, 1)}

@@ -13,11 +13,10 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from lmicoop.errors import CertificateFormatError, DimensionError, InputValueError
+from lmicoop.verification import exact_matrix as xm
 from lmicoop.verification import numbers as nb
+from lmicoop.verification.exact_matrix import ExactMatrix, decode_matrix, encode_matrix
 from lmicoop.verification.numbers import (
-    ExactMatrix,
-    decode_matrix,
-    encode_matrix,
     format_float,
     format_fraction,
     fraction_to_float,
@@ -299,9 +298,9 @@ def test_exact_ops(backend):
     S = A @ A.T
     assert S.is_symmetric() and not (A @ B + ExactMatrix.from_rows([[0, 1], [0, 0]])).is_symmetric()
     assert not A.is_symmetric()
-    blk = nb.block([[A, ExactMatrix.zeros(2, 2)], [ExactMatrix.zeros(3, 3), B]])
+    blk = xm.block([[A, ExactMatrix.zeros(2, 2)], [ExactMatrix.zeros(3, 3), B]])
     assert blk.shape == (5, 5)
-    assert blk == nb.blkdiag([A, B])
+    assert blk == xm.blkdiag([A, B])
     N, d = A.numer_denom()
     assert [Fraction(x, d) for x in N] == [x for r in a for x in r]
     f = A.to_float()

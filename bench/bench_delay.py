@@ -9,7 +9,7 @@ implementation ("new": rigorous point check, compiled cvxpy problem with
 Parameters for the powers of h, search starting at 95 % of the range) and the
 previous one ("old": numpy floating-point check, cp.Problem rebuilt per point,
 plain bisection from the bottom), emulated by swapping those three pieces of
-:mod:`lmicoop.synthesis.delay_lmi` (the LMIs are the same).  ``check [s]`` is
+:mod:`lmicoop.delay.lk` (the LMIs are the same).  ``check [s]`` is
 the total time of the point checks.  One BLAS thread: on a shared 2-core
 machine OpenBLAS threads otherwise fight other processes.
 """
@@ -29,7 +29,8 @@ import numpy as np  # noqa: E402
 
 from lmicoop import delay as dl  # noqa: E402
 from lmicoop import sdp  # noqa: E402
-from lmicoop.synthesis import delay_lmi as D  # noqa: E402
+from lmicoop.delay import lk as D  # noqa: E402
+from lmicoop.delay import search, solve  # noqa: E402
 
 # ---------------------------------------------------------------------------
 # the previous implementation's pieces (for the side-by-side timing)
@@ -53,11 +54,11 @@ def _old_check_point(prog, values, margin, **_kw):
     return ok, slack
 
 
-class _OldCache(D._SolverCache):
+class _OldCache(solve._SolverCache):
     """No reuse: a new cp.Problem (with constants, no Parameters) at every point."""
 
     def get(self, i, prog):
-        return D._PartSolver(prog, parametrized=False)
+        return solve._PartSolver(prog, parametrized=False)
 
 
 def _old_search(test, lo, hi, *, rtol, max_steps, test_hi=True, tries=6):
@@ -79,12 +80,13 @@ def _old_search(test, lo, hi, *, rtol, max_steps, test_hi=True, tries=6):
 
 @contextlib.contextmanager
 def old_implementation():
-    saved = D._check_point, D._SolverCache, D._search
-    D._check_point, D._SolverCache, D._search = _old_check_point, _OldCache, _old_search
+    saved = solve._check_point, search._SolverCache, search._search
+    solve._check_point, search._SolverCache, search._search = (
+        _old_check_point, _OldCache, _old_search)
     try:
         yield
     finally:
-        D._check_point, D._SolverCache, D._search = saved
+        solve._check_point, search._SolverCache, search._search = saved
 
 
 # ---------------------------------------------------------------------------

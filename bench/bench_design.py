@@ -1,6 +1,6 @@
 """Benchmark: lc.design_corp alone on random valid ch. 2 problems (issue 11).
 
-Over ``--count`` problems of the family of :func:`lmicoop.random_problems.random_corp`
+Over ``--count`` problems of the family of :func:`lmicoop.corp.random_problems.random_corp`
 (N = 2..6, agent state dimension 1..4, leaders with zero / imaginary spectrum, some in an
 integer basis, no agent detects the leader alone), state and output feedback, reports
 the share designed *and* verified, certified / true decay (true: -max Re eig A_c),
@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _design_eval import sampled_peak, true_decay  # noqa: E402
 
 import lmicoop as lc  # noqa: E402
-from lmicoop.random_problems import random_corp  # noqa: E402
+from lmicoop.corp.random_problems import random_corp  # noqa: E402
 
 
 def main(argv=None) -> int:

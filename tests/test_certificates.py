@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 import lmicoop as lc
 from lmicoop.certificate import MAX_FILE_BYTES, canonical_hash
-from lmicoop.verification.numbers import decode_matrix
+from lmicoop.verification.exact_matrix import decode_matrix
 
 
 def _ch2(feedback, thesis=False):
@@ -32,8 +32,8 @@ def _ch2(feedback, thesis=False):
 
 def _ch3(feedback):
     def make():
-        from lmicoop.reports_ch3 import ch3_problem, ch3_thesis_gains, ch3_uncertainty
-        from lmicoop.synthesis.robust import design_robust_corp
+        from lmicoop.robust.design import design_robust_corp
+        from lmicoop.robust.thesis import ch3_problem, ch3_thesis_gains, ch3_uncertainty
 
         prob = ch3_problem()
         return design_robust_corp(prob, feedback, ch3_uncertainty(prob),
@@ -58,8 +58,8 @@ def _delay_ex1():
 
 def _ch4_design(feedback):
     def make():
-        from lmicoop.reports_ch45 import ch4_signal, ch4_thesis_gains, ch4_topology
-        from lmicoop.synthesis.switching import design_switching
+        from lmicoop.switching import design_switching
+        from lmicoop.switching.thesis import ch4_signal, ch4_thesis_gains, ch4_topology
 
         return design_switching(ch4_topology(), ch4_signal(), feedback, mu=1.5,
                                 gains=ch4_thesis_gains(feedback)).certificate
@@ -72,20 +72,20 @@ def _ch4_state():
 
 def _gc():
     """Geromel & Colaneri's two stable modes (unstable under some periodic switching)."""
-    from lmicoop.synthesis.switching import SwitchedSystem
+    from lmicoop.switching import SwitchedSystem
 
     return SwitchedSystem.from_matrices({1: [[0, 1], [-10, -1]], 2: [[0, 1], [-0.1, -0.5]]},
                                         description="Geromel-Colaneri example")
 
 
 def _signal(d1, d2):
-    from lmicoop.model.switching import PeriodicSignal
+    from lmicoop.switching.topology import PeriodicSignal
 
     return PeriodicSignal((1, 2), (d1, d2))
 
 
 def _sw_periodic_stable():
-    from lmicoop.synthesis.switching import SwitchedSystem, periodic_certificate
+    from lmicoop.switching import SwitchedSystem, periodic_certificate
 
     s = SwitchedSystem.from_matrices({1: [[-1, 1], [0, -1]], 2: [[-1, 0], [1, -1]]},
                                      description="two stable modes")
@@ -95,7 +95,7 @@ def _sw_periodic_stable():
 def _sw_periodic_unstable():
     """The clock-dependent instability certificate (kind switching-periodic-unstable):
     equal dwell 0.7 s, rho(e^{0.7 A2} e^{0.7 A1}) = 1.51 > 1."""
-    from lmicoop.synthesis.switching import periodic_instability_certificate
+    from lmicoop.switching import periodic_instability_certificate
 
     return periodic_instability_certificate(_gc(), _signal(0.7, 0.7), method="clock",
                                             steps=(16,)).certificate
@@ -103,7 +103,7 @@ def _sw_periodic_unstable():
 
 def _sw_monodromy(stable):
     def make():
-        from lmicoop.synthesis.switching import monodromy_certificate
+        from lmicoop.switching import monodromy_certificate
 
         sig = _signal(4.0, 4.0) if stable else _signal(0.7, 0.7)
         return monodromy_certificate(_gc(), sig).certificate
@@ -111,15 +111,15 @@ def _sw_monodromy(stable):
 
 
 def _sw_dwell():
-    from lmicoop.model.switching import DwellTimeClass
-    from lmicoop.synthesis.switching import dwell_time_certificate
+    from lmicoop.switching import dwell_time_certificate
+    from lmicoop.switching.topology import DwellTimeClass
 
     return dwell_time_certificate(_gc(), DwellTimeClass((1, 2), 4.0)).certificate
 
 
 def _sw_nonconvergence():
-    from lmicoop.reports_ch45 import ch4_signal, ch4_thesis_gains, ch4_topology
-    from lmicoop.synthesis.switching import nonconvergence_certificate
+    from lmicoop.switching import nonconvergence_certificate
+    from lmicoop.switching.thesis import ch4_signal, ch4_thesis_gains, ch4_topology
 
     return nonconvergence_certificate(ch4_topology(), ch4_signal((1, 2, 4, 6)),
                                       ch4_thesis_gains()["G"], 1.5, agent=2)[0]
@@ -127,8 +127,8 @@ def _sw_nonconvergence():
 
 def _sw_averaged_R(name):
     def make():
-        from lmicoop.analysis.switching import averaged_R_certificate
-        from lmicoop.reports_ch45 import averaging_counterexamples, ch4_topology
+        from lmicoop.switching.floquet import averaged_R_certificate
+        from lmicoop.switching.thesis import averaging_counterexamples, ch4_topology
 
         c = averaging_counterexamples()[name]
         return averaged_R_certificate(ch4_topology(), c["signal"], c["G"], c["mu"])[0]

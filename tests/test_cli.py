@@ -118,7 +118,7 @@ def test_regulator_without_solution_cli(tmp_path, capsys):
 
 
 def test_infeasible_sdp_cli(tmp_path, capsys, monkeypatch):
-    import lmicoop.design as design_mod
+    import lmicoop.corp.design as design_mod
 
     def infeasible(*a, **k):
         from lmicoop.errors import InfeasibleError

@@ -31,8 +31,8 @@ def _problem_file(tmp_path, gains=None, **top):
 # ------------------------------------------------ ch. 4 averaged-R certificates load
 @pytest.fixture(scope="module")
 def averaged_R(tmp_path_factory):
-    from lmicoop.analysis.switching import averaged_R_certificate
-    from lmicoop.reports_ch45 import averaging_counterexamples, ch4_topology
+    from lmicoop.switching.floquet import averaged_R_certificate
+    from lmicoop.switching.thesis import averaging_counterexamples, ch4_topology
 
     c = averaging_counterexamples()["R_hurwitz_unstable"]
     cert, ver, hurwitz = averaged_R_certificate(ch4_topology(), c["signal"], c["G"], c["mu"])
@@ -81,8 +81,8 @@ def test_structured_build_checks_kind_like_the_loader():
 # ------------------------------------------------ undecided is not FAILED
 @pytest.fixture(scope="module")
 def nonconvergence(tmp_path_factory):
-    from lmicoop.reports_ch45 import ch4_signal, ch4_thesis_gains, ch4_topology
-    from lmicoop.synthesis.switching import nonconvergence_certificate
+    from lmicoop.switching import nonconvergence_certificate
+    from lmicoop.switching.thesis import ch4_signal, ch4_thesis_gains, ch4_topology
 
     cert, ver = nonconvergence_certificate(ch4_topology(), ch4_signal((1, 2, 4, 6)),
                                            ch4_thesis_gains()["G"], 1.5, agent=2)
@@ -219,7 +219,7 @@ def test_informative_claims_printed_as_informative(tmp_path, capsys):
 
 
 def test_demo_prints_informative_claims_as_informative(tmp_path, capsys):
-    from lmicoop.reports import run_ch2_example
+    from lmicoop.corp.thesis import run_ch2_example
 
     run_ch2_example(tmp_path, t_final=5.0)  # (too short for the final-ratio check)
     out = capsys.readouterr().out

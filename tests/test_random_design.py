@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import lmicoop as lc
-from lmicoop.random_problems import random_corp
+from lmicoop.corp.random_problems import random_corp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 from _design_eval import sampled_peak, true_decay  # noqa: E402

@@ -20,22 +20,22 @@ from __future__ import annotations
 
 import copy
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..certificate import (
-    MAX_FILE_BYTES,
     Certificate,
     _schema,
     _versions,
     canonical_hash,
+    claims_from_dicts,
     parse_json_strict,
+    read_limited,
+    write_atomic,
 )
-from ..claims import Claim, Constraint
+from ..claims import Claim
 from ..errors import CertificateFormatError, InputValueError
 
 __all__ = ["StructuredCertificate", "STRUCTURED_VERSION", "load_certificate"]
@@ -96,7 +96,7 @@ class StructuredCertificate:
     @classmethod
     def build(cls, *, kind, title, matrices: dict, sparse_matrices: dict, claims,
               problem=None, provenance=None) -> StructuredCertificate:
-        from ..verification.numbers import encode_matrix
+        from ..verification.exact_matrix import encode_matrix
         from ..verification.sparse import encode_sparse
 
         enc = {}
@@ -137,32 +137,12 @@ class StructuredCertificate:
 
     def save(self, path) -> Path:
         """Write atomically (temporary file in the same folder, then ``os.replace``)."""
-        path = Path(path)
-        text = self.to_json()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w", encoding="ascii") as fh:
-                fh.write(text)
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return path
+        return write_atomic(path, self.to_json())
 
     # loading --------------------------------------------------------------------
     @classmethod
     def load(cls, path) -> StructuredCertificate:
-        path = Path(path)
-        try:
-            size = path.stat().st_size
-            if size > MAX_FILE_BYTES:
-                raise CertificateFormatError(f"{path}: file is {size} bytes, over the limit")
-            raw = path.read_bytes()
-        except OSError as exc:
-            raise CertificateFormatError(f"cannot read {path}: {exc.strerror}") from None
+        raw = read_limited(path)
         return cls.from_json(raw, source=str(path))
 
     @classmethod
@@ -179,15 +159,7 @@ class StructuredCertificate:
                 f"{source}: unknown certificate_version {data.get('certificate_version')!r} "
                 f"(structured certificates have {STRUCTURED_VERSION!r})")
         _check_top(data, source)
-        try:
-            claims = tuple(
-                Claim(name=c["name"], reference=c["reference"], statement=c["statement"],
-                      kind=c["kind"], informative=bool(c["informative"]), values=c["values"],
-                      constraints=tuple(Constraint(k["name"], k["expr"], k["sense"], k["margin"])
-                                        for k in c["constraints"]))
-                for c in data["claims"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise CertificateFormatError(f"{source}: bad claim ({exc})") from None
+        claims = claims_from_dicts(data["claims"], source=source)
         cert = cls(data["kind"], data["title"], data["matrices"], data["sparse_matrices"],
                    claims, data["problem"], data["provenance"], data["sha256"])
         cert.validate_structure(source=source)
@@ -198,7 +170,7 @@ class StructuredCertificate:
     # structure ------------------------------------------------------------------
     def environment(self) -> dict:
         """Decode every matrix: dense ones to ExactMatrix, sparse ones to SparseExact."""
-        from ..verification.numbers import decode_matrix
+        from ..verification.exact_matrix import decode_matrix
         from ..verification.sparse import decode_sparse
 
         env = {}
@@ -240,7 +212,7 @@ class StructuredCertificate:
     # convenience ------------------------------------------------------------------
     def matrix(self, name: str) -> np.ndarray:
         """A stored matrix as a float64 array (dense) or scipy CSR (sparse)."""
-        from ..verification.numbers import decode_matrix
+        from ..verification.exact_matrix import decode_matrix
         from ..verification.sparse import decode_sparse
 
         if name in self.matrices:
@@ -267,7 +239,7 @@ class StructuredCertificate:
         (exact evaluation everywhere; large sparse blocks are then decided by the banded
         test on the exactly rounded matrix) or ``"fast"``.
         """
-        from ..verification.sparse import decide_constraint_sparse
+        from ..verification.sparse_decide import decide_constraint_sparse
         from ..verify import (
             ClaimResult,
             ConstraintResult,
@@ -308,13 +280,7 @@ class StructuredCertificate:
 def load_certificate(path):
     """Load a standard (:class:`lmicoop.Certificate`) or structured certificate file."""
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise CertificateFormatError(f"cannot read {path}: {exc.strerror}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise CertificateFormatError(f"{path}: over the size limit of {MAX_FILE_BYTES} bytes")
-    data = parse_json_strict(raw, source=str(path))
+    data = parse_json_strict(read_limited(path), source=str(path))
     if isinstance(data, dict) and data.get("certificate_version") == STRUCTURED_VERSION:
         return StructuredCertificate.from_dict(data, source=str(path))
     return Certificate.from_dict(data, source=str(path))

@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from ..checks import (
+from ..corp.checks import (
     AXIS_TOL,
     CheckItem,
     CheckReport,
@@ -28,7 +28,7 @@ from ..checks import (
 )
 from ..errors import DimensionError, InputValueError
 from ..model.graphs import Digraph
-from ..model.problems import CORP
+from ..model.problems import CORP, LeaderFacts
 from ..model.systems import Agent, Exosystem
 
 __all__ = ["LargeCORP", "as_large", "check_large", "agent_key"]
@@ -48,7 +48,7 @@ def agent_key(ag: Agent) -> tuple:
 
 
 @dataclass(frozen=True, eq=False)
-class LargeCORP:
+class LargeCORP(LeaderFacts):
     """CORP with agents grouped by type and a sparse digraph (Problem 2.3.1).
 
     Parameters
@@ -108,14 +108,6 @@ class LargeCORP:
     @property
     def N(self) -> int:
         return int(self.type_of.size)
-
-    @property
-    def q(self) -> int:
-        return self.leader.q
-
-    @property
-    def S(self) -> np.ndarray:
-        return self.leader.S
 
     def agent(self, i: int) -> Agent:
         """Agent ``i`` (1-based): its type."""
@@ -249,7 +241,7 @@ def _who(p: LargeCORP, t: int) -> str:
 def check_large(problem: LargeCORP, *, feedback: str = "state") -> CheckReport:
     """Assumptions 2.3.1-2.3.5 (and 2.5.1) checked per agent type; sparse graph checks.
 
-    Returns a :class:`~lmicoop.checks.CheckReport` with the items of :func:`lmicoop.check`.
+    Returns a :class:`~lmicoop.corp.checks.CheckReport` with the items of :func:`lmicoop.check`.
     """
     p = problem
     items = [_check_exosystem(p)]

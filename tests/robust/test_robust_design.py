@@ -6,16 +6,14 @@ import numpy as np
 import pytest
 
 import lmicoop as lc
+from lmicoop.corp.stabilize import spectral_abscissa
 from lmicoop.errors import AssumptionError, DimensionError, InputValueError
-from lmicoop.model.uncertainty import Uncertainty
-from lmicoop.reports_ch3 import ch3_thesis_gains, ch3_uncertainty
-from lmicoop.synthesis.internal_model import internal_model
-from lmicoop.synthesis.robust import (
-    design_robust_corp,
-    robust_closed_loop,
-    spectral_abscissa,
-    stability_limit_along,
-)
+from lmicoop.robust.design import design_robust_corp
+from lmicoop.robust.internal_model import internal_model
+from lmicoop.robust.radius import stability_limit_along
+from lmicoop.robust.residual import robust_closed_loop
+from lmicoop.robust.thesis import ch3_thesis_gains, ch3_uncertainty
+from lmicoop.robust.uncertainty import Uncertainty
 
 
 def test_thesis_gains_make_Anc_hurwitz(prob3):
@@ -171,3 +169,15 @@ def test_options_and_gain_shapes_rejected(prob3):
         design_robust_corp(prob3, "dynamic")
     with pytest.raises(InputValueError, match="Uncertainty"):
         design_robust_corp(prob3, "state", uncertainty={"A": 1})
+
+
+def test_result_protocol(thesis_state):
+    import json
+
+    assert thesis_state.verify("fast").ok
+    text = thesis_state.summary()
+    assert "certified eps" in text and "thesis" in text
+    d = thesis_state.to_dict()
+    json.dumps(d)
+    assert d["certificate"]["kind"] == thesis_state.certificate.kind
+    assert len(d["gains"]) == thesis_state.problem.N

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from lmicoop.errors import AssumptionError, CertificateError, DimensionError, InputValueError
-from lmicoop.model.switching import DwellTimeClass
-from lmicoop.reports_ch45 import ch4_signal, ch4_thesis_gains
-from lmicoop.synthesis.switching import design_switching
+from lmicoop.switching.design import design_switching
+from lmicoop.switching.thesis import ch4_signal, ch4_thesis_gains
+from lmicoop.switching.topology import DwellTimeClass
 
 
 def _claims(d):
@@ -62,3 +62,11 @@ def test_bad_input(top4, sig4):
         design_switching(top4, ch4_signal((1, 2, 4, 6)))
     with pytest.raises(InputValueError, match="feedback"):
         design_switching(top4, sig4, "magic")
+
+
+def test_result_protocol(state_design):
+    import json
+
+    assert state_design.verify("fast").ok
+    assert "spectral radius of Phi" in state_design.summary()
+    json.dumps(state_design.to_dict())

@@ -1,0 +1,81 @@
+"""Public namespace of the time-delay part of lmicoop (Chapters 6 and 7).
+
+Model, certificates, exact analysis, simulation and the thesis's closed-form
+bounds, in one place::
+
+    from lmicoop import delay as dl
+    sys = dl.DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]])
+    dl.certify_max_delay(sys, method="bessel-legendre", order=2).value  # ~6.169 (certified)
+    dl.exact_delay_margin(sys)                                           # 6.172581 (exact)
+
+    ex = dl.thesis_example_ch6()
+    err = ex.observer_error(0.06)                       # observer error (7.4), 4 delay groups
+    dl.certify_max_delay(err, variation="fast", method="jensen")   # vs (7.11): 0.0106
+
+Modules: :mod:`~lmicoop.delay.systems` (delay systems; observer error (7.4), predictor errors
+(6.4), (6.17), (6.34)), :mod:`~lmicoop.delay.lk` (Lyapunov-Krasovskii programs),
+:mod:`~lmicoop.delay.solve` (solve a program, re-check its point without the solver),
+:mod:`~lmicoop.delay.bound` (:class:`DelayBound` and its certificate),
+:mod:`~lmicoop.delay.search` (the certified searches ``certify_*``),
+:mod:`~lmicoop.delay.spectrum` (exact delay margins, characteristic roots),
+:mod:`~lmicoop.delay.closed_forms` (the thesis's closed-form bounds of ch. 6-7),
+:mod:`~lmicoop.delay.simulate` (delay-differential simulation), :mod:`~lmicoop.delay.cli`
+(``lmicoop delay-margin`` / ``certify-delay``), :mod:`~lmicoop.delay.thesis` (the ch. 6 and 7
+examples, ``lmicoop example ch6|ch7``).
+"""
+
+from .bound import DelayBound
+from .closed_forms import (
+    D_bar_711,
+    ThesisDelayExample,
+    alpha_lmi,
+    c0_711,
+    eps_d,
+    gamma_star,
+    mu_bar_623,
+    mu_bar_633,
+    mu_bar_643,
+    mu_bar_645,
+    mu_bar_646,
+    mu_star_723,
+    observer_M,
+    omega_prop1,
+    sigma_G,
+    sigma_L,
+    sigma_M,
+    thesis_bounds_ch6,
+    thesis_bounds_ch7,
+    thesis_example_ch6,
+    thesis_example_ch7,
+)
+from .lk import METHODS, delay_lmi_program, evaluate_expr
+from .search import certify_delay, certify_max_delay, certify_max_gain
+from .simulate import DelayTrajectory, simulate_delay
+from .spectrum import (
+    Crossing,
+    delay_crossings,
+    exact_delay_margin,
+    exact_gain_margin,
+    rightmost_roots,
+    spectral_abscissa,
+    stability_windows,
+)
+from .systems import (
+    VARIATIONS,
+    DelaySystem,
+    check_variation,
+    observer_error_system,
+    predictor_error_system,
+)
+
+__all__ = [
+    "Crossing", "D_bar_711", "DelayBound", "DelaySystem", "DelayTrajectory", "METHODS",
+    "ThesisDelayExample", "VARIATIONS", "alpha_lmi", "c0_711", "certify_delay",
+    "certify_max_delay", "certify_max_gain", "check_variation", "delay_crossings",
+    "delay_lmi_program", "eps_d",
+    "evaluate_expr", "exact_delay_margin", "exact_gain_margin", "gamma_star", "mu_bar_623",
+    "mu_bar_633", "mu_bar_643", "mu_bar_645", "mu_bar_646", "mu_star_723", "observer_M",
+    "observer_error_system", "omega_prop1", "predictor_error_system", "rightmost_roots",
+    "sigma_G", "sigma_L", "sigma_M", "simulate_delay", "spectral_abscissa", "stability_windows",
+    "thesis_bounds_ch6", "thesis_bounds_ch7", "thesis_example_ch6", "thesis_example_ch7",
+]

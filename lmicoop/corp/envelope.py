@@ -159,30 +159,9 @@ def _block_candidates(Ab: np.ndarray, alpha: float) -> list:
 
 def _scalar_search(fun, lo: float, hi: float, n: int = 24) -> tuple[float, float]:
     """Minimise ``fun`` over ``log s`` in ``[lo, hi]`` (grid, then golden refinement)."""
-    xs = np.geomspace(lo, hi, 13)
-    vals = [fun(x) for x in xs]
-    k = int(np.argmin(vals))
-    la = math.log(xs[max(k - 1, 0)])
-    lb = math.log(xs[min(k + 1, len(xs) - 1)])
-    best_x, best_v = xs[k], vals[k]
-    g = (math.sqrt(5) - 1) / 2
-    c, d = lb - g * (lb - la), la + g * (lb - la)
-    fc, fd = fun(math.exp(c)), fun(math.exp(d))
-    for _ in range(n):
-        if fc < fd:
-            lb, d, fd = d, c, fc
-            c = lb - g * (lb - la)
-            fc = fun(math.exp(c))
-        else:
-            la, c, fc = c, d, fd
-            d = la + g * (lb - la)
-            fd = fun(math.exp(d))
-        if lb - la < 1e-2:
-            break
-    for x, v in ((math.exp(c), fc), (math.exp(d), fd)):
-        if v < best_v:
-            best_x, best_v = x, v
-    return best_x, best_v
+    from .numerics import log_search
+
+    return log_search(fun, lo, hi, maximize=False, grid=13, steps=n, xtol=1e-2)
 
 
 def _combine(A: np.ndarray, nU: int, XU: np.ndarray, XL: np.ndarray, alpha: float):

@@ -30,7 +30,7 @@ import numpy as np
 from scipy.linalg import LinAlgError, solve_continuous_are
 
 from ..errors import InfeasibleError
-from .numerics import state_scaling
+from .numerics import log_search, state_scaling
 
 __all__ = ["lqr_gain", "observer_gain_lqr", "ObserverChoice", "design_distributed_observer",
            "skew_lyapunov", "observer_decay"]
@@ -206,31 +206,7 @@ def observer_decay(problem, G, mu: float) -> float:
 
 def _golden_max(f, lo: float, hi: float, n: int = 40):
     """Maximise a unimodal-ish ``f`` over ``log x`` in ``[lo, hi]``; coarse grid first."""
-    xs = np.geomspace(lo, hi, 25)
-    vals = [f(x) for x in xs]
-    k = int(np.argmax(vals))
-    a = xs[max(k - 1, 0)]
-    b = xs[min(k + 1, len(xs) - 1)]
-    best_x, best_v = xs[k], vals[k]
-    la, lb = math.log(a), math.log(b)
-    g = (math.sqrt(5) - 1) / 2
-    c, d = lb - g * (lb - la), la + g * (lb - la)
-    fc, fd = f(math.exp(c)), f(math.exp(d))
-    for _ in range(n):
-        if fc > fd:
-            lb, d, fd = d, c, fc
-            c = lb - g * (lb - la)
-            fc = f(math.exp(c))
-        else:
-            la, c, fc = c, d, fd
-            d = la + g * (lb - la)
-            fd = f(math.exp(d))
-        if lb - la < 1e-3:
-            break
-    for x, v in ((math.exp(c), fc), (math.exp(d), fd)):
-        if v > best_v:
-            best_x, best_v = x, v
-    return best_x, best_v
+    return log_search(f, lo, hi, maximize=True, steps=n)
 
 
 def _moderate(f, lo: float, hi: float, keep: float = 0.9):

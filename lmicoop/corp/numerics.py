@@ -12,6 +12,7 @@ or "cannot decide at this precision" with the condition number that blocks it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +25,7 @@ __all__ = [
     "state_scaling",
     "FULL_TOL",
     "DEFICIENT_TOL",
+    "log_search",
 ]
 
 #: ``s_min / s_max`` above this: full rank (decided).
@@ -166,3 +168,34 @@ def state_scaling(A: np.ndarray, ins: list = (), outs: list = ()) -> tuple:
         off += k
     s = balance_exponents(entries, nv)
     return s[:n], [s[v] for v in vin], [s[v] for v in vout]
+
+
+def log_search(f, lo: float, hi: float, *, maximize: bool, grid: int = 25, steps: int = 40,
+               xtol: float = 1e-3) -> tuple[float, float]:
+    """Optimise a scalar ``f`` over ``log x`` in ``[lo, hi]``: a geometric grid, then
+    golden-section refinement around the best grid point.  Returns ``(x, f(x))``."""
+    sgn = 1.0 if maximize else -1.0
+    xs = np.geomspace(lo, hi, grid)
+    vals = [sgn * f(x) for x in xs]
+    k = int(np.argmax(vals))
+    la = math.log(xs[max(k - 1, 0)])
+    lb = math.log(xs[min(k + 1, len(xs) - 1)])
+    best_x, best_v = xs[k], vals[k]
+    g = (math.sqrt(5) - 1) / 2
+    c, d = lb - g * (lb - la), la + g * (lb - la)
+    fc, fd = sgn * f(math.exp(c)), sgn * f(math.exp(d))
+    for _ in range(steps):
+        if fc > fd:
+            lb, d, fd = d, c, fc
+            c = lb - g * (lb - la)
+            fc = sgn * f(math.exp(c))
+        else:
+            la, c, fc = c, d, fd
+            d = la + g * (lb - la)
+            fd = sgn * f(math.exp(d))
+        if lb - la < xtol:
+            break
+    for x, v in ((math.exp(c), fc), (math.exp(d), fd)):
+        if v > best_v:
+            best_x, best_v = x, v
+    return float(best_x), float(sgn * best_v)

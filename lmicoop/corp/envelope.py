@@ -65,8 +65,11 @@ def _sdp_X(As: np.ndarray) -> np.ndarray | None:
     X = cp.Variable((n, n), symmetric=True)
     s = cp.Variable()
     cons = [X >> s * np.eye(n), X << np.eye(n), sdp.sym(X @ Asn) << 0]
+    # SCS (first order) only as a quick second opinion on small blocks: the candidate is
+    # re-checked in floating point and certified solver-free anyway
     res = sdp.solve(cp.Maximize(s), cons, variables={"X": X},
-                    solvers=("CLARABEL",) if n > 12 else ("CLARABEL", "SCS"))
+                    solvers=("CLARABEL",) if n > 12 else ("CLARABEL", "SCS"),
+                    settings={"SCS": {"max_iters": 4000, "eps_abs": 1e-6, "eps_rel": 1e-6}})
     if "X" not in res.values:
         return None
     Xv = res.values["X"]

@@ -168,19 +168,33 @@ def build_parser() -> argparse.ArgumentParser:
         description="Certified LMI designs for cooperative output regulation (CORP).",
         epilog="examples:\n  lmicoop example ch2 --out out/ch2\n  lmicoop example ch3\n"
                "  lmicoop verify out/ch2/ch2_state.json --exact\n"
-               "  lmicoop design examples/ch2.yaml --feedback output --out cert.json",
+               "  lmicoop design examples/ch2.yaml --feedback output --out cert.json\n\n"
+               "exit codes:\n"
+               "  0  success\n"
+               "  1  a claim (named) or an assumption fails\n"
+               "  2  unreadable or invalid input\n"
+               "  3  certificate edited after writing (sha256 mismatch) although its claims "
+               "hold\n"
+               "  4  design failed (infeasible problem, solver failure)\n"
+               "  5  verification could not be carried out (undecided claim, size/time guard)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    from . import __version__
+
+    p.add_argument("--version", action="version", version=f"lmicoop {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     c = sub.add_parser("check", help="check the thesis's assumptions for a problem file")
     c.add_argument("problem")
-    c.add_argument("--feedback", choices=["state", "output"], default="state")
-    c.add_argument("--json", action="store_true")
+    c.add_argument("--feedback", choices=["state", "output"], default="state",
+                   help="state (2.8) or output feedback (2.23); default: state")
+    c.add_argument("--json", action="store_true", help="print the report as JSON")
     c.set_defaults(func=cmd_check)
     d = sub.add_parser("design", help="design gains and write a verified certificate")
     d.add_argument("problem")
-    d.add_argument("--feedback", choices=["state", "output"], default=None)
-    d.add_argument("--out", default="certificate.json")
+    d.add_argument("--feedback", choices=["state", "output"], default=None,
+                   help="default: the problem file's feedback key, else state")
+    d.add_argument("--out", default="certificate.json",
+                   help="certificate path (default: certificate.json)")
     d.add_argument("--use-thesis-gains", action="store_true",
                    help="check the gains printed in the thesis (problem key thesis_gains)")
     d.set_defaults(func=cmd_design)
@@ -189,12 +203,12 @@ def build_parser() -> argparse.ArgumentParser:
     g = v.add_mutually_exclusive_group()
     g.add_argument("--exact", action="store_true", help="exact rational arithmetic")
     g.add_argument("--fast", action="store_true", help="rigorous floating point (Rump)")
-    v.add_argument("--json", action="store_true")
+    v.add_argument("--json", action="store_true", help="print the report as JSON")
     v.set_defaults(func=cmd_verify)
     s = sub.add_parser("simulate", help="simulate a certificate's closed loop against its envelope")
     s.add_argument("certificate")
-    s.add_argument("--t-final", type=float, default=40.0)
-    s.add_argument("--dt", type=float, default=0.01)
+    s.add_argument("--t-final", type=float, default=40.0, help="horizon in s (default 40)")
+    s.add_argument("--dt", type=float, default=0.01, help="output step in s (default 0.01)")
     s.add_argument("--plot", default=None, help="PNG path for |e(t)| and the envelope")
     s.set_defaults(func=cmd_simulate)
     e = sub.add_parser("example", help="run a built-in thesis example end to end")

@@ -145,3 +145,17 @@ def test_example_ch2(tmp_path, capsys):
               "ch2_state_error_envelope.png", "ch2_output_error_envelope.png"):
         assert (tmp_path / f).exists(), f
     assert "state feedback: design, certificate, verify, simulate OK" in out
+
+
+def test_version_and_exit_codes_in_help(capsys):
+    import lmicoop
+
+    with pytest.raises(SystemExit) as ex:
+        main(["--version"])
+    version = capsys.readouterr().out.strip()
+    assert ex.value.code == 0 and version == f"lmicoop {lmicoop.__version__}"
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    for code in range(6):
+        assert f"\n  {code}  " in out

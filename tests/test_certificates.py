@@ -604,13 +604,13 @@ def _float_value(cert, con, env):
     from lmicoop.scale.certificate import StructuredCertificate
 
     if isinstance(cert, StructuredCertificate):
-        from lmicoop.verification.sparse import eval_float_sparse
+        from lmicoop.verification.sparse_float import eval_float_sparse
 
         V, E = eval_float_sparse(con.expr, env)
         V = V.toarray() if hasattr(V, "toarray") else np.asarray(V)
         E = E.toarray() if hasattr(E, "toarray") else np.asarray(E)
     else:
-        from lmicoop.verification.expr import eval_float
+        from lmicoop.verification.expr_float import eval_float
 
         V, E = eval_float(con.expr, env)
     return np.asarray(V, dtype=float), float(np.linalg.norm(np.asarray(E, dtype=float)))
@@ -690,8 +690,10 @@ def _fuzz_case(kind, kinds, num, seed, rehash):
 def test_fuzzed_certificates_never_crash_or_lie(kind):
     n = max(1, int(SUITE[kind][3] * FUZZ_SCALE))
 
+    # derandomized in CI (a failure is then reproducible); LMICOOP_FUZZ_RANDOM=1 explores
     @settings(max_examples=n, deadline=None, database=None,
               suppress_health_check=[HealthCheck.too_slow],
+              derandomize=not os.environ.get("LMICOOP_FUZZ_RANDOM"),
               phases=[Phase.explicit, Phase.reuse, Phase.generate])
     @given(kinds=st.lists(MUTATIONS, min_size=1, max_size=3), num=_numbers(None),
            seed=st.integers(0, 2**32 - 1), rehash=st.booleans())

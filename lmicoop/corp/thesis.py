@@ -105,5 +105,5 @@ def write_ch2_certificates(folder) -> list:
 
 
 if __name__ == "__main__":  # pragma: no cover - `python -m lmicoop.corp.thesis`
-    for p in write_ch2_certificates(Path(__file__).resolve().parents[1] / "certificates"):
+    for p in write_ch2_certificates(Path(__file__).resolve().parents[2] / "certificates"):
         print(f"wrote {p}")

@@ -19,7 +19,6 @@ __all__ = ["CheckItem", "CheckReport", "check", "pbh_defects", "RANK_TOL"]
 RANK_TOL = 1e-9
 #: Tolerance on |Re(lambda)| for "on the imaginary axis" (relative to the spectrum's size).
 AXIS_TOL = 1e-9
-DEFICIENT_STR, FULL_STR = "1e-12", "1e-8"
 
 
 @dataclass(frozen=True)
@@ -207,8 +206,10 @@ def pbh_defects(A: np.ndarray, X: np.ndarray, *, side: str, unstable_only: bool)
 
 
 def _undecided_note(und: list, what: str) -> str:
+    from .numerics import DEFICIENT_TOL, FULL_TOL
+
     return (f"cannot decide at this precision ({what}: the PBH singular-value ratio lies "
-            f"between {DEFICIENT_STR} and {FULL_STR}; the design's certificate decides)"
+            f"between {DEFICIENT_TOL:g} and {FULL_TOL:g}; the design's certificate decides)"
             if und else "")
 
 

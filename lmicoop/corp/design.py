@@ -292,26 +292,22 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
         base = max(a_obs, 0.0)
         dK = 1.5 * base if decay_K is None else decay_K
         dH = 1.5 * base if decay_H is None else decay_H
+    k_gain, h_gain = ((state_feedback_gain, observer_gain) if method == "lmi"
+                      else (lqr_gain, observer_gain_lqr))
     K1s = given.get("K1", [None] * problem.N)
     Hs = given.get("H", [None] * problem.N)
     gains = []
     for i, ag in enumerate(problem.agents, start=1):
         K1 = K1s[i - 1]
         if K1 is None:
-            if method == "lmi":
-                K1 = state_feedback_gain(ag.A, ag.B, decay=dK, who=f"agent {i}")
-            else:
-                K1 = lqr_gain(ag.A, ag.B, decay=dK, who=f"agent {i}")
+            K1 = k_gain(ag.A, ag.B, decay=dK, who=f"agent {i}")
             if rounding:
                 K1 = rnd(K1)
         g = {"K1": np.asarray(K1), "K2": feedforward_gain(reg[i - 1], K1), "H": None}
         if feedback == "output":
             H = Hs[i - 1]
             if H is None:
-                if method == "lmi":
-                    H = observer_gain(ag.A, ag.Cx, decay=dH, who=f"agent {i}")
-                else:
-                    H = observer_gain_lqr(ag.A, ag.Cx, decay=dH, who=f"agent {i}")
+                H = h_gain(ag.A, ag.Cx, decay=dH, who=f"agent {i}")
                 if rounding:
                     H = rnd(H)
             g["H"] = np.asarray(H)
@@ -357,24 +353,31 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
         )
     # envelope candidates: the full conditioning SDP where it is cheap, the cascade
     # construction always; the better conditioned valid one is tried first
-    attempts_env = [(frac, "best"), (frac, "cascade"), (0.9 * frac, "cascade"),
-                    (0.5 * frac, "lyapunov")]
+    design_options = {"method": method, "mu": mu, "decay_K": dK, "decay_H": dH,
+                      "observer_decay": obs_decay, "gain_bound": gain_bound,
+                      "given_gains": sorted(given)}
     last_failed = ()
-    for frac_k, how in attempts_env:
-        cert, vals = _closed_loop_certificate(problem, gains, P, P_R, reg, mu, feedback, Acl,
-                                              frac_k, how, info, given, method, dK, dH,
-                                              obs_decay, gain_bound)
-        if cert is None:
-            continue
-        ver = cert.verify(mode=vmode)
-        if ver.ok:
-            info["envelope"] = how
+    ver = None
+
+    def settled(v):  # verified, or failing for a reason no other envelope can mend
+        return v.ok or any(not f.startswith("closed_loop") for f in v.failed)
+
+    for frac_k, how in ((frac, "best"), (0.9 * frac, "cascade"), (0.5 * frac, "lyapunov")):
+        for Xc in _envelope_candidates(problem, feedback, Acl, frac_k * a_cl, how):
+            cert, vals = _closed_loop_certificate(
+                problem, gains, P, P_R, reg, mu, feedback, Acl, frac_k, Xc,
+                {**design_options, "decay_fraction": frac_k, "envelope": how},
+                info.get("solver_attempts", []))
+            if cert is None:
+                continue
+            ver = cert.verify(mode=vmode)
+            last_failed = ver.failed
+            if settled(ver):
+                break
+        if ver is not None and settled(ver):
             break
-        last_failed = ver.failed
-        if any(not f.startswith("closed_loop") for f in ver.failed):
-            break
-    else:
-        ver = None
+    if ver is not None and ver.ok:
+        info["envelope"] = how
     if ver is not None and not ver.ok and (err := claim_failure(ver, given)):
         raise err
     if ver is None or not ver.ok:
@@ -453,51 +456,53 @@ def _lyap_of(R: np.ndarray) -> np.ndarray:
                            "(R is too ill-conditioned)")
 
 
-def _closed_loop_certificate(problem, gains, P, P_R, reg, mu, feedback, Acl, frac, how, info,
-                             given, method, dK, dH, obs_decay, gain_bound):
-    """Certificate of a design with the closed-loop Lyapunov matrix built by ``how``."""
-    a_cl = -spectral_abscissa(Acl)
-    alpha = frac * a_cl
-    Xc = None
+def _envelope_candidates(problem, feedback, Acl, alpha, how) -> list:
+    """Closed-loop Lyapunov matrices proving rate ``alpha`` in floating point, best
+    conditioned first; ``[None]`` for ``how="lyapunov"`` (the claim builder's default).
+
+    ``"best"``: the cascade construction, the full conditioning SDP when the loop is small,
+    and for badly scaled loops the cascade in balanced coordinates; ``"cascade"``: the
+    cascade alone.
+    """
+    if how == "lyapunov":
+        return [None]
+    blocks = closed_loop_blocks(problem, feedback, Acl)
+    cands = []
     try:
-        if how == "best":
-            cands = []
+        cands.append(cascade_lyapunov(Acl, blocks, alpha))
+    except (ValueError, np.linalg.LinAlgError):
+        pass
+    if how == "best":
+        if Acl.shape[0] <= SDP_BLOCK_MAX:
             try:
-                cands.append(cascade_lyapunov(Acl, closed_loop_blocks(problem, feedback, Acl),
-                                              alpha))
+                cands.append(conditioned_block_lyapunov(Acl, alpha))
+            except ValueError:
+                pass
+        # badly scaled loops: the same construction in balanced coordinates
+        from .numerics import state_scaling
+
+        d, _, _ = state_scaling(Acl)
+        if d.max() - d.min() > 10:
+            Ab = np.ldexp(Acl, d[None, :] - d[:, None])
+            try:
+                Xb = cascade_lyapunov(Ab, closed_loop_blocks(problem, feedback, Ab), alpha)
+                cands.append(np.ldexp(Xb, -d[None, :] - d[:, None]))
             except (ValueError, np.linalg.LinAlgError):
                 pass
-            if Acl.shape[0] <= SDP_BLOCK_MAX:
-                try:
-                    cands.append(conditioned_block_lyapunov(Acl, alpha))
-                except ValueError:
-                    pass
-            # badly scaled loops: the same constructions in balanced coordinates
-            from .numerics import state_scaling
+    cands = [X for X in cands if margin_lt(X @ Acl + Acl.T @ X + 2 * alpha * X) > 0]
 
-            d, _, _ = state_scaling(Acl)
-            if d.max() - d.min() > 10:
-                Ab = np.ldexp(Acl, d[None, :] - d[:, None])
-                try:
-                    Xb = cascade_lyapunov(Ab, closed_loop_blocks(problem, feedback, Ab), alpha)
-                    cands.append(np.ldexp(Xb, -d[None, :] - d[:, None]))
-                except (ValueError, np.linalg.LinAlgError):
-                    pass
-            cands = [X for X in cands
-                     if margin_lt(X @ Acl + Acl.T @ X + 2 * alpha * X) > 0]
-            if not cands:
-                return None, None
-            def kappa_of(X):
-                g, b = _safe_bounds(X)
-                return b / g if g > 0 else np.inf
+    def kappa_sq(X):
+        g, b = _safe_bounds(X)
+        return b / g if g > 0 else np.inf
 
-            Xc = min(cands, key=kappa_of)
-        elif how == "cascade":
-            Xc = cascade_lyapunov(Acl, closed_loop_blocks(problem, feedback, Acl), alpha)
-    except (ValueError, np.linalg.LinAlgError):
-        return None, None
-    if Xc is not None and margin_lt(Xc @ Acl + Acl.T @ Xc + 2 * alpha * Xc) <= 0:
-        return None, None
+    return sorted(cands, key=kappa_sq)
+
+
+def _closed_loop_certificate(problem, gains, P, P_R, reg, mu, feedback, Acl, frac, Xc,
+                             design_options, solver_attempts):
+    """Certificate of a design whose closed loop is proved by ``Xc`` at ``frac`` x the true
+    decay (``Xc=None``: the Lyapunov equation); ``(None, None)`` when the bounds fail."""
+    alpha = frac * -spectral_abscissa(Acl)
     mats, claims, vals = corp_claims(problem, gains, P, reg, mu, feedback, Acl, frac,
                                      P_R=P_R, Xc=Xc, alpha=alpha if Xc is not None else None)
     if not mats["gamma"][0, 0] > 0:
@@ -509,10 +514,7 @@ def _closed_loop_certificate(problem, gains, P, P_R, reg, mu, feedback, Acl, fra
         problem={"name": problem.name, "N": problem.N, "q": problem.q,
                  "active": problem.active, "passive": problem.passive, "feedback": feedback,
                  "agent_dims": [{"n": a.n, "m": a.m, "p": a.p} for a in problem.agents]},
-        provenance={"solvers": solver_versions(), "design_options": {
-            "method": method, "mu": mu, "decay_K": dK, "decay_H": dH,
-            "observer_decay": obs_decay, "gain_bound": gain_bound, "decay_fraction": frac,
-            "envelope": how, "given_gains": sorted(given)},
-            "solver_attempts": info.get("solver_attempts", [])},
+        provenance={"solvers": solver_versions(), "design_options": design_options,
+                    "solver_attempts": solver_attempts},
     )
     return cert, vals

@@ -28,7 +28,7 @@ import math
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
-__all__ = ["conditioned_block_lyapunov", "cascade_lyapunov", "envelope_of"]
+__all__ = ["conditioned_block_lyapunov", "cascade_lyapunov"]
 
 #: Largest block handed to the conditioning SDP (larger ones use Lyapunov equations);
 #: Clarabel's dense PSD scaling costs ~1.5 s at 30 and ~30 s at 48 on a 2-core machine.
@@ -272,11 +272,3 @@ def cascade_lyapunov(A: np.ndarray, blocks: list, alpha: float) -> np.ndarray:
     inv = np.empty_like(order)
     inv[order] = np.arange(len(order))
     return X[np.ix_(inv, inv)]
-
-
-def envelope_of(X: np.ndarray) -> tuple[float, float, float]:
-    """``(gamma, beta, kappa)`` with ``gamma I < X < beta I`` by a small relative gap."""
-    ev = np.linalg.eigvalsh(X)
-    gamma = float(ev[0]) * (1 - 1e-6)
-    beta = float(ev[-1]) * (1 + 1e-6)
-    return gamma, beta, math.sqrt(beta / gamma) * (1 + 1e-9)

@@ -148,7 +148,6 @@ def skew_lyapunov(S: np.ndarray, tol: float = 1e-9) -> np.ndarray | None:
             basis.append(E)
     Lmat = np.column_stack([(E @ Sn + Sn.T @ E).ravel() for E in basis])
     _, sv, vh = np.linalg.svd(Lmat)
-    null = [k for k in range(len(basis)) if (sv[k] if k < len(sv) else 0.0) <= tol]
     null = list(range(np.sum(sv > tol), len(basis)))
     if not null:
         return None
@@ -204,11 +203,6 @@ def observer_decay(problem, G, mu: float) -> float:
     return -_abscissa(observer_error_matrix(problem, G, mu))
 
 
-def _golden_max(f, lo: float, hi: float, n: int = 40):
-    """Maximise a unimodal-ish ``f`` over ``log x`` in ``[lo, hi]``; coarse grid first."""
-    return log_search(f, lo, hi, maximize=True, steps=n)
-
-
 def _moderate(f, lo: float, hi: float, keep: float = 0.9):
     """Smallest parameter ``x`` in ``[lo, hi]`` whose ``f(x)`` is ``>= keep`` x the best.
 
@@ -220,7 +214,8 @@ def _moderate(f, lo: float, hi: float, keep: float = 0.9):
     xs = np.geomspace(lo, hi, 41)
     vals = np.array([f(x) for x in xs])
     kb = int(np.argmax(vals))
-    xb, vb = _golden_max(f, xs[max(kb - 1, 0)], xs[min(kb + 1, len(xs) - 1)], n=20)
+    xb, vb = log_search(f, xs[max(kb - 1, 0)], xs[min(kb + 1, len(xs) - 1)], maximize=True,
+                        steps=20)
     if vals[kb] > vb:
         xb, vb = xs[kb], vals[kb]
     if not vb > 0:

@@ -3,25 +3,21 @@
 Rank, stabilizability, detectability and regulator tests on raw data depend on the
 units of the states: a double integrator with ``A[0, 1] = 1e10`` is controllable, but
 ``[A - lam I, B]`` has singular values ``1e10`` and ``1`` and a relative test at
-``1e-9`` calls it rank deficient.  Every test here first equilibrates rows and
-columns by **powers of two** (exact in binary floating point, so nothing is rounded)
-chosen by least squares on ``log2 |entries|`` (geometric balancing), then decides the
-rank from the singular values with *two* thresholds: clearly full, clearly deficient,
-or "cannot decide at this precision" with the condition number that blocks it.
+``1e-9`` calls it rank deficient.  The tests of :mod:`lmicoop.corp.checks` first scale
+states, inputs and outputs by **powers of two** (exact in binary floating point, so
+nothing is rounded) chosen by least squares on ``log2 |entries|`` (geometric balancing,
+:func:`state_scaling`), then decide the rank from the singular values with the *two*
+thresholds below: clearly full, clearly deficient, or "cannot decide at this precision".
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = [
     "balance_exponents",
-    "equilibrate",
-    "RankDecision",
-    "decide_rank",
     "state_scaling",
     "FULL_TOL",
     "DEFICIENT_TOL",
@@ -76,65 +72,6 @@ def balance_exponents(entries: list, n_vars: int, *, reg: float = 1e-3) -> np.nd
     s, *_ = np.linalg.lstsq(Amat, b, rcond=None)
     s = np.clip(np.round(s), -1000, 1000)
     return s.astype(int)
-
-
-def equilibrate(M: np.ndarray) -> np.ndarray:
-    """``diag(2^-r) M diag(2^c)`` with exponents from :func:`balance_exponents`."""
-    M = np.asarray(M)
-    m, n = M.shape
-    if M.size == 0:
-        return M
-    s = balance_exponents([(M, np.arange(m), m + np.arange(n))], m + n)
-    r, c = s[:m], s[m:]
-    ex = (c[None, :] - r[:, None]).astype(np.int64)
-    if np.iscomplexobj(M):
-        return np.ldexp(M.real, ex) + 1j * np.ldexp(M.imag, ex)
-    return np.ldexp(M, ex)
-
-
-@dataclass(frozen=True)
-class RankDecision:
-    """``rank`` (numerical, after equilibration), ``decided`` and the ratio that decides."""
-
-    rank: int
-    need: int
-    decided: bool
-    ratio: float
-
-    @property
-    def deficient(self) -> bool:
-        """Decided rank deficient."""
-        return self.decided and self.rank < self.need
-
-    @property
-    def full(self) -> bool:
-        return self.decided and self.rank >= self.need
-
-
-def decide_rank(M: np.ndarray, need: int) -> RankDecision:
-    """Is ``rank M >= need``?  Decided after power-of-two equilibration, or undecided.
-
-    The ``need``-th singular value relative to the largest decides: above
-    :data:`FULL_TOL` full, below :data:`DEFICIENT_TOL` deficient, else undecided.
-    """
-    M = np.asarray(M)
-    if need <= 0:
-        return RankDecision(0, need, True, 1.0)
-    if M.size == 0 or min(M.shape) < need:
-        return RankDecision(0 if M.size == 0 else min(M.shape), need, True, 0.0)
-    if not np.all(np.isfinite(M)):
-        return RankDecision(0, need, False, float("nan"))
-    Me = equilibrate(M)
-    with np.errstate(all="ignore"):
-        s = np.linalg.svd(Me, compute_uv=False)
-    if s[0] == 0:
-        return RankDecision(0, need, True, 0.0)
-    ratio = float(s[need - 1] / s[0])
-    if ratio >= FULL_TOL:
-        return RankDecision(int(np.sum(s > FULL_TOL * s[0])), need, True, ratio)
-    if ratio <= DEFICIENT_TOL:
-        return RankDecision(int(np.sum(s > DEFICIENT_TOL * s[0])), need, True, ratio)
-    return RankDecision(need - 1, need, False, ratio)
 
 
 def state_scaling(A: np.ndarray, ins: list = (), outs: list = ()) -> tuple:

@@ -77,16 +77,11 @@ def random_leader(q: int | None = None, *, jordan: bool = False, basis_change=No
     return S
 
 
-def _pbh_detectable(S, C, tol=1e-9) -> bool:
-    q = S.shape[0]
-    if C.shape[0] == 0:
-        return False
-    for lam in np.linalg.eigvals(S):
-        M = np.vstack([S - lam * np.eye(q), C])
-        s = np.linalg.svd(M, compute_uv=False)
-        if np.sum(s > tol * max(1.0, s[0])) < q:
-            return False
-    return True
+def _detectable(S, C) -> bool:
+    """(S, C) detectable, by the PBH test of :func:`lmicoop.corp.checks.pbh_test`."""
+    from .checks import pbh_test
+
+    return C.shape[0] > 0 and not any(pbh_test(S, C, side="output", unstable_only=False))
 
 
 def _split_by_modes(rng, S, n_meas: int) -> list:
@@ -121,7 +116,7 @@ def _split_by_modes(rng, S, n_meas: int) -> list:
             Cs.append(np.round(M @ W.T, 4))
         if any(not np.any(C) for C in Cs):
             continue
-        if all(not _pbh_detectable(S, C) for C in Cs) and _pbh_detectable(S, np.vstack(Cs)):
+        if all(not _detectable(S, C) for C in Cs) and _detectable(S, np.vstack(Cs)):
             return Cs
     return None
 

@@ -119,3 +119,18 @@ def test_huge_leader_frequency_gives_no_warning_and_a_verdict():
     assert rep["exosystem spectrum on the imaginary axis"].ok
     # a strictly proper agent has no transmission zero at +-1e308 j
     assert rep["regulator equations solvable"].ok or not rep["regulator equations solvable"].decided
+
+
+def test_tampered_P_R_fails_R_hurwitz(designs, tmp_path):
+    """``P_R`` (R's own Lyapunov matrix when Lemma 2.4.3's P only gives a semidefinite
+    decrease) is checked like any evidence: a sign flip makes ``R_hurwitz`` fail."""
+    with_pr = [d for d in designs.values()
+               if isinstance(d, lc.Design) and "P_R" in d.certificate.matrices]
+    assert with_pr, "no random design used P_R"
+    path = with_pr[0].certificate.save(tmp_path / "pr.json")
+    data = json.loads(path.read_text())
+    x = float.fromhex(data["matrices"]["P_R"]["data"][0])
+    data["matrices"]["P_R"]["data"][0] = (-abs(x) - 1.0).hex()
+    path.write_text(json.dumps(data))
+    rep = lc.Certificate.load(path).verify()
+    assert not rep.ok and "R_hurwitz" in rep.failed

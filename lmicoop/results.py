@@ -17,10 +17,10 @@ import math
 
 import numpy as np
 
-__all__ = ["ResultProtocol"]
+__all__ = ["ResultProtocol", "plain"]
 
 
-def _plain(x):
+def plain(x):
     if isinstance(x, np.ndarray):
         return x.tolist()
     if isinstance(x, np.generic):
@@ -28,9 +28,9 @@ def _plain(x):
     if isinstance(x, float) and not math.isfinite(x):
         return str(x)
     if isinstance(x, (tuple, list)):
-        return [_plain(v) for v in x]
+        return [plain(v) for v in x]
     if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
+        return {str(k): plain(v) for k, v in x.items()}
     return x
 
 
@@ -86,10 +86,10 @@ class ResultProtocol:
         """The headline numbers, the gains (where designed) and the certificate's hash."""
         d = {"result": type(self).__name__}
         for _, attr in self._SUMMARY:
-            d[attr] = _plain(getattr(self, attr, None))
+            d[attr] = plain(getattr(self, attr, None))
         gains = getattr(self, "gains", None)
         if gains is not None:
-            d["gains"] = _plain(gains)
+            d["gains"] = plain(gains)
         cert = getattr(self, "certificate", None)
         d["certificate"] = None if cert is None else {"kind": cert.kind,
                                                       "sha256": cert.to_dict()["sha256"]}

@@ -86,3 +86,28 @@ def test_one_result_protocol():
     text = b.summary()
     assert "certified value" in text and "delay-at-h" in text
     json.dumps(b.to_dict())
+
+
+def test_corp_and_large_designs_follow_the_protocol():
+    """The ch. 2 design and the structured design answer the same names as every result."""
+    import json
+
+    import lmicoop as lc
+    from lmicoop.examples import ch2_problem
+    from lmicoop.results import ResultProtocol
+
+    assert issubclass(lc.Design, ResultProtocol) and issubclass(lc.scale.LargeDesign,
+                                                                ResultProtocol)
+    d = lc.design_corp(ch2_problem(), feedback="state")
+    assert d.verify("fast").ok
+    text = d.summary()
+    assert "certified decay rate" in text and d.certificate.kind in text
+    row = next(ln for ln in text.splitlines() if ln.startswith("certified decay rate"))
+    assert float(row.split()[3]) == pytest.approx(d.decay_rate, rel=1e-5)
+    out = json.loads(json.dumps(d.to_dict()))
+    assert len(out["gains"]) == d.problem.N and out["decay_rate"] == d.decay_rate
+    big = lc.scale.design_corp_large(ch2_problem(), verify_mode="fast")
+    assert big.verify("fast").ok and len(big.gains) == big.problem.N
+    assert big.gains[0] is big.agent_gains(1)
+    bd = json.loads(json.dumps(big.to_dict()))
+    assert len(bd["type_of"]) == big.problem.N and "gains" not in bd

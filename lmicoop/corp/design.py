@@ -21,6 +21,7 @@ from ..errors import (
     InputValueError,
 )
 from ..model.problems import CORP
+from ..results import ResultProtocol
 from ..sdp import solver_versions
 from ..validation import check_matrix, check_options, check_scalar
 from .checks import CheckReport, check
@@ -36,6 +37,7 @@ from .gain_design import (
 )
 from .gains import observer_gains, per_agent
 from .given_gains import claim_failure, given_gains_failure
+from .numerics import round_bits, round_dyadic
 from .observer import averaged_matrix, design_observer, fit_lyapunov_for_observer
 from .regulator import feedforward_gain, solve_regulator
 from .stabilize import observer_gain, spectral_abscissa, state_feedback_gain
@@ -48,39 +50,8 @@ _OPTIONS = {
 }
 
 
-def _round_bits(M: np.ndarray, bits: int = 30) -> np.ndarray:
-    """Round every entry to ``bits`` significant bits (relative to *its own* size).
-
-    Used for gains that carry no solver noise (Riccati, pole placement, the observer
-    families): short mantissas keep exact verification cheap, and unlike
-    :func:`_round_dyadic` an entry 1e-8 next to an entry 1 (badly scaled states) survives.
-    """
-    M = np.asarray(M, dtype=float)
-    m, e = np.frexp(M)
-    return np.ldexp(np.round(np.ldexp(m, bits)), e - bits)
-
-
-def _round_dyadic(M: np.ndarray, rel: float = 1e-7) -> np.ndarray:
-    """Round to a multiple of a power of two ~``rel`` times the largest entry.
-
-    Designed gains come out of an SDP with noise of the order of the solver tolerance
-    (entries like ``1e-12`` that should be 0).  Rounding to a dyadic grid is exact in
-    binary floating point, so structural zeros become exact zeros and non-strict
-    conditions such as Lemma 2.4.3's can hold *exactly*; strict claims keep their margins
-    (the certificate is re-verified after rounding).
-    """
-    M = np.asarray(M, dtype=float)
-    amax = float(np.max(np.abs(M))) if M.size else 0.0
-    if amax == 0.0:
-        return M.copy()
-    k = int(np.floor(np.log2(amax * rel)))
-    step = 2.0**k
-    return np.round(M / step) * step
-
-
-
 @dataclass(frozen=True)
-class Design:
+class Design(ResultProtocol):
     """A CORP design with its verified certificate.
 
     Attributes
@@ -118,6 +89,14 @@ class Design:
     verification: object
     report: CheckReport
     info: dict = field(default_factory=dict)
+
+    _SUMMARY = (("feedback", "feedback"), ("mu", "mu"), ("certified decay rate", "decay_rate"),
+                ("kappa", "kappa"), ("verified", "verified"))
+
+    @property
+    def verified(self) -> bool:
+        """Whether the certificate passed its solver-free re-check when it was built."""
+        return bool(self.verification is not None and self.verification.ok)
 
     def __repr__(self) -> str:
         return (f"Design(feedback={self.feedback!r}, N={self.problem.N}, mu={self.mu:g}, "
@@ -200,7 +179,7 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
     verify_mode : {"exact", "fast", "auto"}, default "exact"
     round_gains : bool, default True
         Round designed gains and ``P`` to a dyadic grid (relative 1e-7), which removes
-        solver noise so structural zeros are exact (see :func:`_round_dyadic`); the
+        solver noise so structural zeros are exact (see :func:`round_dyadic`); the
         certificate is verified after rounding, so no claim rests on the unrounded values.
     check_assumptions : bool, default True
         Raise :class:`AssumptionError` when an assumption fails.
@@ -277,10 +256,10 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
         G, mu, P0 = oc.G, oc.mu, oc.P0
         info["observer"] = {"family": oc.family, "parameter": oc.parameter,
                             "decay": oc.decay, "mu": oc.mu}
-    rnd = _round_dyadic if method == "lmi" else _round_bits
+    rnd = round_dyadic if method == "lmi" else round_bits
     # G and P of the LMI and skew designs carry solver / SVD noise: round it off relative
     # to the largest entry (structural zeros become exact, Lemma 2.4.3 can hold exactly)
-    rnd_obs = _round_dyadic if (method == "lmi" or P0 is not None) else _round_bits
+    rnd_obs = round_dyadic if (method == "lmi" or P0 is not None) else round_bits
     if rounding and "G" not in given:
         G = tuple(rnd_obs(Gi) for Gi in G)
     a_obs = observer_decay(problem, G, mu)

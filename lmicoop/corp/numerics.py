@@ -136,3 +136,33 @@ def log_search(f, lo: float, hi: float, *, maximize: bool, grid: int = 25, steps
         if v > best_v:
             best_x, best_v = x, v
     return float(best_x), float(sgn * best_v)
+
+
+def round_bits(M: np.ndarray, bits: int = 30) -> np.ndarray:
+    """Round every entry to ``bits`` significant bits (relative to *its own* size).
+
+    Used for gains that carry no solver noise (Riccati, pole placement, the observer
+    families): short mantissas keep exact verification cheap, and unlike
+    :func:`round_dyadic` an entry 1e-8 next to an entry 1 (badly scaled states) survives.
+    """
+    M = np.asarray(M, dtype=float)
+    m, e = np.frexp(M)
+    return np.ldexp(np.round(np.ldexp(m, bits)), e - bits)
+
+
+def round_dyadic(M: np.ndarray, rel: float = 1e-7) -> np.ndarray:
+    """Round to a multiple of a power of two ~``rel`` times the largest entry.
+
+    Designed gains come out of an SDP with noise of the order of the solver tolerance
+    (entries like ``1e-12`` that should be 0).  Rounding to a dyadic grid is exact in
+    binary floating point, so structural zeros become exact zeros and non-strict
+    conditions such as Lemma 2.4.3's can hold *exactly*; strict claims keep their margins
+    (the certificate is re-verified after rounding).
+    """
+    M = np.asarray(M, dtype=float)
+    amax = float(np.max(np.abs(M))) if M.size else 0.0
+    if amax == 0.0:
+        return M.copy()
+    k = int(np.floor(np.log2(amax * rel)))
+    step = 2.0**k
+    return np.round(M / step) * step

@@ -30,7 +30,7 @@ _LAZY = {
     "agent_family": ".generators", "thesis_exosystem": ".generators",
     "run_sweep": ".sweep",
     # the modules themselves: lc.scale.<module>
-    "design": "", "generators": "", "simulate": "", "sweep": "",
+    "design": "", "observer": "", "claims": "", "generators": "", "simulate": "", "sweep": "",
 }
 __getattr__, __dir__ = lazy(__name__, _LAZY, globals())
 

@@ -35,14 +35,35 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import solve_continuous_lyapunov
 
 from ..claims import Claim, Constraint, number_str
-from ..errors import AssumptionError, CertificateError, InfeasibleError, InputValueError
+from ..corp.numerics import round_dyadic
+from ..errors import AssumptionError, CertificateError, InputValueError
+from ..results import ResultProtocol, plain
 from ..validation import check_options, check_scalar
 from ..verification import expr as E
 from ..verification import sparse as SX
 from .certificate import StructuredCertificate
+from .claims import (
+    hurwitz_block_claim,
+    lyapunov_evidence,
+    margin_lt,
+    mat,
+    norm_claim_parts,
+    one,
+    rename,
+    sparse_norm2_upper,
+    weighted_lyapunov_claim,
+)
+from .observer import (
+    design_observer_monolithic,
+    design_observer_types,
+    diag_block_bounds,
+    generalized_rate,
+    observer_data,
+    observer_matrix,
+    qidx,
+)
 from .problem import LargeCORP, as_large, check_large
 
 __all__ = ["LargeDesign", "design_corp_large", "observer_matrix", "TYPE_OPTIONS"]
@@ -66,18 +87,8 @@ def _cached_gain(fn, A, B, decay, who):
     return _K1_CACHE[key].copy()
 
 
-def _round_dyadic(M, rel: float = 1e-7) -> np.ndarray:
-    """Round to a dyadic grid ~``rel`` times the largest entry (removes solver noise)."""
-    M = np.asarray(M, dtype=float)
-    amax = float(np.max(np.abs(M))) if M.size else 0.0
-    if amax == 0.0:
-        return M.copy()
-    step = 2.0 ** int(np.floor(np.log2(amax * rel)))
-    return np.round(M / step) * step
-
-
 @dataclass(frozen=True)
-class LargeDesign:
+class LargeDesign(ResultProtocol):
     """A structured CORP design with its verified structured certificate.
 
     Attributes
@@ -118,254 +129,31 @@ class LargeDesign:
     timings: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
 
-    def gains(self, i: int) -> dict:
+    _SUMMARY = (("feedback", "feedback"), ("mu", "mu"), ("certified decay rate", "decay_rate"),
+                ("envelope rate", "envelope_rate"), ("kappa", "kappa"))
+
+    @property
+    def gains(self) -> tuple:
+        """Per agent (0-based index = agent ``i - 1``): that agent's type's gain dict (shared)."""
+        return tuple(self.type_gains[int(t)] for t in self.problem.type_of)
+
+    def agent_gains(self, i: int) -> dict:
         """Gains of agent ``i`` (1-based)."""
         return self.type_gains[int(self.problem.type_of[i - 1])]
+
+    def to_dict(self) -> dict:
+        """Headline numbers, the gains per *type* with each agent's type, and the hash."""
+        d = super().to_dict()
+        d.pop("gains", None)
+        d["type_gains"] = plain(self.type_gains)
+        d["type_of"] = [int(t) for t in self.problem.type_of]
+        return d
 
     def __repr__(self) -> str:
         v = None if self.verification is None else self.verification.ok
         return (f"LargeDesign(feedback={self.feedback!r}, N={self.problem.N}, "
                 f"types={len(self.problem.types)}, mu={self.mu:g}, "
                 f"decay_rate={self.decay_rate:.4g}, kappa={self.kappa:.4g}, verified={v})")
-
-
-# --------------------------------------------------------------------------
-# network matrices
-# --------------------------------------------------------------------------
-
-
-def observer_matrix(p: LargeCORP, G_types, mu: float) -> sp.csr_matrix:
-    """Sparse observer error matrix ``M = I ⊗ S - mu diag(a_i0) blkdiag(G_i Cw_i) - mu L_f ⊗ I``
-    (eq. (2.10); all agents, 0-based agent order)."""
-    q = p.q
-    blocks = []
-    for t, ag in enumerate(p.types):
-        blocks.append(np.asarray(G_types[t]) @ ag.Cw if ag.measures_leader else np.zeros((q, q)))
-    lead = SX._blkdiag_index([sp.csr_matrix(b) for b in blocks], p.type_of)
-    a0 = sp.kron(sp.diags(p.leader_weights), sp.identity(q), format="csr")
-    M = sp.kron(sp.identity(p.N), p.S, format="csr") - mu * (a0 @ lead) \
-        - mu * sp.kron(p.follower_laplacian, sp.identity(q), format="csr")
-    return M.tocsr()
-
-
-def _qidx(agents0, q):
-    a = np.asarray(agents0, dtype=np.int64)
-    return (a[:, None] * q + np.arange(q)[None, :]).ravel()
-
-
-def _gen_rate(F: sp.csr_matrix, W: sp.csr_matrix) -> float:
-    """Largest ``alpha`` with ``F + 2 alpha W < 0`` (``F`` symmetric negative definite,
-    ``W`` positive definite block diagonal): ``-lambda_max(F, W) / 2``."""
-    from scipy.sparse.linalg import eigsh
-
-    n = F.shape[0]
-    if n <= 600:
-        from scipy.linalg import eigh
-
-        lam = eigh(F.toarray(), W.toarray(), eigvals_only=True)
-        return -float(np.max(lam)) / 2
-    vals = eigsh(F.tocsc(), k=1, M=W.tocsc(), sigma=0.0, which="LM",
-                 return_eigenvectors=False, tol=1e-10)
-    lam = float(np.max(vals))
-    return -lam / 2
-
-
-def _lam_min_diag_blocks(D: np.ndarray, P: np.ndarray):
-    ev = np.linalg.eigvalsh(P)
-    return float(np.min(D)) * float(ev[0]), float(np.max(D)) * float(ev[-1])
-
-
-# --------------------------------------------------------------------------
-# observer SDPs
-# --------------------------------------------------------------------------
-
-
-def _observer_data(p: LargeCORP):
-    act0 = np.array(p.active, dtype=np.int64) - 1
-    zeta = p.zeta
-    a0 = p.leader_weights
-    meas = {}
-    relay = False
-    for k, i0 in enumerate(act0.tolist()):
-        t = int(p.type_of[i0])
-        if p.types[t].measures_leader:
-            d = meas.setdefault(t, {"lo": math.inf, "hi": -math.inf, "c": 0.0})
-            d["lo"] = min(d["lo"], a0[i0])
-            d["hi"] = max(d["hi"], a0[i0])
-            d["c"] += zeta[k] * a0[i0]
-        else:
-            relay = True
-    return act0, zeta, meas, relay
-
-
-def _design_observer_types(p: LargeCORP, mu, gain_bound, max_decay, p_max, rtol=2e-2):
-    """Lemma 2.4.3 LMIs per measuring *type* (endpoints of its leader weights) + R."""
-    import cvxpy as cp
-
-    from .. import sdp
-
-    q = p.q
-    S = p.S
-    _, _, meas, relay = _observer_data(p)
-    eps = 1e-7
-    attempts = []
-
-    def attempt(beta):
-        P = cp.Variable((q, q), symmetric=True)
-        Y = {t: cp.Variable((q, p.types[t].Cw.shape[0])) for t in meas}
-        cons = [P >> np.eye(q), P << p_max * np.eye(q)]
-        avg = P @ S
-        for t, d in meas.items():
-            Cw = p.types[t].Cw
-            for a in sorted({d["lo"], d["hi"]}):
-                cons.append(sdp.sym(P @ S - mu * a * (Y[t] @ Cw)) << 0)
-            avg = avg - mu * d["c"] * (Y[t] @ Cw)
-            pi = Cw.shape[0]
-            cons.append(cp.bmat([[gain_bound * np.eye(q), Y[t]],
-                                 [Y[t].T, gain_bound * np.eye(pi)]]) >> 0)
-        if relay:
-            cons.append(sdp.sym(P @ S) << 0)
-        cons.append(sdp.lmi_lt(2 * avg + 2 * beta * P, eps))
-        res = sdp.solve(cp.Minimize(cp.trace(P)), cons,
-                        variables={"P": P, **{f"Y{t}": Y[t] for t in meas}})
-        attempts.extend(res.attempts)
-        if not res.ok:
-            return None
-        Pv = (res.values["P"] + res.values["P"].T) / 2
-        G = {t: np.linalg.solve(Pv, res.values[f"Y{t}"]) for t in meas}
-        R = S - mu * sum(d["c"] * G[t] @ p.types[t].Cw for t, d in meas.items())
-        if np.max(np.linalg.eigvalsh(Pv @ R + R.T @ Pv + 2 * beta * Pv)) >= 0:
-            return None
-        return G, Pv
-
-    def test(beta):
-        out = attempt(beta)
-        return out is not None, out
-
-    b = sdp.bisect(test, 0.0, max_decay, rtol=rtol, max_steps=12)
-    if b.best is None:
-        raise InfeasibleError(f"observer LMIs of Lemma 2.4.3 (per type) are infeasible at "
-                              f"decay 0 (mu = {mu}); check combined detectability (Assumption "
-                              "2.3.4); with relay agents (Cw_i = 0) and S diagonalizable the "
-                              "lemma also needs "
-                              "col(Cw_active) of full column rank (docs/scale.md)")
-    G, P = b.best_payload
-    return G, P, b.best, attempts
-
-
-def _design_observer_monolithic(p: LargeCORP, mu, gain_bound, max_decay, p_max, rtol=5e-3):
-    """Reference formulation: ONE SDP with the full ``lq x lq`` network LMI
-    ``sym((Sigma ⊗ P) M_a) + 2 alpha (Sigma ⊗ P) < 0`` maximizing ``alpha`` (bisection)."""
-    import cvxpy as cp
-
-    from .. import sdp
-
-    q, S = p.q, p.S
-    act0, zeta, meas, relay = _observer_data(p)
-    la = act0.size
-    a0 = p.leader_weights[act0]
-    Af = p.follower_adjacency[act0][:, act0]
-    La = (sp.diags(np.asarray(Af.sum(axis=1)).ravel()) - Af).toarray()
-    Sig = np.diag(zeta)
-    types_a = p.type_of[act0]
-    eps = 1e-7
-    attempts = []
-
-    def attempt(alpha):
-        P = cp.Variable((q, q), symmetric=True)
-        Y = {t: cp.Variable((q, p.types[t].Cw.shape[0])) for t in meas}
-        cons = [P >> np.eye(q), P << p_max * np.eye(q)]
-        WM = cp.kron(Sig, P @ S) - mu * cp.kron(Sig @ La, P)
-        for t in meas:
-            Cw = p.types[t].Cw
-            dvec = np.where(types_a == t, zeta * a0, 0.0)
-            WM = WM - mu * cp.kron(np.diag(dvec), Y[t] @ Cw)
-            d = meas[t]
-            for a in sorted({d["lo"], d["hi"]}):
-                cons.append(sdp.sym(P @ S - mu * a * (Y[t] @ Cw)) << 0)
-            pi = Cw.shape[0]
-            cons.append(cp.bmat([[gain_bound * np.eye(q), Y[t]],
-                                 [Y[t].T, gain_bound * np.eye(pi)]]) >> 0)
-        if relay:
-            cons.append(sdp.sym(P @ S) << 0)
-        F = WM + WM.T + 2 * alpha * cp.kron(Sig, P)
-        cons.append((F + F.T) / 2 << -eps * np.eye(la * q))
-        res = sdp.solve(cp.Minimize(cp.trace(P)), cons,
-                        variables={"P": P, **{f"Y{t}": Y[t] for t in meas}})
-        attempts.extend(res.attempts)
-        if not res.ok:
-            return None
-        Pv = (res.values["P"] + res.values["P"].T) / 2
-        return {t: np.linalg.solve(Pv, res.values[f"Y{t}"]) for t in meas}, Pv
-
-    def test(alpha):
-        out = attempt(alpha)
-        return out is not None, out
-
-    b = sdp.bisect(test, 0.0, max_decay, rtol=rtol, max_steps=14)
-    if b.best is None:
-        raise InfeasibleError(f"monolithic observer LMI infeasible at decay 0 (mu = {mu})")
-    G, P = b.best_payload
-    return G, P, b.best, attempts
-
-
-# --------------------------------------------------------------------------
-# certificate construction
-# --------------------------------------------------------------------------
-
-
-def _one(x: float) -> np.ndarray:
-    return np.array([[float(x)]])
-
-
-def _m(name):
-    return E.mat(name)
-
-
-def _margin_lt(lam_max: float) -> float:
-    return 0.5 * -lam_max if lam_max < 0 else 0.0
-
-
-def _hurwitz_block_claim(name, ref, stmt, X, Atree, Xf, Af, alpha, gname, bname, aname):
-    """Claim: X > gamma I, X < beta I, sym(X A) + 2 alpha X < 0 (small, dense)."""
-    n = Xf.shape[0]
-    ev = np.linalg.eigvalsh(Xf)
-    gamma, beta = 0.5 * float(ev[0]), 1.5 * float(ev[-1])
-    F = Xf @ Af + Af.T @ Xf + 2 * alpha * Xf
-    lam = float(np.max(np.linalg.eigvalsh((F + F.T) / 2)))
-    claim = Claim(
-        name=name, reference=ref, kind="hurwitz", statement=stmt,
-        values={"decay_rate": alpha},
-        constraints=(
-            Constraint("lower", E.sub(_m(X), E.kron(_m(gname), E.eye(n))), ">",
-                       number_str(0.25 * ev[0])),
-            Constraint("upper", E.sub(E.kron(_m(bname), E.eye(n)), _m(X)), ">",
-                       number_str(0.25 * ev[-1])),
-            Constraint("decrease", E.add(E.sym(E.matmul(_m(X), Atree)),
-                                         E.kron(E.scale(2, _m(aname)), _m(X))), "<",
-                       number_str(_margin_lt(lam))),
-        ))
-    return claim, gamma, beta
-
-
-def _lyap_evidence(A, alpha):
-    n = A.shape[0]
-    As = A + alpha * np.eye(n)
-    X = solve_continuous_lyapunov(As.T, -np.eye(n))
-    X = (X + X.T) / 2
-    return X / float(np.max(np.linalg.eigvalsh(X)))
-
-
-def _norm_claim_parts(cname, Ctree, Cf):
-    """Constraint c^2 I - C^T C > 0 and the value of c (small, dense)."""
-    s = float(np.linalg.norm(Cf, 2)) if Cf.size else 0.0
-    c = 1.05 * s + 1e-12
-    n = Cf.shape[1]
-    lam = c * c - s * s
-    con = Constraint(f"norm_{cname}", E.sub(E.kron(E.matmul(_m(cname), _m(cname)), E.eye(n)),
-                                            E.matmul(E.T(Ctree), Ctree)), ">",
-                     number_str(0.5 * lam))
-    return con, c
 
 
 def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesign:
@@ -454,19 +242,19 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
         reg[t] = solve_regulator(ag, p.S, who=f"agent type {t}")
         K1 = _cached_gain(state_feedback_gain, ag.A, ag.B, decay_K, f"agent type {t}")
         if rounding:
-            K1 = _round_dyadic(K1)
+            K1 = round_dyadic(K1)
         g = {"K1": K1, "K2": feedforward_gain(reg[t], K1)}
         if feedback == "output":
             H = _cached_gain(observer_gain, ag.A, ag.Cx, decay_H, f"agent type {t}")
-            g["H"] = _round_dyadic(H) if rounding else H
+            g["H"] = round_dyadic(H) if rounding else H
         gains[t] = g
-    des = _design_observer_types if observer == "types" else _design_observer_monolithic
+    des = design_observer_types if observer == "types" else design_observer_monolithic
     rtol = check_scalar(options.get("observer_rtol", 2e-2 if observer == "types" else 5e-3),
                         name="observer_rtol", low=0.0, high=1.0, strict_low=True)
     Gm, P, obs_rate, attempts = des(p, mu, gain_bound, obs_decay, p_max, rtol)
     if rounding:
-        Gm = {t: _round_dyadic(G) for t, G in Gm.items()}
-        P = _round_dyadic(P)
+        Gm = {t: round_dyadic(G) for t, G in Gm.items()}
+        P = round_dyadic(P)
     q = p.q
     for t in used:
         ag = p.types[t]
@@ -481,19 +269,19 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
     act0 = np.array(p.active, dtype=np.int64) - 1
     pas0 = np.array(p.passive, dtype=np.int64) - 1
     la, lp = act0.size, pas0.size
-    Ia, Ip = _qidx(act0, q), _qidx(pas0, q)
+    Ia, Ip = qidx(act0, q), qidx(pas0, q)
     zeta = p.zeta
     Ma = M[Ia][:, Ia]
     Wa = sp.kron(sp.diags(zeta), P, format="csr")
     Fa = (Wa @ Ma)
     Fa = (Fa + Fa.T).tocsr()
-    alpha_a_star = _gen_rate(Fa, Wa)
+    alpha_a_star = generalized_rate(Fa, Wa)
     if not alpha_a_star > 0:
         raise CertificateError(
             f"the active observer error (2.10) is not certified by V = eta^T (Sigma ⊗ P) eta "
             f"(best rate {alpha_a_star:.3g} <= 0); try a larger mu or observer_decay")
     alpha_a = frac * alpha_a_star
-    wlo, whi = _lam_min_diag_blocks(zeta, P)
+    wlo, whi = diag_block_bounds(zeta, P)
     marg_a = 0.5 * 2 * alpha_a_star * (1 - frac) * wlo
     Pp = D = None
     if lp:
@@ -511,18 +299,18 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
         if np.max(np.linalg.eigvalsh(PS + PS.T)) <= 1e-12 * np.max(np.abs(P)):
             Pp = P.copy()
         else:
-            Pp = _lyap_evidence(p.S, 1e-3)  # sym(Pp S) <= 2e-3 Pp
-            Pp = _round_dyadic(Pp)
+            Pp = lyapunov_evidence(p.S, 1e-3)  # sym(Pp S) <= 2e-3 Pp
+            Pp = round_dyadic(Pp)
         Mpp = M[Ip][:, Ip]
         Wp = sp.kron(sp.diags(D), Pp, format="csr")
         Fp = Wp @ Mpp
         Fp = (Fp + Fp.T).tocsr()
-        alpha_p_star = _gen_rate(Fp, Wp)
+        alpha_p_star = generalized_rate(Fp, Wp)
         if not alpha_p_star > 0:
             raise CertificateError(f"the passive observer block is not certified by D ⊗ P_p "
                                    f"(best rate {alpha_p_star:.3g})")
         alpha_p = frac * alpha_p_star
-        plo, phi = _lam_min_diag_blocks(D, Pp)
+        plo, phi = diag_block_bounds(D, Pp)
         marg_p = 0.5 * 2 * alpha_p_star * (1 - frac) * plo
         Cpa = M[Ip][:, Ia]
     timings["network"] = time.perf_counter() - t0
@@ -530,7 +318,7 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
     # ---- certificate ------------------------------------------------------------------
     t0 = time.perf_counter()
     N = p.N
-    mats = {"S": p.S, "mu": _one(mu), "P": P}
+    mats = {"S": p.S, "mu": one(mu), "P": P}
     smats = {"Adj": p.adjacency, "type_of": sp.csr_matrix(p.type_of.reshape(-1, 1).astype(float)),
              "Sigma": sp.diags(zeta).tocsr(), "ones_a": sp.csr_matrix(np.ones((la, 1)))}
     claims = []
@@ -554,58 +342,58 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
         Acl = ag.A + ag.B @ g["K1"]
         ab = -spectral_abscissa(Acl)
         aK = frac * ab
-        Xk = _lyap_evidence(Acl, aK)
+        Xk = lyapunov_evidence(Acl, aK)
         mats[f"XK{sfx}"] = Xk
-        mats[f"alphaK{sfx}"] = _one(aK)
-        tree = E.add(_m(f"A{sfx}"), E.matmul(_m(f"B{sfx}"), _m(f"K1{sfx}")))
-        cl, gam, bet = _hurwitz_block_claim(
+        mats[f"alphaK{sfx}"] = one(aK)
+        tree = E.add(mat(f"A{sfx}"), E.matmul(mat(f"B{sfx}"), mat(f"K1{sfx}")))
+        cl, gam, bet = hurwitz_block_claim(
             f"K1{sfx}_stabilizes", "Remark 2.4.3 / eq. (2.8)",
             f"A_t + B_t K1_t of agent type {t} is Hurwitz with decay rate alphaK{sfx} "
             f"(Lyapunov matrix XK{sfx})", f"XK{sfx}", tree, Xk, Acl, aK, f"gammaK{sfx}",
             f"betaK{sfx}", f"alphaK{sfx}")
-        mats[f"gammaK{sfx}"], mats[f"betaK{sfx}"] = _one(gam), _one(bet)
+        mats[f"gammaK{sfx}"], mats[f"betaK{sfx}"] = one(gam), one(bet)
         claims.append(cl)
         sK.append(math.sqrt(bet / gam))
         alphaK_names.append(f"alphaK{sfx}")
         block_rates.append((f"alphaK{sfx}", aK))
         kappa_K_cons.append((f"gammaK{sfx}", f"betaK{sfx}"))
         if feedback == "state":
-            Ct = E.matmul(_m(f"B{sfx}"), _m(f"K2{sfx}"))
-            con, c = _norm_claim_parts("cK", Ct, ag.B @ g["K2"])
+            Ct = E.matmul(mat(f"B{sfx}"), mat(f"K2{sfx}"))
+            con, c = norm_claim_parts("cK", Ct, ag.B @ g["K2"])
         else:
-            Ct = E.block([[E.matmul(_m(f"B{sfx}"), _m(f"K1{sfx}")),
-                           E.matmul(_m(f"B{sfx}"), _m(f"K2{sfx}"))]])
-            con, c = _norm_claim_parts("cK", Ct, np.hstack([ag.B @ g["K1"], ag.B @ g["K2"]]))
+            Ct = E.block([[E.matmul(mat(f"B{sfx}"), mat(f"K1{sfx}")),
+                           E.matmul(mat(f"B{sfx}"), mat(f"K2{sfx}"))]])
+            con, c = norm_claim_parts("cK", Ct, np.hstack([ag.B @ g["K1"], ag.B @ g["K2"]]))
         cK_cons.append((t, con))
         cK_vals.append(c)
         if feedback == "output":
             mats[f"Cx{sfx}"], mats[f"H{sfx}"] = ag.Cx, g["H"]
             Ao = ag.A + g["H"] @ ag.Cx
             aH = frac * -spectral_abscissa(Ao)
-            Xh = _lyap_evidence(Ao, aH)
-            mats[f"XH{sfx}"], mats[f"alphaH{sfx}"] = Xh, _one(aH)
-            tree = E.add(_m(f"A{sfx}"), E.matmul(_m(f"H{sfx}"), _m(f"Cx{sfx}")))
-            cl, gam, bet = _hurwitz_block_claim(
+            Xh = lyapunov_evidence(Ao, aH)
+            mats[f"XH{sfx}"], mats[f"alphaH{sfx}"] = Xh, one(aH)
+            tree = E.add(mat(f"A{sfx}"), E.matmul(mat(f"H{sfx}"), mat(f"Cx{sfx}")))
+            cl, gam, bet = hurwitz_block_claim(
                 f"H{sfx}_stabilizes", "Section 2.5, eq. (2.24)",
                 f"A_t + H_t Cx_t of agent type {t} is Hurwitz with decay rate alphaH{sfx}",
                 f"XH{sfx}", tree, Xh, Ao, aH, f"gammaH{sfx}", f"betaH{sfx}", f"alphaH{sfx}")
-            mats[f"gammaH{sfx}"], mats[f"betaH{sfx}"] = _one(gam), _one(bet)
+            mats[f"gammaH{sfx}"], mats[f"betaH{sfx}"] = one(gam), one(bet)
             claims.append(cl)
             sH.append(math.sqrt(bet / gam))
             alphaH_names.append(f"alphaH{sfx}")
             block_rates.append((f"alphaH{sfx}", aH))
             kH_cons.append((f"gammaH{sfx}", f"betaH{sfx}"))
-            con, c = _norm_claim_parts("cE", _m(f"E{sfx}"), ag.E)
+            con, c = norm_claim_parts("cE", mat(f"E{sfx}"), ag.E)
             cE_cons.append((t, con))
             cE_vals.append(c)
         # regulator (2.3), (2.9)
-        r_state = E.sub(E.matmul(_m(f"X{sfx}"), _m("S")), E.add(
-            E.matmul(_m(f"A{sfx}"), _m(f"X{sfx}")), E.matmul(_m(f"B{sfx}"), _m(f"U{sfx}")),
-            _m(f"E{sfx}")))
-        r_out = E.add(E.matmul(_m(f"C{sfx}"), _m(f"X{sfx}")),
-                      E.matmul(_m(f"D{sfx}"), _m(f"U{sfx}")), _m(f"F{sfx}"))
-        r_k2 = E.sub(_m(f"K2{sfx}"), E.sub(_m(f"U{sfx}"),
-                                           E.matmul(_m(f"K1{sfx}"), _m(f"X{sfx}"))))
+        r_state = E.sub(E.matmul(mat(f"X{sfx}"), mat("S")), E.add(
+            E.matmul(mat(f"A{sfx}"), mat(f"X{sfx}")), E.matmul(mat(f"B{sfx}"), mat(f"U{sfx}")),
+            mat(f"E{sfx}")))
+        r_out = E.add(E.matmul(mat(f"C{sfx}"), mat(f"X{sfx}")),
+                      E.matmul(mat(f"D{sfx}"), mat(f"U{sfx}")), mat(f"F{sfx}"))
+        r_k2 = E.sub(mat(f"K2{sfx}"), E.sub(mat(f"U{sfx}"),
+                                           E.matmul(mat(f"K1{sfx}"), mat(f"X{sfx}"))))
         tol = number_str(1e-9)
         claims.append(Claim(
             name=f"regulator{sfx}", reference="eqs. (2.3), (2.9)", kind="residual",
@@ -617,63 +405,40 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
 
     # network trees -------------------------------------------------------------------
     F_idx = list(range(1, N + 1))
-    lead_blocks = [E.matmul(_m(f"G_{t}"), _m(f"Cw_{t}")) if (t in gains and
+    lead_blocks = [E.matmul(mat(f"G_{t}"), mat(f"Cw_{t}")) if (t in gains and
                                                             p.types[t].measures_leader)
                    else E.zeros(q, q) for t in range(len(p.types))]
-    LEAD = E.matmul(E.kron(SX.diag({"op": "select", "arg": _m("Adj"), "rows": F_idx,
+    LEAD = E.matmul(E.kron(SX.diag({"op": "select", "arg": mat("Adj"), "rows": F_idx,
                                     "cols": [0]}), E.eye(q)),
                     SX.blkdiag_index("type_of", *lead_blocks))
-    Lf = {"op": "laplacian", "arg": {"op": "select", "arg": _m("Adj"), "rows": F_idx,
+    Lf = {"op": "laplacian", "arg": {"op": "select", "arg": mat("Adj"), "rows": F_idx,
                                      "cols": F_idx}}
-    M_tree = E.sub(E.sub(E.kron(E.eye(N), _m("S")), E.kron(_m("mu"), LEAD)),
-                   E.kron(_m("mu"), E.kron(Lf, E.eye(q))))
+    M_tree = E.sub(E.sub(E.kron(E.eye(N), mat("S")), E.kron(mat("mu"), LEAD)),
+                   E.kron(mat("mu"), E.kron(Lf, E.eye(q))))
     perm = np.concatenate([Ia, Ip]).tolist()
     Mp = SX.permute(M_tree, perm)
     nq, laq = N * q, la * q
     Ma_tree = SX.range_(Mp, (0, laq), (0, laq))
-    Wa_tree = E.kron(_m("Sigma"), _m("P"))
-    mats.update({"alpha_a": _one(alpha_a), "gamma_a": _one(0.5 * wlo), "beta_a": _one(1.5 * whi)})
-    claims.append(Claim(
-        name="observer_active_lyapunov",
-        reference="Lemma 2.4.3, eqs. (2.10), (2.12)-(2.13)", kind="hurwitz",
-        statement=("V_a = eta_a~^T (Sigma ⊗ P) eta_a~ decays at rate 2 alpha_a along the active "
-                   "observer error (2.10): gamma_a I < Sigma ⊗ P < beta_a I and "
-                   "sym((Sigma ⊗ P) M_a) + 2 alpha_a (Sigma ⊗ P) < 0, M_a the active block of "
-                   "M = I ⊗ S - mu diag(a_i0) blkdiag(G_i Cw_i) - mu L_f ⊗ I"),
-        values={"decay_rate": alpha_a},
-        constraints=(
-            Constraint("lower", E.sub(Wa_tree, E.kron(_m("gamma_a"), E.eye(laq))), ">",
-                       number_str(0.25 * wlo)),
-            Constraint("upper", E.sub(E.kron(_m("beta_a"), E.eye(laq)), Wa_tree), ">",
-                       number_str(0.25 * whi)),
-            Constraint("decrease", E.add(E.sym(E.matmul(Wa_tree, Ma_tree)),
-                                         E.kron(E.scale(2, _m("alpha_a")), Wa_tree)), "<",
-                       number_str(marg_a)),
-        )))
+    mats.update({"alpha_a": one(alpha_a), "gamma_a": one(0.5 * wlo), "beta_a": one(1.5 * whi)})
+    claims.append(weighted_lyapunov_claim(
+        "observer_active_lyapunov", "Lemma 2.4.3, eqs. (2.10), (2.12)-(2.13)",
+        "V_a = eta_a~^T (Sigma ⊗ P) eta_a~ decays at rate 2 alpha_a along the active "
+        "observer error (2.10): gamma_a I < Sigma ⊗ P < beta_a I and "
+        "sym((Sigma ⊗ P) M_a) + 2 alpha_a (Sigma ⊗ P) < 0, M_a the active block of "
+        "M = I ⊗ S - mu diag(a_i0) blkdiag(G_i Cw_i) - mu L_f ⊗ I",
+        E.kron(mat("Sigma"), mat("P")), Ma_tree, laq, wlo, whi, marg_a, alpha_a, "_a"))
     block_rates.append(("alpha_a", alpha_a))
     if lp:
         smats["Dp"] = sp.diags(D).tocsr()
-        mats.update({"Pp": Pp, "alpha_p": _one(alpha_p), "gamma_p": _one(0.5 * plo),
-                     "beta_p": _one(1.5 * phi)})
+        mats.update({"Pp": Pp, "alpha_p": one(alpha_p), "gamma_p": one(0.5 * plo),
+                     "beta_p": one(1.5 * phi)})
         Mpp_tree = SX.range_(Mp, (laq, nq), (laq, nq))
-        Wp_tree = E.kron(_m("Dp"), _m("Pp"))
-        lpq = lp * q
-        claims.append(Claim(
-            name="observer_passive_lyapunov", reference="Lemma 2.4.3 (passive part), eq. (2.14)",
-            kind="hurwitz",
-            statement=("V_p = eta_p~^T (D ⊗ P_p) eta_p~: gamma_p I < D ⊗ P_p < beta_p I and "
-                       "sym((D ⊗ P_p) M_pp) + 2 alpha_p (D ⊗ P_p) < 0 for the passive block "
-                       "M_pp = I ⊗ S - mu (alpha_33 ⊗ I)"),
-            values={"decay_rate": alpha_p},
-            constraints=(
-                Constraint("lower", E.sub(Wp_tree, E.kron(_m("gamma_p"), E.eye(lpq))), ">",
-                           number_str(0.25 * plo)),
-                Constraint("upper", E.sub(E.kron(_m("beta_p"), E.eye(lpq)), Wp_tree), ">",
-                           number_str(0.25 * phi)),
-                Constraint("decrease", E.add(E.sym(E.matmul(Wp_tree, Mpp_tree)),
-                                             E.kron(E.scale(2, _m("alpha_p")), Wp_tree)), "<",
-                           number_str(marg_p)),
-            )))
+        claims.append(weighted_lyapunov_claim(
+            "observer_passive_lyapunov", "Lemma 2.4.3 (passive part), eq. (2.14)",
+            "V_p = eta_p~^T (D ⊗ P_p) eta_p~: gamma_p I < D ⊗ P_p < beta_p I and "
+            "sym((D ⊗ P_p) M_pp) + 2 alpha_p (D ⊗ P_p) < 0 for the passive block "
+            "M_pp = I ⊗ S - mu (alpha_33 ⊗ I)",
+            E.kron(mat("Dp"), mat("Pp")), Mpp_tree, lp * q, plo, phi, marg_p, alpha_p, "_p"))
         block_rates.append(("alpha_p", alpha_p))
         claims.append(Claim(
             name="observer_triangular", reference="eq. (2.16) (A_c4), Assumption 2.3.5",
@@ -683,20 +448,20 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
             constraints=(Constraint("zero_block", SX.range_(Mp, (0, laq), (laq, nq)), "norm<=",
                                     "0"),)))
         Cpa_tree = SX.range_(Mp, (laq, nq), (0, laq))
-        s_pa = _sparse_norm2_upper(Cpa)
+        s_pa = sparse_norm2_upper(Cpa)
         c_pa = 1.05 * s_pa + 1e-12
         lam_pa = c_pa ** 2 - s_pa ** 2
-        mats["c_pa"] = _one(c_pa)
-        con_pa = Constraint("norm_c_pa", E.sub(E.kron(E.matmul(_m("c_pa"), _m("c_pa")),
+        mats["c_pa"] = one(c_pa)
+        con_pa = Constraint("norm_c_pa", E.sub(E.kron(E.matmul(mat("c_pa"), mat("c_pa")),
                                                       E.eye(laq)),
                                                E.matmul(E.T(Cpa_tree), Cpa_tree)), ">",
                             number_str(0.5 * lam_pa))
     # R (informative, corrected R of Lemma 2.4.3)
     LEADa = SX.range_(SX.permute(LEAD, perm), (0, laq), (0, laq))
-    R_tree = E.sub(_m("S"), E.kron(_m("mu"), E.matmul(
-        E.kron(E.T(_m("ones_a")), E.eye(q)), E.kron(_m("Sigma"), E.eye(q)), LEADa,
-        E.kron(_m("ones_a"), E.eye(q)))))
-    _, _, meas, _ = _observer_data(p)
+    R_tree = E.sub(mat("S"), E.kron(mat("mu"), E.matmul(
+        E.kron(E.T(mat("ones_a")), E.eye(q)), E.kron(mat("Sigma"), E.eye(q)), LEADa,
+        E.kron(mat("ones_a"), E.eye(q)))))
+    _, _, meas, _ = observer_data(p)
     Rf = p.S - mu * sum(d["c"] * gains[t]["G"] @ p.types[t].Cw for t, d in meas.items())
     FR = P @ Rf + Rf.T @ P
     claims.append(Claim(
@@ -704,9 +469,9 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
         kind="hurwitz", informative=True,
         statement="R = S - mu sum_i zeta_i a_i0 G_i Cw_i is Hurwitz: P > 0 and P R + R^T P < 0",
         constraints=(
-            Constraint("P_pos", _m("P"), ">", number_str(0.5 * np.min(np.linalg.eigvalsh(P)))),
-            Constraint("lyapunov_decrease", E.sym(E.matmul(_m("P"), R_tree)), "<",
-                       number_str(_margin_lt(float(np.max(np.linalg.eigvalsh(FR)))))),
+            Constraint("P_pos", mat("P"), ">", number_str(0.5 * np.min(np.linalg.eigvalsh(P)))),
+            Constraint("lyapunov_decrease", E.sym(E.matmul(mat("P"), R_tree)), "<",
+                       number_str(margin_lt(float(np.max(np.linalg.eigvalsh(FR)))))),
         )))
     # cascade -----------------------------------------------------------------------
     alpha = min(r for _, r in block_rates) * (1 - 1e-9)
@@ -720,32 +485,35 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
         rates.append(rates[-1] - delta)
     # tighten delta a bit so every difference is strictly positive
     dstore = delta * (1 - 1e-6)
-    mats.update({"alpha": _one(alpha), "kappa_K": _one(kappa_K), "c_K": _one(c_K),
-                 "kappa_a": _one(kappa_a), "delta": _one(dstore)})
+    mats.update({"alpha": one(alpha), "kappa_K": one(kappa_K), "c_K": one(c_K),
+                 "kappa_a": one(kappa_a), "delta": one(dstore)})
     cons = []
 
     def ge(name, tree):
         cons.append(Constraint(name, tree, ">=", "0"))
 
+    def kappa_ge(name, k, g, b):  # k^2 gamma >= beta
+        ge(name, E.sub(E.matmul(mat(k), mat(k), mat(g)), mat(b)))
+
     for nm, _ in block_rates:
-        ge(f"rate_{nm}", E.sub(_m(nm), _m("alpha")))
-    cons.append(Constraint("delta_pos", _m("delta"), ">", number_str(0.5 * dstore)))
+        ge(f"rate_{nm}", E.sub(mat(nm), mat("alpha")))
+    cons.append(Constraint("delta_pos", mat("delta"), ">", number_str(0.5 * dstore)))
     for gname, bname in kappa_K_cons:
-        ge(f"kappa_K_{gname}", E.sub(E.matmul(_m("kappa_K"), _m("kappa_K"), _m(gname)), _m(bname)))
-    ge("kappa_a", E.sub(E.matmul(_m("kappa_a"), _m("kappa_a"), _m("gamma_a")), _m("beta_a")))
+        kappa_ge(f"kappa_K_{gname}", "kappa_K", gname, bname)
+    kappa_ge("kappa_a", "kappa_a", "gamma_a", "beta_a")
     for t, con in cK_cons:
-        cons.append(Constraint(f"{con.name}_{t}", _rename(con.expr, "cK", "c_K"), ">",
+        cons.append(Constraint(f"{con.name}_{t}", rename(con.expr, "cK", "c_K"), ">",
                                con.margin))
 
     def combine(level, k1, k2, c, out, rin_names):
         """2 delta (kappa_out - k1 - k2) >= k1 k2 c and rin - r_out - delta >= 0."""
         r_out = f"rate_{level}"
-        mats[r_out] = _one(rates[level])
+        mats[r_out] = one(rates[level])
         for rn in rin_names:
-            ge(f"{r_out}_from_{rn}", E.sub(E.sub(_m(rn), _m(r_out)), _m("delta")))
+            ge(f"{r_out}_from_{rn}", E.sub(E.sub(mat(rn), mat(r_out)), mat("delta")))
         ge(f"kappa_{out}_combine",
-           E.sub(E.matmul(E.scale(2, _m("delta")), E.sub(E.sub(_m(out), _m(k1)), _m(k2))),
-                 E.matmul(_m(k1), _m(k2), _m(c))))
+           E.sub(E.matmul(E.scale(2, mat("delta")), E.sub(E.sub(mat(out), mat(k1)), mat(k2))),
+                 E.matmul(mat(k1), mat(k2), mat(c))))
         return r_out
 
     # values for the kappas
@@ -753,15 +521,15 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
         return (k1 + k2 + k1 * k2 * c / (2 * dstore)) * (1 + 1e-6)
 
     level = 0
-    mats["rate_0"] = _one(alpha)
+    mats["rate_0"] = one(alpha)
     if lp:
         kappa_p = math.sqrt(1.5 * phi / (0.5 * plo)) * (1 + 1e-7)
-        mats["kappa_p"] = _one(kappa_p)
-        ge("kappa_p", E.sub(E.matmul(_m("kappa_p"), _m("kappa_p"), _m("gamma_p")), _m("beta_p")))
+        mats["kappa_p"] = one(kappa_p)
+        kappa_ge("kappa_p", "kappa_p", "gamma_p", "beta_p")
         cons.append(con_pa)
         level += 1
         kappa_M = kcomb(kappa_a, kappa_p, c_pa)
-        mats["kappa_M"] = _one(kappa_M)
+        mats["kappa_M"] = one(kappa_M)
         rM = combine(level, "kappa_a", "kappa_p", "c_pa", "kappa_M", ["alpha_a", "alpha_p"])
         k_bottom, r_bottom = "kappa_M", [rM]
     else:
@@ -770,23 +538,22 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
     if feedback == "output":
         kappa_H = max(sH) * (1 + 1e-7)
         c_E = max(cE_vals)
-        mats.update({"kappa_H": _one(kappa_H), "c_E": _one(c_E)})
+        mats.update({"kappa_H": one(kappa_H), "c_E": one(c_E)})
         for gname, bname in kH_cons:
-            ge(f"kappa_H_{gname}", E.sub(E.matmul(_m("kappa_H"), _m("kappa_H"), _m(gname)),
-                                         _m(bname)))
+            kappa_ge(f"kappa_H_{gname}", "kappa_H", gname, bname)
         for t, con in cE_cons:
-            cons.append(Constraint(f"{con.name}_{t}", _rename(con.expr, "cE", "c_E"), ">",
+            cons.append(Constraint(f"{con.name}_{t}", rename(con.expr, "cE", "c_E"), ">",
                                    con.margin))
         level += 1
         kappa_O = kcomb(kappa_H, kappa_M if lp else kappa_a, c_E)
-        mats["kappa_O"] = _one(kappa_O)
+        mats["kappa_O"] = one(kappa_O)
         rO = combine(level, "kappa_H", k_bottom, "c_E", "kappa_O", alphaH_names + r_bottom)
         k_bottom, r_bottom, kb_val = "kappa_O", [rO], kappa_O
     else:
         kb_val = kappa_M
     level += 1
     kappa = kcomb(kappa_K, kb_val, c_K)
-    mats["kappa"] = _one(kappa)
+    mats["kappa"] = one(kappa)
     r_env = combine(level, "kappa_K", k_bottom, "c_K", "kappa", alphaK_names + r_bottom)
     alpha_env = rates[level]
     claims.append(Claim(
@@ -835,23 +602,3 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
         report=report, timings=timings,
         info={"observer": observer, "observer_rate": obs_rate, "alpha_a_star": alpha_a_star,
               "block_rates": dict(block_rates)})
-
-
-def _rename(tree, old, new):
-    if isinstance(tree, dict):
-        if tree.get("op") == "mat" and tree.get("name") == old:
-            return {"op": "mat", "name": new}
-        return {k: _rename(v, old, new) for k, v in tree.items()}
-    if isinstance(tree, list):
-        return [_rename(v, old, new) for v in tree]
-    return tree
-
-
-def _sparse_norm2_upper(C: sp.csr_matrix) -> float:
-    """An upper estimate of ||C||_2 (the certificate checks c^2 I - C^T C > 0 rigorously)."""
-    if C.nnz == 0:
-        return 0.0
-    a = abs(C)
-    r = float(np.max(np.asarray(a.sum(axis=1)).ravel()))
-    c = float(np.max(np.asarray(a.sum(axis=0)).ravel()))
-    return math.sqrt(r * c)

@@ -20,7 +20,7 @@ def test_vectorized_matches_dense_simulator(d2):
     L = d2.problem
     p = lc.examples.ch2_problem()
     fake = types.SimpleNamespace(
-        problem=p, gains=[d2.gains(i) for i in range(1, 5)],
+        problem=p, gains=[d2.agent_gains(i) for i in range(1, 5)],
         regulator=[d2.regulator[L.type_of[i]] for i in range(4)], mu=d2.mu, feedback="state",
         decay_rate=d2.decay_rate, kappa=d2.kappa)
     rng = np.random.default_rng(3)

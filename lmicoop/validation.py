@@ -6,14 +6,17 @@ scikit-learn's ``check_array`` and python-control's ``_ssmatrix``.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import warnings
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from numbers import Real
+from typing import Any
 
 import numpy as np
 
 from .errors import DimensionError, InputValueError
 
-__all__ = ["check_matrix", "check_scalar", "check_options"]
+__all__ = ["check_matrix", "check_scalar", "check_options", "Option", "parse_options"]
 
 
 def check_matrix(
@@ -118,3 +121,54 @@ def check_options(given: dict, allowed: Iterable[str], *, where: str) -> None:
         raise InputValueError(
             f"{where}: unknown option(s) {', '.join(unknown)}; known: {', '.join(sorted(allowed))}"
         )
+
+
+@dataclass(frozen=True)
+class Option:
+    """One keyword option of a design or bound: its default and what it accepts.
+
+    ``choices`` makes it an enumeration; otherwise a non-``None`` ``low``/``high`` makes it a
+    bounded real number (:func:`check_scalar`); with neither the value passes unchecked
+    (gains, tuples: the caller validates them).
+    """
+
+    default: Any
+    low: float | None = None
+    high: float | None = None
+    strict_low: bool = False
+    choices: tuple | None = None
+    doc: str = ""
+
+    def parse(self, value, name: str):
+        if self.choices is not None:
+            if value not in self.choices:
+                alts = ", ".join(repr(c) for c in self.choices)
+                raise InputValueError(f"{name} must be one of {alts}, got {value!r}")
+            return value
+        if self.low is not None or self.high is not None:
+            return check_scalar(value, name=name, low=self.low, high=self.high,
+                                strict_low=self.strict_low)
+        return value
+
+
+def parse_options(given: dict, spec: Mapping[str, Option], *, where: str,
+                  renamed: Mapping[str, str] | None = None) -> dict:
+    """Validate keyword ``given`` against ``spec`` and fill in the defaults.
+
+    Unknown names are rejected with the list of known ones (:func:`check_options`); a name in
+    ``renamed`` (old -> new) is accepted with a :class:`DeprecationWarning`.
+
+    Returns
+    -------
+    dict
+        Every option of ``spec``, parsed.
+    """
+    given = dict(given)
+    for old, new in (renamed or {}).items():
+        if old in given:
+            warnings.warn(f"{where}: option {old!r} is now called {new!r}", DeprecationWarning,
+                          stacklevel=3)
+            given.setdefault(new, given.pop(old))
+    check_options(given, spec, where=where)
+    return {name: (opt.parse(given[name], name) if name in given else opt.default)
+            for name, opt in spec.items()}

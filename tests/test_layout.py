@@ -111,3 +111,28 @@ def test_corp_and_large_designs_follow_the_protocol():
     assert big.gains[0] is big.agent_gains(1)
     bd = json.loads(json.dumps(big.to_dict()))
     assert len(bd["type_of"]) == big.problem.N and "gains" not in bd
+
+
+def test_options_share_one_parser_and_one_vocabulary():
+    """Every design parses its options from one declarative table; names agree across rooms."""
+    import lmicoop as lc
+    from lmicoop.corp.design import OPTIONS as CORP_OPTS
+    from lmicoop.robust.design import OPTIONS as ROBUST_OPTS
+    from lmicoop.scale.design import TYPE_OPTIONS
+    from lmicoop.switching.design import OPTIONS as SW_OPTS
+    from lmicoop.validation import Option, parse_options
+
+    for table in (CORP_OPTS, ROBUST_OPTS, TYPE_OPTIONS, SW_OPTS):
+        assert {"mu", "verify_mode", "decay_fraction", "check_assumptions"} <= set(table)
+        assert all(isinstance(o, Option) for o in table.values())
+    spec = {"mu": Option(1.0, low=0.0, strict_low=True), "mode": Option("a", choices=("a", "b"))}
+    assert parse_options({}, spec, where="f") == {"mu": 1.0, "mode": "a"}
+    assert parse_options({"mu": 2}, spec, where="f")["mu"] == 2.0
+    with pytest.raises(lc.InputValueError, match="mu must be > 0"):
+        parse_options({"mu": 0.0}, spec, where="f")
+    with pytest.raises(lc.InputValueError, match="mode must be one of 'a', 'b'"):
+        parse_options({"mode": "c"}, spec, where="f")
+    with pytest.raises(lc.InputValueError, match="f: unknown option"):
+        parse_options({"nu": 1}, spec, where="f")
+    with pytest.warns(DeprecationWarning, match="now called 'mu'"):
+        assert parse_options({"gain": 3}, spec, where="f", renamed={"gain": "mu"})["mu"] == 3.0

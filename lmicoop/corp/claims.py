@@ -52,16 +52,26 @@ def _a0(i: int) -> dict:
     return sel("Adj", [i], [0])
 
 
-def _hurwitz_claim(name, ref, statement, Xname, Atree, Afloat, X, matrices) -> Claim:
-    lyap = E.sym(E.matmul(E.mat(Xname), Atree))
-    F = X @ Afloat + Afloat.T @ X
-    return Claim(
-        name=name, reference=ref, statement=statement, kind="hurwitz",
-        constraints=(
-            Constraint("lyapunov_pos", E.mat(Xname), ">", number_str(margin_gt(X))),
-            Constraint("lyapunov_decrease", lyap, "<", number_str(margin_lt(F))),
-        ),
-    )
+def hurwitz_claim(name: str, ref: str, statement: str, Xname: str, tree, A: np.ndarray,
+                  X: np.ndarray, alpha: tuple | None = None, values: dict | None = None) -> Claim:
+    """Claim ``X > 0`` and ``sym(X A) (+ 2 alpha X) < 0`` (Lyapunov: ``A`` Hurwitz, with decay
+    rate ``alpha`` when ``alpha = (name, value)`` is given), margins from the float data.
+
+    ``tree`` is ``A`` as an expression over the certificate's named matrices; ``Xname`` names
+    the stored Lyapunov matrix ``X``.
+    """
+    F = X @ A + A.T @ X
+    dec = E.sym(E.matmul(E.mat(Xname), tree))
+    if alpha is not None:
+        aname, aval = alpha
+        F = F + 2 * aval * X
+        dec = E.add(dec, E.kron(E.scale(2, E.mat(aname)), E.mat(Xname)))
+    return Claim(name=name, reference=ref, statement=statement, kind="hurwitz",
+                 values=values or {},
+                 constraints=(Constraint("lyapunov_pos", E.mat(Xname), ">",
+                                         number_str(margin_gt(X))),
+                              Constraint("lyapunov_decrease", dec, "<",
+                                         number_str(margin_lt(F)))))
 
 
 def _safe_bounds(X: np.ndarray) -> tuple[float, float]:
@@ -129,9 +139,7 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5, *
     mats: dict = {"S": S, "Adj": problem.graph.adjacency, "mu": np.array([[mu]]), "P": P}
     claims = []
     for i, (ag, g, rs) in enumerate(zip(problem.agents, gains, reg), start=1):
-        mats.update({f"A_{i}": ag.A, f"B_{i}": ag.B, f"C_{i}": ag.C, f"D_{i}": ag.D,
-                     f"E_{i}": ag.E, f"F_{i}": ag.F, f"K1_{i}": g["K1"], f"K2_{i}": g["K2"],
-                     f"X_{i}": rs.X, f"U_{i}": rs.U})
+        mats.update(agent_matrices(f"_{i}", ag, g, rs))
         if ag.measures_leader:
             mats[f"Cw_{i}"] = ag.Cw
             mats[f"G_{i}"] = g["G"]
@@ -140,10 +148,10 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5, *
         Xl = lyapunov_evidence(Acl_i)
         mats[f"XK_{i}"] = Xl
         tree = E.add(E.mat(f"A_{i}"), E.matmul(E.mat(f"B_{i}"), E.mat(f"K1_{i}")))
-        claims.append(_hurwitz_claim(
+        claims.append(hurwitz_claim(
             f"K1_{i}_stabilizes", "Remark 2.4.3 / eq. (2.8)",
             f"A_{i} + B_{i} K1_{i} is Hurwitz (Lyapunov matrix XK_{i})", f"XK_{i}", tree,
-            Acl_i, Xl, mats))
+            Acl_i, Xl))
         if feedback == "output":
             mats[f"Cx_{i}"] = ag.Cx
             mats[f"H_{i}"] = g["H"]
@@ -151,35 +159,12 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5, *
             Xo = lyapunov_evidence(Ao)
             mats[f"XH_{i}"] = Xo
             tree = E.add(E.mat(f"A_{i}"), E.matmul(E.mat(f"H_{i}"), E.mat(f"Cx_{i}")))
-            claims.append(_hurwitz_claim(
+            claims.append(hurwitz_claim(
                 f"H_{i}_stabilizes", "Section 2.5, eq. (2.24)",
                 f"A_{i} + H_{i} Cx_{i} is Hurwitz (Lyapunov matrix XH_{i})", f"XH_{i}", tree,
-                Ao, Xo, mats))
+                Ao, Xo))
         # regulator equations and K2
-        r_state = E.sub(E.matmul(E.mat(f"X_{i}"), E.mat("S")), E.add(
-            E.matmul(E.mat(f"A_{i}"), E.mat(f"X_{i}")), E.matmul(E.mat(f"B_{i}"), E.mat(f"U_{i}")),
-            E.mat(f"E_{i}")))
-        r_out = E.add(E.matmul(E.mat(f"C_{i}"), E.mat(f"X_{i}")),
-                      E.matmul(E.mat(f"D_{i}"), E.mat(f"U_{i}")), E.mat(f"F_{i}"))
-        r_k2 = E.sub(E.mat(f"K2_{i}"), E.sub(E.mat(f"U_{i}"),
-                                              E.matmul(E.mat(f"K1_{i}"), E.mat(f"X_{i}"))))
-        # the tolerance scales with the data (a residual of 1e-9 is rounding noise when
-        # entries are 1e8); at least REG_TOL, and 1e-12 relative to the equations' size
-        size = max(np.linalg.norm(ag.A) * np.linalg.norm(rs.X), np.linalg.norm(ag.B) *
-                   np.linalg.norm(rs.U), np.linalg.norm(ag.E), np.linalg.norm(ag.F),
-                   np.linalg.norm(rs.X) * np.linalg.norm(S),
-                   np.linalg.norm(g["K1"]) * np.linalg.norm(rs.X), np.linalg.norm(g["K2"]))
-        reg_tol = max(REG_TOL, 1e-12 * float(size))
-        tol = number_str(reg_tol)
-        claims.append(Claim(
-            name=f"regulator_{i}", reference="eqs. (2.3), (2.9)", kind="residual",
-            statement=(f"X_{i} S = A_{i} X_{i} + B_{i} U_{i} + E_{i}, 0 = C_{i} X_{i} + D_{i} U_{i}"
-                       f" + F_{i} and K2_{i} = U_{i} - K1_{i} X_{i}, each to Frobenius norm "
-                       f"<= {reg_tol:.3g}"),
-            constraints=(Constraint("state_equation", r_state, "norm<=", tol),
-                         Constraint("output_equation", r_out, "norm<=", tol),
-                         Constraint("feedforward_gain", r_k2, "norm<=", tol)),
-        ))
+        claims.append(regulator_claim(f"_{i}", ag, g, rs, S, "eqs. (2.3), (2.9)"))
     # Lemma 2.4.3 per-agent (non-strict, informative)
     active = problem.active
     a0 = problem.graph.leader_weights
@@ -322,3 +307,50 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5, *
         ),
     ))
     return mats, claims, {"decay_rate": alpha, "kappa": kappa, "abscissa": abscissa}
+
+
+def regulator_tolerance(ag, g: dict, rs, S: np.ndarray) -> float:
+    """Residual tolerance of the regulator claims: at least :data:`REG_TOL`, and 1e-12
+    relative to the equations' size (a residual of 1e-9 is rounding noise when entries are
+    1e8)."""
+    size = max(np.linalg.norm(ag.A) * np.linalg.norm(rs.X), np.linalg.norm(ag.B) *
+               np.linalg.norm(rs.U), np.linalg.norm(ag.E), np.linalg.norm(ag.F),
+               np.linalg.norm(rs.X) * np.linalg.norm(S),
+               np.linalg.norm(g["K1"]) * np.linalg.norm(rs.X), np.linalg.norm(g["K2"]))
+    return max(REG_TOL, 1e-12 * float(size))
+
+
+def regulator_claim(sfx: str, ag, g: dict, rs, S: np.ndarray, reference: str,
+                    who: str | None = None) -> Claim:
+    """Claim ``regulator{sfx}``: the regulator equations (2.3) and ``K2 = U - K1 X`` (2.9).
+
+    The certificate's matrices ``A{sfx}, B{sfx}, ..., X{sfx}, U{sfx}, K1{sfx}, K2{sfx}`` and
+    ``S`` are referenced by name (see :func:`agent_matrices`); ``sfx`` is ``"_3"`` for agent 3
+    or ``"_t"`` for an agent type.
+    """
+    def m(name):
+        return E.mat(f"{name}{sfx}")
+
+    r_state = E.sub(E.matmul(m("X"), E.mat("S")), E.add(E.matmul(m("A"), m("X")),
+                                                         E.matmul(m("B"), m("U")), m("E")))
+    r_out = E.add(E.matmul(m("C"), m("X")), E.matmul(m("D"), m("U")), m("F"))
+    r_k2 = E.sub(m("K2"), E.sub(m("U"), E.matmul(m("K1"), m("X"))))
+    reg_tol = regulator_tolerance(ag, g, rs, S)
+    tol = number_str(reg_tol)
+    s = sfx
+    return Claim(
+        name=f"regulator{sfx}", reference=reference, kind="residual",
+        statement=(f"{who + ': ' if who else ''}X{s} S = A{s} X{s} + B{s} U{s} + E{s}, "
+                   f"0 = C{s} X{s} + D{s} U{s} + F{s} and K2{s} = U{s} - K1{s} X{s}, each to "
+                   f"Frobenius norm <= {reg_tol:.3g}"),
+        constraints=(Constraint("state_equation", r_state, "norm<=", tol),
+                     Constraint("output_equation", r_out, "norm<=", tol),
+                     Constraint("feedforward_gain", r_k2, "norm<=", tol)),
+    )
+
+
+def agent_matrices(sfx: str, ag, g: dict, rs) -> dict:
+    """The named matrices an agent's (or type's) regulator claim refers to."""
+    return {f"A{sfx}": ag.A, f"B{sfx}": ag.B, f"C{sfx}": ag.C, f"D{sfx}": ag.D,
+            f"E{sfx}": ag.E, f"F{sfx}": ag.F, f"K1{sfx}": g["K1"], f"K2{sfx}": g["K2"],
+            f"X{sfx}": rs.X, f"U{sfx}": rs.U}

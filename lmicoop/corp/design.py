@@ -23,7 +23,7 @@ from ..errors import (
 from ..model.problems import CORP
 from ..results import ResultProtocol
 from ..sdp import solver_versions
-from ..validation import check_matrix, check_options, check_scalar
+from ..validation import Option, check_matrix, check_options, parse_options
 from .checks import CheckReport, check
 from .claims import _safe_bounds, corp_claims
 from .closed_loop import closed_loop_blocks, closed_loop_matrix
@@ -44,9 +44,20 @@ from .stabilize import observer_gain, spectral_abscissa, state_feedback_gain
 
 __all__ = ["Design", "design_corp"]
 
-_OPTIONS = {
-    "mu", "gains", "decay_K", "decay_H", "observer_decay", "gain_bound", "decay_fraction",
-    "verify_mode", "check_assumptions", "round_gains", "method",
+#: options of :func:`design_corp` (name -> default and accepted values)
+OPTIONS = {
+    "mu": Option(None, low=0.0, strict_low=True),
+    "gains": Option(None),
+    "decay_K": Option(None, low=0.0),
+    "decay_H": Option(None, low=0.0),
+    "observer_decay": Option(1.0, low=0.0, strict_low=True),
+    "gain_bound": Option(20.0, low=0.0, strict_low=True),
+    "decay_fraction": Option(0.92, low=0.0, high=0.99, strict_low=True),
+    "verify_mode": Option("exact", choices=("exact", "fast", "auto")),
+    "check_assumptions": Option(True),
+    "round_gains": Option(True),
+    "method": Option("auto", choices=("auto", "lmi")),
+    "path": Option("auto", choices=("auto", "dense", "structured")),
 }
 
 
@@ -200,43 +211,24 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
     >>> design.verification.ok  # doctest: +SKIP
     True
     """
-    check_options(options, _OPTIONS | {"path"}, where="design_corp")
-    path = options.pop("path", "auto")
-    if path not in ("auto", "dense", "structured"):
-        raise InputValueError(f"path must be 'auto', 'dense' or 'structured', got {path!r}")
-    structured = _wants_structured(problem, path)
+    o = parse_options(options, OPTIONS, where="design_corp")
+    structured = _wants_structured(problem, o["path"])
     if structured:
+        options.pop("path", None)
         return _design_structured(problem, feedback, options, reason=structured)
     if not isinstance(problem, CORP):
         raise InputValueError("design_corp needs an lmicoop.CORP problem")
     if feedback not in ("state", "output"):
         raise InputValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
-    method = options.get("method", "auto")
-    if method not in ("auto", "lmi"):
-        raise InputValueError(f"method must be 'auto' or 'lmi', got {method!r}")
-    mu_given = "mu" in options and options["mu"] is not None
-    mu = check_scalar(options["mu"] if mu_given else 1.0, name="mu", low=0.0, strict_low=True)
-    decay_K = options.get("decay_K")
-    decay_H = options.get("decay_H")
-    if decay_K is not None:
-        decay_K = check_scalar(decay_K, name="decay_K", low=0.0)
-    if decay_H is not None:
-        decay_H = check_scalar(decay_H, name="decay_H", low=0.0)
-    obs_decay = check_scalar(options.get("observer_decay", 1.0), name="observer_decay",
-                             low=0.0, strict_low=True)
-    gain_bound = check_scalar(options.get("gain_bound", 20.0), name="gain_bound", low=0.0,
-                              strict_low=True)
-    frac = check_scalar(options.get("decay_fraction", 0.92), name="decay_fraction", low=0.0,
-                        high=0.99, strict_low=True)
-    vmode = options.get("verify_mode", "exact")
-    if vmode not in ("exact", "fast", "auto"):
-        raise InputValueError(f"verify_mode must be 'exact', 'fast' or 'auto', got {vmode!r}")
-
-    rounding = bool(options.get("round_gains", True))
+    method, decay_K, decay_H = o["method"], o["decay_K"], o["decay_H"]
+    mu_given = o["mu"] is not None
+    mu = o["mu"] if mu_given else 1.0
+    obs_decay, gain_bound, frac = o["observer_decay"], o["gain_bound"], o["decay_fraction"]
+    vmode, rounding = o["verify_mode"], bool(o["round_gains"])
     report = check(problem, feedback=feedback)
-    if options.get("check_assumptions", True) and not report.ok:
+    if o["check_assumptions"] and not report.ok:
         raise AssumptionError(report.first_failure(), report)
-    given = _given_gains(problem, options.get("gains") or {}, feedback)
+    given = _given_gains(problem, o["gains"] or {}, feedback)
 
     reg = tuple(solve_regulator(ag, problem.S, who=f"agent {i}")
                 for i, ag in enumerate(problem.agents, start=1))

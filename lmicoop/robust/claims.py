@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from ..claims import Claim, Constraint, number_str
+from ..corp.claims import hurwitz_claim
 from ..corp.evidence import lyapunov_evidence, margin_gt, margin_lt, sel
 from ..corp.stabilize import spectral_abscissa
 from ..model.problems import CORP
@@ -56,22 +57,6 @@ def _loop_tree(i: int, feedback: str, p: int, pert: dict) -> dict:
         [E.neg(E.matmul(J, Cs)), E.add(A, E.matmul(B, K1), E.matmul(J, C)), E.matmul(B, K2)],
         [E.matmul(T2, Cs), E.matmul(T2, D, K1), E.add(T1, E.matmul(T2, D, K2))],
     ])
-
-
-def _hurwitz(name, ref, statement, Xname, tree, A, X, alpha=None, values=None) -> Claim:
-    """``X > 0`` and ``sym(X A) (+ 2 alpha X) < 0`` with margins from the float data."""
-    F = X @ A + A.T @ X
-    dec = E.sym(E.matmul(E.mat(Xname), tree))
-    if alpha is not None:
-        aname, aval = alpha
-        F = F + 2 * aval * X
-        dec = E.add(dec, E.kron(E.scale(2, E.mat(aname)), E.mat(Xname)))
-    return Claim(name=name, reference=ref, statement=statement, kind="hurwitz",
-                 values=values or {},
-                 constraints=(Constraint("lyapunov_pos", E.mat(Xname), ">",
-                                         number_str(margin_gt(X))),
-                              Constraint("lyapunov_decrease", dec, "<",
-                                         number_str(margin_lt(F)))))
 
 
 def _observer_tree(problem: CORP) -> dict:
@@ -141,7 +126,7 @@ def robust_claims(problem: CORP, feedback: str, ims, gains, mu: float, P, observ
             mats[f"G_{i}"] = gains[i - 1]["G"]
     XO = lyapunov_evidence(observer_M)
     mats["XO"] = XO
-    claims.append(_hurwitz(
+    claims.append(hurwitz_claim(
         "observer_error_hurwitz", "Lemma 2.4.3, eqs. (2.10), (2.14); A_c4 of Section 3.4",
         "the distributed observer error matrix A_c4 (all agents) is Hurwitz, so eta_i -> w",
         "XO", _observer_tree(problem), observer_M, XO))
@@ -160,7 +145,7 @@ def robust_claims(problem: CORP, feedback: str, ims, gains, mu: float, P, observ
         Xn = lyapunov_evidence(Anc, alpha)
         mats[f"XN_{i}"] = Xn
         mats[f"alphaN_{i}"] = np.array([[alpha]])
-        claims.append(_hurwitz(
+        claims.append(hurwitz_claim(
             f"Anc_{i}_hurwitz", "Remark 3.4.1, eq. (3.8)",
             f"A_nc_{i} = [[A+BK1, BK2], [T2(C+DK1), T1+T2DK2]] is Hurwitz with decay rate "
             f"alphaN_{i}", f"XN_{i}", _loop_tree(i, "state", p, {}), Anc, Xn,
@@ -172,7 +157,7 @@ def robust_claims(problem: CORP, feedback: str, ims, gains, mu: float, P, observ
             X0 = lyapunov_evidence(A0, al0)
             mats[f"X0_{i}"] = X0
             mats[f"alpha0_{i}"] = np.array([[al0]])
-            claims.append(_hurwitz(
+            claims.append(hurwitz_claim(
                 f"nominal_loop_{i}_hurwitz", "eqs. (3.20), (3.22) with d_w = 0",
                 f"the nominal output-feedback loop (3.20) of agent {i} is Hurwitz with decay "
                 f"rate alpha0_{i}", f"X0_{i}", _loop_tree(i, "output", p, {}), A0, X0,
@@ -189,7 +174,7 @@ def robust_claims(problem: CORP, feedback: str, ims, gains, mu: float, P, observ
             Xg = lyapunov_evidence(Ag)
             mats[f"XG_{i}"] = Xg
             pert = {k: E.mat(f"g{k}_{i}") for k in giv if k in keys}
-            claims.append(_hurwitz(
+            claims.append(hurwitz_claim(
                 f"perturbed_{i}_hurwitz",
                 "Lemma 3.4.1 / 3.5.1 (eqs. (3.9) / (3.20)) for the given perturbation",
                 f"with the given perturbation (g*_{i}) the closed loop of agent {i} is Hurwitz",

@@ -55,7 +55,7 @@ from ..corp.stabilize import observer_gain, spectral_abscissa
 from ..errors import AssumptionError, CertificateError, DimensionError, InputValueError
 from ..model.problems import CORP
 from ..results import ResultProtocol
-from ..validation import check_matrix, check_options, check_scalar
+from ..validation import Option, check_matrix, check_options, check_scalar, parse_options
 from .claims import robust_claims
 from .internal_model import InternalModel, internal_model
 from .radius import AgentRobustness, certify_common_lyapunov, check_robust, stability_limit_along
@@ -65,10 +65,22 @@ from .uncertainty import Uncertainty
 __all__ = ["RobustDesign", "design_robust_corp"]
 
 
-_OPTIONS = {
-    "mu", "gains", "decay", "decay_J", "observer_decay", "gain_bound", "observer_gain_bound",
-    "decay_fraction", "verify_mode", "check_assumptions", "eps_range", "eps_rtol",
-    "limit_grid", "margin_solvers",
+#: options of :func:`design_robust_corp` (name -> default and accepted values)
+OPTIONS = {
+    "mu": Option(1.0, low=0.0, strict_low=True),
+    "gains": Option(None),
+    "decay": Option(0.5, low=0.0),
+    "decay_J": Option(2.0, low=0.0),
+    "observer_decay": Option(1.0, low=0.0, strict_low=True),
+    "gain_bound": Option(None, low=0.0, strict_low=True),
+    "observer_gain_bound": Option(20.0, low=0.0, strict_low=True),
+    "decay_fraction": Option(0.5, low=0.0, high=0.99, strict_low=True),
+    "verify_mode": Option("exact", choices=("exact", "fast", "auto")),
+    "check_assumptions": Option(True),
+    "eps_range": Option((0.0, 10.0)),
+    "eps_rtol": Option(1e-3, low=0.0, strict_low=True),
+    "limit_grid": Option(1200),
+    "margin_solvers": Option(("CLARABEL",)),
 }
 
 
@@ -277,7 +289,7 @@ def design_robust_corp(problem: CORP, feedback: str = "state",
     >>> d.verification.ok, d.eps_certified <= d.eps_exact  # doctest: +SKIP
     (True, True)
     """
-    check_options(options, _OPTIONS, where="design_robust_corp")
+    o = parse_options(options, OPTIONS, where="design_robust_corp")
     if not isinstance(problem, CORP):
         raise InputValueError("design_robust_corp needs an lmicoop.CORP problem")
     if feedback not in ("state", "output"):
@@ -287,19 +299,10 @@ def design_robust_corp(problem: CORP, feedback: str = "state",
             raise InputValueError("uncertainty must be an lmicoop Uncertainty (see "
                                   "Uncertainty.along / Uncertainty.boxes)")
         uncertainty.check_problem(problem)
-    mu = check_scalar(options.get("mu", 1.0), name="mu", low=0.0, strict_low=True)
-    decay = check_scalar(options.get("decay", 0.5), name="decay", low=0.0)
-    decay_J = check_scalar(options.get("decay_J", 2.0), name="decay_J", low=0.0)
-    obs_decay = check_scalar(options.get("observer_decay", 1.0), name="observer_decay",
-                             low=0.0, strict_low=True)
-    obs_bound = check_scalar(options.get("observer_gain_bound", 20.0),
-                             name="observer_gain_bound", low=0.0, strict_low=True)
-    gain_bound = options.get("gain_bound")
-    if gain_bound is not None:
-        gain_bound = check_scalar(gain_bound, name="gain_bound", low=0.0, strict_low=True)
-    frac = check_scalar(options.get("decay_fraction", 0.5), name="decay_fraction", low=0.0,
-                        high=0.99, strict_low=True)
-    er = options.get("eps_range", (0.0, 10.0))
+    mu, decay, decay_J = o["mu"], o["decay"], o["decay_J"]
+    obs_decay, obs_bound = o["observer_decay"], o["observer_gain_bound"]
+    gain_bound, frac = o["gain_bound"], o["decay_fraction"]
+    er = o["eps_range"]
     if not isinstance(er, list | tuple) or len(er) != 2:
         raise InputValueError(f"eps_range must be a pair (lo, hi), got {er!r}")
     eps_lo = check_scalar(er[0], name="eps_range lo")
@@ -309,15 +312,10 @@ def design_robust_corp(problem: CORP, feedback: str = "state",
                               "the uncertainty set and must be >= 0")
     if not eps_lo < eps_hi:
         raise InputValueError(f"eps_range needs lo < hi, got ({eps_lo:g}, {eps_hi:g})")
-    rtol = check_scalar(options.get("eps_rtol", 1e-3), name="eps_rtol", low=0.0,
-                        strict_low=True)
-    grid = options.get("limit_grid", 1200)
+    rtol, grid = o["eps_rtol"], o["limit_grid"]
     if isinstance(grid, bool) or not isinstance(grid, int) or grid < 10:
         raise InputValueError(f"limit_grid must be an integer >= 10, got {grid!r}")
-    solvers = tuple(options.get("margin_solvers", ("CLARABEL",)))
-    vmode = options.get("verify_mode", "exact")
-    if vmode not in ("exact", "fast", "auto"):
-        raise InputValueError(f"verify_mode must be 'exact', 'fast' or 'auto', got {vmode!r}")
+    solvers, vmode = tuple(o["margin_solvers"]), o["verify_mode"]
 
     by_p: dict = {}
     ims = []
@@ -326,11 +324,11 @@ def design_robust_corp(problem: CORP, feedback: str = "state",
             by_p[ag.p] = internal_model(problem.S, ag.p)
         ims.append(by_p[ag.p])
     report = check_robust(problem, feedback=feedback, ims=ims)
-    if options.get("check_assumptions", True) and not report.ok:
+    if o["check_assumptions"] and not report.ok:
         fails = report.failures
         more = "" if len(fails) == 1 else "; also failing: " + ", ".join(f.name for f in fails[1:])
         raise AssumptionError(report.first_failure() + more, report)
-    given = _given(problem, options.get("gains") or {}, feedback, ims)
+    given = _given(problem, o["gains"] or {}, feedback, ims)
 
     gains = []
     for i, (ag, im) in enumerate(zip(problem.agents, ims), start=1):

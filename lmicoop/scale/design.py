@@ -37,10 +37,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..claims import Claim, Constraint, number_str
+from ..corp.claims import agent_matrices, regulator_claim
 from ..corp.numerics import round_dyadic
 from ..errors import AssumptionError, CertificateError, InputValueError
 from ..results import ResultProtocol, plain
-from ..validation import check_options, check_scalar
+from ..validation import Option, check_scalar, parse_options
 from ..verification import expr as E
 from ..verification import sparse as SX
 from .certificate import StructuredCertificate
@@ -68,10 +69,21 @@ from .problem import LargeCORP, as_large, check_large
 
 __all__ = ["LargeDesign", "design_corp_large", "observer_matrix", "TYPE_OPTIONS"]
 
+#: options of :func:`design_corp_large` (name -> default and accepted values)
 TYPE_OPTIONS = {
-    "mu", "decay_K", "decay_H", "observer_decay", "gain_bound", "decay_fraction",
-    "envelope_fraction", "verify_mode", "check_assumptions", "round_gains", "p_max",
-    "observer", "observer_rtol",
+    "mu": Option(1.0, low=0.0, strict_low=True),
+    "decay_K": Option(1.0, low=0.0),
+    "decay_H": Option(2.0, low=0.0),
+    "observer_decay": Option(1.0, low=0.0, strict_low=True),
+    "gain_bound": Option(20.0, low=0.0, strict_low=True),
+    "decay_fraction": Option(0.9, low=0.0, high=0.999, strict_low=True),
+    "envelope_fraction": Option(0.8, low=0.0, high=0.999, strict_low=True),
+    "verify_mode": Option("auto", choices=("auto", "exact", "fast", "none")),
+    "check_assumptions": Option(True),
+    "round_gains": Option(True),
+    "p_max": Option(1e3, low=1.0),
+    "observer": Option("types", choices=("types", "monolithic")),
+    "observer_rtol": Option(None),
 }
 
 _K1_CACHE: dict = {}
@@ -198,35 +210,19 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
     ------
     AssumptionError, InfeasibleError, SolverError, InputValueError, CertificateError
     """
-    check_options(options, TYPE_OPTIONS, where="design_corp_large")
+    o = parse_options(options, TYPE_OPTIONS, where="design_corp_large")
     if feedback not in ("state", "output"):
         raise InputValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
     p = as_large(problem)
-    mu = check_scalar(options.get("mu", 1.0), name="mu", low=0.0, strict_low=True)
-    decay_K = check_scalar(options.get("decay_K", 1.0), name="decay_K", low=0.0)
-    decay_H = check_scalar(options.get("decay_H", 2.0), name="decay_H", low=0.0)
-    obs_decay = check_scalar(options.get("observer_decay", 1.0), name="observer_decay", low=0.0,
-                             strict_low=True)
-    gain_bound = check_scalar(options.get("gain_bound", 20.0), name="gain_bound", low=0.0,
-                              strict_low=True)
-    frac = check_scalar(options.get("decay_fraction", 0.9), name="decay_fraction", low=0.0,
-                        high=0.999, strict_low=True)
-    efrac = check_scalar(options.get("envelope_fraction", 0.8), name="envelope_fraction",
-                         low=0.0, high=0.999, strict_low=True)
-    p_max = check_scalar(options.get("p_max", 1e3), name="p_max", low=1.0)
-    vmode = options.get("verify_mode", "auto")
-    if vmode not in ("auto", "exact", "fast", "none"):
-        raise InputValueError(f"verify_mode must be 'auto', 'exact', 'fast' or 'none', got "
-                              f"{vmode!r}")
-    observer = options.get("observer", "types")
-    if observer not in ("types", "monolithic"):
-        raise InputValueError(f"observer must be 'types' or 'monolithic', got {observer!r}")
-    rounding = bool(options.get("round_gains", True))
+    mu, decay_K, decay_H = o["mu"], o["decay_K"], o["decay_H"]
+    obs_decay, gain_bound, p_max = o["observer_decay"], o["gain_bound"], o["p_max"]
+    frac, efrac = o["decay_fraction"], o["envelope_fraction"]
+    vmode, observer, rounding = o["verify_mode"], o["observer"], bool(o["round_gains"])
     timings = {}
 
     t0 = time.perf_counter()
     report = check_large(p, feedback=feedback)
-    if options.get("check_assumptions", True) and not report.ok:
+    if o["check_assumptions"] and not report.ok:
         raise AssumptionError(report.first_failure(), report)
     timings["checks"] = time.perf_counter() - t0
 
@@ -249,7 +245,7 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
             g["H"] = round_dyadic(H) if rounding else H
         gains[t] = g
     des = design_observer_types if observer == "types" else design_observer_monolithic
-    rtol = check_scalar(options.get("observer_rtol", 2e-2 if observer == "types" else 5e-3),
+    rtol = check_scalar(o["observer_rtol"] or (2e-2 if observer == "types" else 5e-3),
                         name="observer_rtol", low=0.0, high=1.0, strict_low=True)
     Gm, P, obs_rate, attempts = des(p, mu, gain_bound, obs_decay, p_max, rtol)
     if rounding:
@@ -333,9 +329,7 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
         ag = p.types[t]
         g = gains[t]
         sfx = f"_{t}"
-        mats.update({f"A{sfx}": ag.A, f"B{sfx}": ag.B, f"C{sfx}": ag.C, f"D{sfx}": ag.D,
-                     f"E{sfx}": ag.E, f"F{sfx}": ag.F, f"K1{sfx}": g["K1"], f"K2{sfx}": g["K2"],
-                     f"X{sfx}": reg[t].X, f"U{sfx}": reg[t].U})
+        mats.update(agent_matrices(sfx, ag, g, reg[t]))
         if ag.measures_leader:
             mats[f"Cw{sfx}"] = ag.Cw
             mats[f"G{sfx}"] = g["G"]
@@ -387,21 +381,8 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
             cE_cons.append((t, con))
             cE_vals.append(c)
         # regulator (2.3), (2.9)
-        r_state = E.sub(E.matmul(mat(f"X{sfx}"), mat("S")), E.add(
-            E.matmul(mat(f"A{sfx}"), mat(f"X{sfx}")), E.matmul(mat(f"B{sfx}"), mat(f"U{sfx}")),
-            mat(f"E{sfx}")))
-        r_out = E.add(E.matmul(mat(f"C{sfx}"), mat(f"X{sfx}")),
-                      E.matmul(mat(f"D{sfx}"), mat(f"U{sfx}")), mat(f"F{sfx}"))
-        r_k2 = E.sub(mat(f"K2{sfx}"), E.sub(mat(f"U{sfx}"),
-                                           E.matmul(mat(f"K1{sfx}"), mat(f"X{sfx}"))))
-        tol = number_str(1e-9)
-        claims.append(Claim(
-            name=f"regulator{sfx}", reference="eqs. (2.3), (2.9)", kind="residual",
-            statement=(f"regulator equations of agent type {t} and K2 = U - K1 X hold to "
-                       "Frobenius norm <= 1e-9"),
-            constraints=(Constraint("state_equation", r_state, "norm<=", tol),
-                         Constraint("output_equation", r_out, "norm<=", tol),
-                         Constraint("feedforward_gain", r_k2, "norm<=", tol))))
+        claims.append(regulator_claim(sfx, ag, g, reg[t], p.S, "eqs. (2.3), (2.9)",
+                                      who=f"agent type {t}"))
 
     # network trees -------------------------------------------------------------------
     F_idx = list(range(1, N + 1))

@@ -23,7 +23,7 @@ from .. import sdp
 from ..claims import Claim, Constraint, number_str
 from ..errors import AssumptionError, CertificateError, DimensionError, InputValueError
 from ..results import ResultProtocol
-from ..validation import check_matrix, check_options, check_scalar
+from ..validation import Option, check_matrix, parse_options
 from ..verification import expr as E
 from .averaged import (
     _averaged_claims,
@@ -243,8 +243,20 @@ class SwitchingDesign(ResultProtocol):
                 f"decay_rate={self.decay_rate:.4g}, verified={self.verification.ok})")
 
 
-_OPTIONS = {"mu", "gains", "decay_K", "decay_H", "gain_bound", "observer_decay",
-            "alpha_fraction", "steps", "verify_mode", "check_assumptions", "lemma_conditions"}
+#: options of :func:`design_switching` (name -> default and accepted values)
+OPTIONS = {
+    "mu": Option(1.5, low=0.0, strict_low=True),
+    "gains": Option(None),
+    "decay_K": Option(1.0, low=0.0),
+    "decay_H": Option(2.0, low=0.0),
+    "gain_bound": Option(20.0, low=0.0, strict_low=True),
+    "observer_decay": Option(2.0, low=0.0, strict_low=True),
+    "decay_fraction": Option(0.5, low=0.0, high=0.99, strict_low=True),
+    "steps": Option((2, 4, 8, 16)),
+    "verify_mode": Option("exact", choices=("exact", "fast", "auto")),
+    "check_assumptions": Option(True),
+    "lemma_conditions": Option(True),
+}
 
 
 def design_switching(topology: SwitchingTopology, signal: PeriodicSignal, feedback: str = "state",
@@ -270,7 +282,7 @@ def design_switching(topology: SwitchingTopology, signal: PeriodicSignal, feedba
     gain_bound : float, default 20.0
     observer_decay : float, default 2.0
         Largest decay of ``R / T`` tried in the averaged design.
-    alpha_fraction : float, default 0.5
+    decay_fraction : float, default 0.5
         Certified decay rates as a fraction of the Floquet rates.
     steps : sequence of int, default (2, 4, 8, 16)
         Grid steps per mode interval of the clock-dependent Lyapunov functions.
@@ -290,7 +302,8 @@ def design_switching(topology: SwitchingTopology, signal: PeriodicSignal, feedba
     from ..corp.stabilize import observer_gain, state_feedback_gain
     from ..model.problems import CORP
 
-    check_options(options, _OPTIONS, where="design_switching")
+    o = parse_options(options, OPTIONS, where="design_switching",
+                      renamed={"alpha_fraction": "decay_fraction"})
     if not isinstance(topology, SwitchingTopology):
         raise InputValueError("design_switching needs a SwitchingTopology")
     if isinstance(signal, DwellTimeClass | SwitchingTimes):
@@ -300,28 +313,18 @@ def design_switching(topology: SwitchingTopology, signal: PeriodicSignal, feedba
     topology.require_modes(k for k, _ in segs)
     if feedback not in ("state", "output"):
         raise InputValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
-    mu = check_scalar(options.get("mu", 1.5), name="mu", low=0.0, strict_low=True)
-    decay_K = check_scalar(options.get("decay_K", 1.0), name="decay_K", low=0.0)
-    decay_H = check_scalar(options.get("decay_H", 2.0), name="decay_H", low=0.0)
-    gain_bound = check_scalar(options.get("gain_bound", 20.0), name="gain_bound", low=0.0,
-                              strict_low=True)
-    obs_decay = check_scalar(options.get("observer_decay", 2.0), name="observer_decay", low=0.0,
-                             strict_low=True)
-    frac = check_scalar(options.get("alpha_fraction", 0.5), name="alpha_fraction", low=0.0,
-                        high=0.99, strict_low=True)
-    steps = tuple(options.get("steps", (2, 4, 8, 16)))
-    vmode = options.get("verify_mode", "exact")
-    if vmode not in ("exact", "fast", "auto"):
-        raise InputValueError(f"verify_mode must be 'exact', 'fast' or 'auto', got {vmode!r}")
+    mu, decay_K, decay_H = o["mu"], o["decay_K"], o["decay_H"]
+    gain_bound, obs_decay, frac = o["gain_bound"], o["observer_decay"], o["decay_fraction"]
+    steps, vmode = tuple(o["steps"]), o["verify_mode"]
 
     report = check_switching(topology, signal, feedback=feedback)
-    if options.get("check_assumptions", True) and not report.ok:
+    if o["check_assumptions"] and not report.ok:
         raise AssumptionError(report.first_failure(), report)
 
     # gains: reuse the ch. 2 parser on an equivalent static problem (same agents)
     U = topology.union_graph([k for k, _ in segs])
     static = CORP(topology.leader, topology.agents, U, name=topology.name)
-    raw = dict(options.get("gains") or {})
+    raw = dict(o["gains"] or {})
     Gin = raw.pop("G", None)
     given = _given_gains(static, raw, feedback)
     reg = tuple(solve_regulator(ag, topology.S, who=f"agent {i}")
@@ -365,7 +368,7 @@ def design_switching(topology: SwitchingTopology, signal: PeriodicSignal, feedba
     else:
         od = design_averaged_observer(topology, signal, mu=mu, gain_bound=gain_bound,
                                       max_decay=obs_decay,
-                                      lemma_conditions=options.get("lemma_conditions", True))
+                                      lemma_conditions=o["lemma_conditions"])
         G, P = list(od.G), (given["P"] if "P" in given else od.P)
         info["observer"] = {"decay_R": od.decay_R, "solver_attempts": len(od.attempts)}
     for g, Gi in zip(gains, G):
@@ -388,7 +391,7 @@ def design_switching(topology: SwitchingTopology, signal: PeriodicSignal, feedba
     claims = []
     clock = None
     try:
-        po = periodic_certificate(obs, signal, alpha_fraction=frac, steps=steps,
+        po = periodic_certificate(obs, signal, decay_fraction=frac, steps=steps,
                                   verify_mode="fast", label="the observer error (4.5)",
                                   method="clock")
         Xo = [po.matrices[f"X{g}"] for g in range(len(segs) * po.steps)]
@@ -439,7 +442,7 @@ def design_switching(topology: SwitchingTopology, signal: PeriodicSignal, feedba
                  "agent_dims": [{"n": a.n, "m": a.m, "p": a.p} for a in topology.agents]},
         provenance={"solvers": sdp.solver_versions(), "design_options": {
             "mu": mu, "decay_K": decay_K, "decay_H": decay_H, "gain_bound": gain_bound,
-            "observer_decay": obs_decay, "alpha_fraction": frac, "steps": list(steps),
+            "observer_decay": obs_decay, "decay_fraction": frac, "steps": list(steps),
             "given_gains": sorted(list(given) + (["G"] if Gin is not None else []))}},
     )
     ver = cert.verify(mode=vmode)

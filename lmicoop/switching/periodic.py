@@ -251,7 +251,7 @@ def periodic_certificate(
     signal: PeriodicSignal,
     *,
     alpha: float | None = None,
-    alpha_fraction: float = 0.5,
+    decay_fraction: float = 0.5,
     steps: Sequence[int] = (2, 4),
     verify_mode: str = "exact",
     label: str | None = None,
@@ -264,7 +264,7 @@ def periodic_certificate(
     Parameters
     ----------
     alpha : float, optional
-        Decay rate to certify; default ``alpha_fraction`` times the Floquet rate
+        Decay rate to certify; default ``decay_fraction`` times the Floquet rate
         ``-ln(rho(Phi)) / T``.
     steps : sequence of int
         Grid steps per mode interval tried in turn (clock method).
@@ -288,7 +288,7 @@ def periodic_certificate(
     rho = _spectral_radius(Phi)
     T = signal.period
     if method == "monodromy" and rho < 1:
-        return monodromy_certificate(system, signal, alpha_fraction=alpha_fraction,
+        return monodromy_certificate(system, signal, decay_fraction=decay_fraction,
                                      verify_mode=verify_mode, label=label)
     if not rho < 1:
         raise CertificateError(
@@ -297,7 +297,7 @@ def periodic_certificate(
         )
     floquet = -math.log(rho) / T
     if alpha is None:
-        alpha = alpha_fraction * floquet
+        alpha = decay_fraction * floquet
     alpha = check_scalar(alpha, name="alpha", low=0.0)
     if alpha >= floquet:
         raise CertificateError(f"alpha = {alpha:g} is not below the Floquet rate {floquet:g}")
@@ -308,7 +308,7 @@ def periodic_certificate(
     except CertificateError:
         if method == "clock":
             raise
-        return monodromy_certificate(system, signal, alpha_fraction=alpha_fraction,
+        return monodromy_certificate(system, signal, decay_fraction=decay_fraction,
                                      verify_mode=verify_mode, label=label)
     vals = claim.values
     from ..verification.numbers import parse_number
@@ -358,7 +358,7 @@ def periodic_instability_certificate(
     system: SwitchedSystem,
     signal: PeriodicSignal,
     *,
-    alpha_fraction: float = 0.5,
+    decay_fraction: float = 0.5,
     steps: Sequence[int] = (2, 4, 8, 16),
     verify_mode: str = "exact",
     label: str | None = None,
@@ -382,7 +382,7 @@ def periodic_instability_certificate(
         if not rho > 1:
             raise CertificateError(f"{system.description}: spectral radius {rho:.6g} <= 1 "
                                    f"under {signal}; nothing to certify as unstable")
-        return monodromy_certificate(system, signal, alpha_fraction=alpha_fraction,
+        return monodromy_certificate(system, signal, decay_fraction=decay_fraction,
                                      verify_mode=verify_mode, label=label)
     segs = _segments(signal)
     system.require(k for k, _ in segs)
@@ -391,7 +391,7 @@ def periodic_instability_certificate(
         raise CertificateError(f"{system.description}: spectral radius {rho:.6g} <= 1 under "
                                f"{signal}; nothing to certify as unstable")
     growth = math.log(rho) / signal.period
-    alpha = alpha_fraction * growth
+    alpha = decay_fraction * growth
     cert, ver, K, claim, mats = _periodic_attempts(
         system, segs, alpha, steps, verify_mode, grow=True, label=label,
         reference="Lyapunov instability (clock-dependent, periodic)",
@@ -408,7 +408,7 @@ def _phi_tree(system: SwitchedSystem, segs, tau_names):
 
 
 def _monodromy_claim(prefix: str, system: SwitchedSystem, segs, tau_names, mats: dict,
-                     alpha_fraction: float, label: str):
+                     decay_fraction: float, label: str):
     """Build the monodromy claim into ``mats``; returns (claim, stable, rate, kappa, rho)."""
     from scipy.linalg import solve_discrete_lyapunov
 
@@ -422,7 +422,7 @@ def _monodromy_claim(prefix: str, system: SwitchedSystem, segs, tau_names, mats:
                                "precision; neither stability nor instability can be certified "
                                "with a margin")
     stable = rho < 1
-    r = rho ** check_scalar(alpha_fraction, name="alpha_fraction", low=0.0, high=0.99,
+    r = rho ** check_scalar(decay_fraction, name="decay_fraction", low=0.0, high=0.99,
                             strict_low=True)
     n = system.n
     X = solve_discrete_lyapunov((Phi / r).T, np.eye(n) if stable else -np.eye(n))
@@ -483,7 +483,7 @@ def monodromy_certificate(
     system: SwitchedSystem,
     signal: PeriodicSignal,
     *,
-    alpha_fraction: float = 0.5,
+    decay_fraction: float = 0.5,
     verify_mode: str = "exact",
     label: str | None = None,
 ) -> PeriodicCertificate:
@@ -494,7 +494,7 @@ def monodromy_certificate(
     (``|x(kT)| <= sqrt(cond X) r^k |x(0)|``).
     Unstable (``rho(Phi) > 1``): ``Phi^T X Phi - r^2 X > 0``, ``z^T X z > 0`` and ``r > 1``
     prove ``|Phi^k z| >= r^k sqrt(z^T X z / |X|)``, i.e. ``rho(Phi) >= r > 1``.
-    ``r = rho^alpha_fraction`` (float estimate of ``rho``); ``X`` solves the Stein equation.
+    ``r = rho^decay_fraction`` (float estimate of ``rho``); ``X`` solves the Stein equation.
 
     The expression uses the ``expm`` op: the verifier encloses ``Phi`` rigorously (ball
     arithmetic) and proves the inequality at the center with the radius folded into the
@@ -511,7 +511,7 @@ def monodromy_certificate(
     mats = dict(system.matrices)
     tau_names = _store_durations(segs, mats)
     claim, stable, rate, kappa, rho = _monodromy_claim("", system, segs, tau_names, mats,
-                                                       alpha_fraction, label)
+                                                       decay_fraction, label)
     problem = {"system": system.kind, "description": system.description,
                "sequence": [str(k) for k, _ in segs],
                "durations": [number_str(d) for _, d in segs], "n": system.n}

@@ -20,7 +20,6 @@ import numpy as np
 from scipy.linalg import block_diag, expm
 
 from .. import sdp
-from ..claims import Claim, Constraint, number_str
 from ..errors import DimensionError, InputValueError
 from ..validation import check_matrix, check_scalar
 from ..verification import expr as E
@@ -206,30 +205,12 @@ def observer_error_system(topology: SwitchingTopology, G, mu: float) -> Switched
 
 
 def _regulator_claims(topology, gains, reg, mats) -> list:
-    from ..corp.claims import REG_TOL
+    from ..corp.claims import agent_matrices, regulator_claim
 
     claims = []
-    tol = number_str(REG_TOL)
     for i, (ag, g, rs) in enumerate(zip(topology.agents, gains, reg), start=1):
-        mats.update({f"A_{i}": ag.A, f"B_{i}": ag.B, f"C_{i}": ag.C, f"D_{i}": ag.D,
-                     f"E_{i}": ag.E, f"F_{i}": ag.F, f"K1_{i}": g["K1"], f"K2_{i}": g["K2"],
-                     f"X_{i}": rs.X, f"U_{i}": rs.U})
-        r_state = E.sub(E.matmul(E.mat(f"X_{i}"), E.mat("S")), E.add(
-            E.matmul(E.mat(f"A_{i}"), E.mat(f"X_{i}")), E.matmul(E.mat(f"B_{i}"), E.mat(f"U_{i}")),
-            E.mat(f"E_{i}")))
-        r_out = E.add(E.matmul(E.mat(f"C_{i}"), E.mat(f"X_{i}")),
-                      E.matmul(E.mat(f"D_{i}"), E.mat(f"U_{i}")), E.mat(f"F_{i}"))
-        r_k2 = E.sub(E.mat(f"K2_{i}"), E.sub(E.mat(f"U_{i}"),
-                                              E.matmul(E.mat(f"K1_{i}"), E.mat(f"X_{i}"))))
-        claims.append(Claim(
-            name=f"regulator_{i}", reference="eqs. (2.3), (4.4)", kind="residual",
-            statement=(f"X_{i} S = A_{i} X_{i} + B_{i} U_{i} + E_{i}, 0 = C_{i} X_{i} + D_{i} U_{i}"
-                       f" + F_{i} and K2_{i} = U_{i} - K1_{i} X_{i}, each to Frobenius norm "
-                       f"<= {REG_TOL:g}"),
-            constraints=(Constraint("state_equation", r_state, "norm<=", tol),
-                         Constraint("output_equation", r_out, "norm<=", tol),
-                         Constraint("feedforward_gain", r_k2, "norm<=", tol)),
-        ))
+        mats.update(agent_matrices(f"_{i}", ag, g, rs))
+        claims.append(regulator_claim(f"_{i}", ag, g, rs, topology.S, "eqs. (2.3), (4.4)"))
     return claims
 
 

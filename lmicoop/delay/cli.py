@@ -54,30 +54,12 @@ def load_delay_file(path) -> tuple:
     DimensionError
         Matrices of the wrong shape.
     """
-    import yaml
-
+    from ..model.files import read_mapping, reject_unknown
     from .systems import DelaySystem
 
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = getattr(exc, "strerror", None) or str(exc)
-        raise InputValueError(f"cannot read {path}: {reason}") from None
-    try:
-        if path.suffix.lower() == ".json":
-            data = json.loads(text)
-        else:
-            data = yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise InputValueError(f"{path}: not valid YAML/JSON ({first})") from None
-    if not isinstance(data, dict):
-        raise InputValueError(f"{path}: the top level must be a mapping with keys A0, Ad, ...")
-    unknown = sorted(str(k) for k in data if k not in DELAY_FILE_KEYS)
-    if unknown:
-        raise InputValueError(f"{path}: unknown key(s) {', '.join(unknown)}; known: "
-                              f"{', '.join(DELAY_FILE_KEYS)}")
+    data = read_mapping(path, what="delay file", hint="with keys A0, Ad, ...")
+    reject_unknown(data, DELAY_FILE_KEYS, source=str(path))
     for key in ("A0", "Ad"):
         if data.get(key) is None:
             raise InputValueError(f"{path}: missing key {key!r}")

@@ -66,21 +66,9 @@ _DEFAULT_PROBLEM = {"N": 20, "kind": "local", "mean_degree": 3.0, "passive_fract
 
 def load_spec(path) -> dict:
     """Read a YAML/JSON spec file (safe loader) and validate it."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputValueError(f"cannot read sweep spec {path}: {exc.strerror}") from None
-    try:
-        if path.suffix.lower() == ".json":
-            spec = json.loads(text)
-        else:
-            import yaml
+    from ..model.files import read_mapping
 
-            spec = yaml.safe_load(text)
-    except Exception as exc:  # noqa: BLE001 - any parse error is bad input
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InputValueError(f"sweep spec {path} is not valid YAML/JSON: {msg}") from None
+    spec = read_mapping(path, what="sweep spec")
     return validate_spec(spec, source=str(path))
 
 

@@ -9,6 +9,7 @@ Public API (see README)::
     design.certificate.save("cert.json")
     lc.Certificate.load("cert.json").verify().ok
     traj = lc.simulate(design, t_final=30.0)
+    pf = lc.load_problem("examples/ch4.yaml")    # any kind: pf.kind == "switching"
 """
 
 from . import _imports, examples
@@ -29,7 +30,7 @@ from .errors import (
     VerificationError,
 )
 from .model import CORP, Agent, Digraph, Exosystem
-from .model.io import load_problem_file
+from .model.io import load_problem, load_problem_file
 from .verify import VerificationReport, verify
 
 __version__ = "0.1.0"
@@ -72,6 +73,6 @@ __all__ = [
     "Design",
     "Digraph", "DimensionError", "Exosystem", "InfeasibleError", "InputValueError",
     "LmicoopError", "SolverError", "Trajectory", "VerificationError", "VerificationReport",
-    "check", "corp", "delay", "design_corp", "examples", "load_problem_file", "microgrid",
-    "robust", "scale", "simulate", "switching", "verify",
+    "check", "corp", "delay", "design_corp", "examples", "load_problem", "load_problem_file",
+    "microgrid", "robust", "scale", "simulate", "switching", "verify",
 ]

@@ -1,6 +1,11 @@
+import os
+
 import pytest
 
 import lmicoop as lc
+
+# progress lines (lmicoop.progress) go to stderr; the CLI tests count stderr lines
+os.environ.setdefault("LMICOOP_QUIET", "1")
 
 
 @pytest.fixture

@@ -14,22 +14,31 @@ Format (all matrices as nested lists; see ``docs/problem-files.md``)::
     gains: {K1: ..., G: [...], H: ..., P: ...}   # optional: check these instead of designing
     design: {feedback: state, mu: 1.0}          # optional: default design options
 
+A ``kind:`` key (default ``corp``) names the problem class; :func:`load_problem` reads a file
+of any kind through :mod:`lmicoop.model.kinds`, :func:`load_problem_file` keeps returning a
+:class:`ProblemFile` for ``corp`` files. The helpers :func:`read_mapping`,
+:func:`leader_and_agents`, :func:`graph_from_spec` and :func:`reject_unknown` are shared by the
+rooms' problem-file readers, so every kind words its errors the same way.
+
 YAML is read with ``yaml.safe_load`` only: loading never executes anything.
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 
-from ..errors import InputValueError
+from ..errors import DimensionError, InputValueError
 from .graphs import Digraph
 from .problems import CORP
 from .systems import Agent, Exosystem
 
-__all__ = ["load_problem_file", "problem_from_dict", "ProblemFile", "as_problem"]
+__all__ = ["load_problem_file", "load_problem", "problem_from_dict", "ProblemFile", "as_problem",
+           "read_mapping", "leader_and_agents", "graph_from_spec", "reject_unknown",
+           "agent_index"]
 
 _TOP = {"name", "leader", "defaults", "agents", "graph", "gains", "thesis_gains", "design",
         "description"}
@@ -37,36 +46,73 @@ _AGENT = {"A", "B", "C", "D", "E", "F", "Cw", "Cx", "name"}
 MAX_PROBLEM_BYTES = 16 * 1024 * 1024
 
 
+@dataclass(frozen=True, eq=False)
 class ProblemFile:
-    """A parsed problem file: the :class:`CORP` plus optional ``gains`` and ``design`` options."""
+    """A parsed ``corp`` problem file: the :class:`CORP`, optional ``gains`` and ``design`` options.
 
-    def __init__(self, problem: CORP, gains: dict | None, design: dict, raw: dict):
-        self.problem = problem
-        self.gains = gains
-        self.design = design
-        self.raw = raw
+    Attributes
+    ----------
+    problem : CORP
+    gains : dict or None
+        Gains to check instead of designing (the file's ``gains`` key).
+    design : dict
+        Default options of :func:`lmicoop.design_corp` (the file's ``design`` key).
+    raw : dict
+        The parsed mapping (``thesis_gains`` is read from here).
+    kind : str
+        ``"corp"`` (the ``kind:`` key of :mod:`lmicoop.model.kinds`).
+    """
+
+    problem: CORP
+    gains: dict | None
+    design: dict
+    raw: dict = field(repr=False)
+    kind: str = "corp"
+
+    @property
+    def name(self) -> str:
+        return self.problem.name
 
 
-def _need(d: dict, key: str, where: str):
+def _need(d: dict, key: str, where: str, source: str = "problem file"):
     if not isinstance(d, dict) or key not in d:
-        raise InputValueError(f"problem file: {where} needs the key '{key}'")
+        raise InputValueError(f"{source}: {where} needs the key '{key}'")
     return d[key]
 
 
-def problem_from_dict(data: dict, *, source: str = "problem") -> ProblemFile:
-    """Build a :class:`ProblemFile` from a parsed YAML/JSON mapping."""
-    if not isinstance(data, dict):
-        raise InputValueError(f"{source}: the top level must be a mapping")
-    unknown = sorted(set(data) - _TOP)
-    if unknown:
-        raise InputValueError(f"{source}: unknown top-level key(s) {unknown}; known: "
-                              f"{sorted(_TOP)}")
-    leader = _need(data, "leader", "the top level")
-    S = _need(leader, "S", "'leader'")
+def reject_unknown(d, allowed, where: str, source: str) -> dict:
+    """``d`` itself if it is a mapping with only ``allowed`` keys, else a one-line error."""
+    if d is None:
+        return {}
+    if not isinstance(d, dict):
+        raise InputValueError(f"{source}: {where} must be a mapping")
+    bad = sorted(str(k) for k in set(d) - set(allowed))
+    if bad:
+        raise InputValueError(f"{source}: {where}: unknown key(s) {bad}; known: "
+                              f"{sorted(allowed)}")
+    return d
+
+
+def agent_index(i, N: int, where: str, source: str) -> int:
+    """A 1-based agent number from a file (an int, or a digit string as YAML keys may be)."""
+    if isinstance(i, str) and i.strip().isdigit():
+        i = int(i)
+    if isinstance(i, bool) or not isinstance(i, int) or not 1 <= i <= N:
+        raise InputValueError(f"{source}: {where}: agent {i!r} is not one of the agents 1..{N}")
+    return i
+
+
+def leader_and_agents(data: dict, source: str, *, agent_keys=None) -> tuple:
+    """``(Exosystem, [Agent, ...])`` from the ``leader``, ``defaults`` and ``agents`` keys."""
+    allowed = _AGENT if agent_keys is None else set(agent_keys)
+    leader = _need(data, "leader", "the top level", source)
+    if isinstance(leader, dict):
+        reject_unknown(leader, {"S"}, "'leader'", source)
+    S = _need(leader, "S", "'leader'", source)
     defaults = data.get("defaults") or {}
-    if not isinstance(defaults, dict) or set(defaults) - _AGENT:
-        raise InputValueError(f"{source}: 'defaults' may only hold {sorted(_AGENT)}")
-    agents_raw = _need(data, "agents", "the top level")
+    if not isinstance(defaults, dict) or set(defaults) - allowed:
+        raise InputValueError(f"{source}: 'defaults' may only hold {sorted(allowed)}")
+    agents_raw = _need(data, "agents", "the top level", source)
     if not isinstance(agents_raw, list) or not agents_raw:
         raise InputValueError(f"{source}: 'agents' must be a non-empty list")
     agents = []
@@ -74,34 +120,71 @@ def problem_from_dict(data: dict, *, source: str = "problem") -> ProblemFile:
         a = a or {}
         if not isinstance(a, dict):
             raise InputValueError(f"{source}: agent {k} must be a mapping")
-        bad = sorted(set(a) - _AGENT)
+        bad = sorted(set(a) - allowed)
         if bad:
             raise InputValueError(f"{source}: agent {k}: unknown key(s) {bad}")
         spec = {**defaults, **a}
         for key in ("A", "B", "C", "E", "F"):
             if key not in spec:
                 raise InputValueError(f"{source}: agent {k} has no '{key}' (and no default)")
-        agents.append(Agent(A=spec["A"], B=spec["B"], C=spec["C"], D=spec.get("D", 0),
-                            E=spec["E"], F=spec["F"], Cw=spec.get("Cw"), Cx=spec.get("Cx"),
-                            name=spec.get("name", f"agent {k}")))
-    graph = _need(data, "graph", "the top level")
+        try:
+            agents.append(Agent(A=spec["A"], B=spec["B"], C=spec["C"], D=spec.get("D", 0),
+                                E=spec["E"], F=spec["F"], Cw=spec.get("Cw"),
+                                Cx=spec.get("Cx"), name=spec.get("name", f"agent {k}")))
+        except (InputValueError, DimensionError) as exc:
+            raise type(exc)(f"{source}: agent {k}: {exc}") from None
+    try:
+        leader_sys = Exosystem(S)
+    except (InputValueError, DimensionError) as exc:
+        raise type(exc)(f"{source}: leader: {exc}") from None
+    return leader_sys, agents
+
+
+def graph_from_spec(graph, N: int, source: str, where: str = "'graph'") -> Digraph:
+    """A :class:`Digraph` from ``{edges: ...}``, ``{laplacian: ...}`` or ``{adjacency: ...}``."""
     if not isinstance(graph, dict) or len(set(graph) & {"edges", "laplacian", "adjacency"}) != 1:
-        raise InputValueError(f"{source}: 'graph' needs exactly one of edges, laplacian, adjacency")
-    if "edges" in graph:
-        g = Digraph.from_edges(len(agents), [tuple(e) for e in graph["edges"]])
-    elif "laplacian" in graph:
-        g = Digraph.from_laplacian(graph["laplacian"])
-    else:
-        g = Digraph.from_adjacency(graph["adjacency"])
-    problem = CORP(Exosystem(S), agents, g, name=str(data.get("name", "corp")))
+        raise InputValueError(f"{source}: {where} needs exactly one of edges, laplacian, "
+                              "adjacency")
+    reject_unknown(graph, {"edges", "laplacian", "adjacency"}, where, source)
+    try:
+        if "edges" in graph:
+            edges = graph["edges"]
+            if not isinstance(edges, list) or not all(isinstance(e, list | tuple)
+                                                      for e in edges):
+                raise InputValueError("edges must be a list of [source, target(, weight)]")
+            return Digraph.from_edges(N, [tuple(e) for e in edges])
+        if "laplacian" in graph:
+            return Digraph.from_laplacian(graph["laplacian"])
+        return Digraph.from_adjacency(graph["adjacency"])
+    except (InputValueError, DimensionError) as exc:
+        raise type(exc)(f"{source}: {where}: {exc}") from None
+
+
+def problem_from_dict(data: dict, *, source: str = "problem") -> ProblemFile:
+    """Build a :class:`ProblemFile` from a parsed YAML/JSON mapping (kind ``corp``)."""
+    if not isinstance(data, dict):
+        raise InputValueError(f"{source}: the top level must be a mapping")
+    if data.get("kind", "corp") != "corp":
+        raise InputValueError(f"{source}: kind {data.get('kind')!r} is not a corp problem "
+                              "(read it with lmicoop.load_problem)")
+    unknown = sorted(set(data) - _TOP - {"kind"})
+    if unknown:
+        raise InputValueError(f"{source}: unknown top-level key(s) {unknown}; known: "
+                              f"{sorted(_TOP | {'kind'})}")
+    leader, agents = leader_and_agents(data, source)
+    g = graph_from_spec(_need(data, "graph", "the top level", source), len(agents), source)
+    problem = CORP(leader, agents, g, name=str(data.get("name", "corp")))
     design = data.get("design") or {}
     if not isinstance(design, dict):
         raise InputValueError(f"{source}: 'design' must be a mapping")
-    return ProblemFile(problem, data.get("gains"), design, data)
+    gains = data.get("gains")
+    if gains is not None and not isinstance(gains, dict):
+        raise InputValueError(f"{source}: 'gains' must be a mapping like {{K1: ..., G: ...}}")
+    return ProblemFile(problem, gains, design, data)
 
 
-def load_problem_file(path) -> ProblemFile:
-    """Read a YAML (``.yaml``/``.yml``) or JSON problem file safely."""
+def read_mapping(path) -> dict:
+    """The parsed mapping of a YAML (``.yaml``/``.yml``) or JSON file, read safely."""
     path = Path(path)
     try:
         if path.stat().st_size > MAX_PROBLEM_BYTES:
@@ -119,7 +202,41 @@ def load_problem_file(path) -> ProblemFile:
     except (json.JSONDecodeError, yaml.YAMLError) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputValueError(f"{path}: cannot parse ({first})") from None
-    return problem_from_dict(data, source=str(path))
+    if not isinstance(data, dict):
+        raise InputValueError(f"{path}: the top level must be a mapping")
+    return data
+
+
+def load_problem(path):
+    """Read a problem file of any kind (the ``kind:`` key, default ``corp``).
+
+    Returns the kind's frozen problem object; it has a ``.kind`` attribute
+    (:class:`ProblemFile` for ``corp``, :class:`lmicoop.robust.problem_file.RobustProblemFile`,
+    ... see :mod:`lmicoop.model.kinds`).
+
+    Raises
+    ------
+    InputValueError
+        An unreadable file, an unknown kind, unknown keys or bad values (one line, naming
+        the key or agent).
+    """
+    from .kinds import kind_module, kind_of
+
+    data = read_mapping(path)
+    kind = kind_of(data, source=str(path))
+    return kind_module(kind).parse(data, source=str(path))
+
+
+def load_problem_file(path):
+    """Read a YAML (``.yaml``/``.yml``) or JSON problem file safely.
+
+    A ``corp`` file (no ``kind`` key, or ``kind: corp``) gives a :class:`ProblemFile` as it
+    always did; a file of another kind gives that kind's object (as :func:`load_problem`).
+    """
+    data = read_mapping(path)
+    if data.get("kind", "corp") == "corp":
+        return problem_from_dict(data, source=str(path))
+    return load_problem(path)
 
 
 def as_problem(obj, *, where: str = "this function") -> CORP:
@@ -135,6 +252,9 @@ def as_problem(obj, *, where: str = "this function") -> CORP:
     if isinstance(obj, ProblemFile):
         return obj.problem
     if isinstance(obj, str | Path):
-        return load_problem_file(obj).problem
+        pf = load_problem_file(obj)
+        if not isinstance(pf, ProblemFile):
+            raise InputValueError(f"{obj}: a problem of kind {pf.kind!r}, not a CORP")
+        return pf.problem
     raise InputValueError(f"{where} needs an lmicoop.CORP problem or the path of a problem "
                           f"file, got {type(obj).__name__}")

@@ -16,6 +16,18 @@ A kind module exposes four pure functions (the contract every room implements)::
     simulate(certificate, *, t_final: float | None, dt: float | None, plot: str | None)
         -> (ok: bool, message: str)
         # simulate the certified system and compare with the certificate's claims
+        # (None: the kind's own default horizon / step)
+
+and two names the CLI reads:
+
+    CERTIFICATE_KINDS: tuple[str, ...]
+        # prefixes of the certificate kinds its ``simulate`` knows (``lmicoop simulate CERT``
+        # dispatches on them, see :func:`kind_for_certificate`)
+    describe(pf, result) -> str          # optional: what ``lmicoop design`` prints
+        # (default: ``result.summary()``)
+
+``design`` also accepts ``feedback=`` and ``use_thesis_gains=`` where the class has them and
+``progress=`` (a :class:`lmicoop.progress.Progress`, for long designs).
 
 Kind modules are imported lazily (their rooms import cvxpy).
 """
@@ -26,7 +38,7 @@ import importlib
 
 from ..errors import InputValueError
 
-__all__ = ["KINDS", "kind_module", "kind_of"]
+__all__ = ["KINDS", "kind_module", "kind_of", "kind_for_certificate"]
 
 #: ``kind:`` value -> the module implementing the contract above
 KINDS: dict[str, str] = {
@@ -58,3 +70,30 @@ def kind_module(kind: str):
         if exc.name == KINDS[kind]:
             raise InputValueError(f"problem kind {kind!r} is not implemented yet") from None
         raise
+
+
+def kind_for_certificate(cert_kind: str) -> str:
+    """The problem kind whose ``simulate`` reads certificates of kind ``cert_kind``.
+
+    Every implemented kind module lists its certificate-kind prefixes in
+    ``CERTIFICATE_KINDS``; a kind that is not implemented yet is skipped.
+
+    Raises
+    ------
+    InputValueError
+        No kind simulates this certificate kind (named, with the kinds that do).
+    """
+    known = []
+    for kind, modname in KINDS.items():
+        try:
+            mod = importlib.import_module(modname)
+        except ModuleNotFoundError as exc:
+            if exc.name == modname:
+                continue
+            raise
+        prefixes = tuple(getattr(mod, "CERTIFICATE_KINDS", ()))
+        known += list(prefixes)
+        if any(cert_kind.startswith(p) for p in prefixes):
+            return kind
+    raise InputValueError(f"no simulator for certificates of kind {cert_kind!r}; simulated "
+                          f"kinds: {', '.join(p + '*' for p in known)}")

@@ -23,6 +23,7 @@ from scipy.linalg import expm
 from .. import sdp
 from ..claims import Claim, Constraint, number_str
 from ..errors import AssumptionError, CertificateError, InputValueError
+from ..results import ResultProtocol
 from ..validation import check_scalar
 from ..verification import expr as E
 from .periodic import _step_tree
@@ -40,11 +41,13 @@ __all__ = [
 # ---------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class DwellTimeCertificate:
+class DwellTimeCertificate(ResultProtocol):
     """Certificate that every signal of ``dwell_class`` is exponentially stable.
 
     ``rate``, ``kappa``: ``|x(t)| <= kappa e^{-rate t} |x(0)|`` for every signal in the class.
     """
+
+    _SUMMARY = (("decay rate", "rate"), ("kappa", "kappa"), ("clock grid steps", "steps"))
 
     certificate: object
     verification: object

@@ -145,6 +145,10 @@ def test_example_ch2(tmp_path, capsys):
               "ch2_state_error_envelope.png", "ch2_output_error_envelope.png"):
         assert (tmp_path / f).exists(), f
     assert "state feedback: design, certificate, verify, simulate OK" in out
+    # exactly one summary line, the last one (issue 12, item 5)
+    last = out.rstrip("\n").splitlines()[-1]
+    assert last.startswith("ch2: Example 2.6") and "3 certificate(s) written to" in last
+    assert "; ok (" in last and sum(ln.startswith("ch2: ") for ln in out.splitlines()) == 1
 
 
 def test_version_and_exit_codes_in_help(capsys):

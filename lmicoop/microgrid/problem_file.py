@@ -15,8 +15,8 @@
     network:                     # optional: the DG network (8.59), checked and recorded
       V_ref: 380
       f_ref: 60
-      dgs: [{mP: 9.4e-5, nQ: 1.3e-3, Rf: 0.1, Lf: 2.25e-3, Cf: 5e-5, Rc: 0.3, Lc: 0.03535}, ...]
-      lines: [[1, 2, 0.23, 318e-6], ...]    # [bus a, bus b, R, L]
+      dgs: [{mP: 9.4e-5, nQ: 1.3e-3, Rf: 0.1, Lf: 2.25e-3, Cf: 5.0e-5, Rc: 0.3, Lc: 0.03535}, ...]
+      lines: [[1, 2, 0.23, 3.18e-4], ...]    # [bus a, bus b, R, L]
       loads: [[1, 6.017, 0.01596], ...]     # [bus, R, L] (series RL)
     design: {variation: fast, method: jensen}
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["run_ch8_example", "bounds_table", "T_CONVERGE"]
+__all__ = ["run_ch8_example", "bounds_table", "T_CONVERGE", "ch8_problem_mapping"]
 
 #: Simulated time the chain needs at mu = 0.1153 (DG 4 within 1 V of 380 V at ~56 s).
 T_CONVERGE = 60.0
@@ -74,6 +74,41 @@ def bounds_table(graph=None, tau_bar: float = TAU_BAR, mu: float = MU_THESIS, *,
     res["thesis_tau_843"] = tb.mu_bar_843 * tau_bar / mu
     res["thesis_tau_858"] = tb.mu_bar_858 * tau_bar / mu
     return res
+
+
+def ch8_problem_mapping(protocol: str = "unknown") -> dict:
+    """The problem file of Section 8.4 (``examples/ch8.yaml``; ``protocol="known"``:
+    ``examples/ch8_known.yaml``, the largest certified ``mu`` at ``tau_bar = 0.5``) from the
+    data of :mod:`lmicoop.microgrid` (chain graph (8.60), Table 8.1, parameters (8.59))."""
+    import dataclasses
+
+    from ..model.io import edges_mapping, plain
+    from .comm import chain_graph, table_8_1
+    from .params import thesis_microgrid
+
+    g, table, net = chain_graph(), table_8_1(), thesis_microgrid()
+    m = {"kind": "microgrid",
+         "name": f"thesis-ch8-{protocol}",
+         "description": ("Section 8.4: 4 DGs, chain communication (8.60), Table 8.1 delays, "
+                         + ("unknown-delay protocol (8.46) at the thesis's mu = 0.1153"
+                            if protocol == "unknown" else
+                            "known-delay protocol (8.23): the largest certified mu at "
+                            "tau_bar = 0.5")),
+         "graph": edges_mapping(g), "protocol": protocol, "tau_bar": TAU_BAR}
+    if protocol == "unknown":
+        m["mu"] = MU_THESIS
+    m["delays"] = {"period": plain(table.period), "breaks": plain(list(table.breaks)),
+                   "links": [{"link": list(k), "tau": plain(list(v))}
+                             for k, v in table.values.items()]}
+    m["network"] = {
+        "V_ref": plain(net.V_ref), "f_ref": plain(net.f_ref),
+        "dgs": [{f.name: plain(getattr(d, f.name)) for f in dataclasses.fields(d)
+                 if f.name != "name"} for d in net.dgs],
+        "lines": [plain([ln.a, ln.b, ln.R, ln.L]) for ln in net.lines],
+        "loads": [plain([ld.bus, ld.R, ld.L]) for ld in net.loads]}
+    if protocol == "known":
+        m["design"] = {"variation": "fast", "method": "jensen"}
+    return m
 
 
 def _print_table(res, tau_bar, mu):

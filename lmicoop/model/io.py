@@ -258,3 +258,74 @@ def as_problem(obj, *, where: str = "this function") -> CORP:
         return pf.problem
     raise InputValueError(f"{where} needs an lmicoop.CORP problem or the path of a problem "
                           f"file, got {type(obj).__name__}")
+
+
+# ---------------------------------------------------------------------------
+# writing problem files (the thesis examples in examples/ are generated from the runners' data)
+# ---------------------------------------------------------------------------
+
+def plain(x):
+    """JSON/YAML-ready numbers: arrays to nested lists, floats to 15 significant digits."""
+    import numpy as np
+
+    if isinstance(x, np.ndarray):
+        return plain(x.tolist())
+    if isinstance(x, bool | str) or x is None:
+        return x
+    if isinstance(x, int | np.integer):
+        return int(x)
+    if isinstance(x, float | np.floating):
+        v = float(f"{float(x):.15g}")
+        return int(v) if v.is_integer() and abs(v) < 2**53 else v
+    if isinstance(x, dict):
+        return {k: plain(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [plain(v) for v in x]
+    raise InputValueError(f"cannot write {type(x).__name__} into a problem file")
+
+
+def agents_mapping(agents, *, keys=("A", "B", "C", "D", "E", "F", "Cw", "Cx")) -> dict:
+    """``{"defaults": ..., "agents": [...]}`` of agents: entries equal for all agents become
+    defaults, the rest stay per agent (``Cw``/``Cx`` absent where the agent has none)."""
+    per = []
+    for ag in agents:
+        d = {}
+        for k in keys:
+            M = getattr(ag, k, None)
+            if M is None or (k in ("Cw", "Cx") and M.size == 0):
+                continue
+            d[k] = plain(M)
+        per.append(d)
+    defaults = {k: v for k, v in per[0].items() if all(p.get(k) == v for p in per[1:])}
+    rest = [{k: v for k, v in p.items() if k not in defaults} for p in per]
+    return {"defaults": defaults, "agents": rest}
+
+
+def edges_mapping(graph: Digraph) -> dict:
+    """``{"edges": [[source, target, weight], ...]}`` (weight omitted when 1)."""
+    return {"edges": [[s, t] if w == 1 else [s, t, plain(w)] for s, t, w in graph.edges()]}
+
+
+def dump_problem(mapping: dict, *, header: str = "") -> str:
+    """YAML text of a problem mapping: block style, each matrix on one line (flow style)."""
+
+    class _Dumper(yaml.SafeDumper):
+        pass
+
+    def _is_matrix(v):
+        return isinstance(v, list) and all(
+            not isinstance(r, dict | list) or (isinstance(r, list) and all(
+                not isinstance(c, dict | list) for c in r)) for r in v)
+
+    def _list(dumper, data):
+        flow = _is_matrix(data) or (isinstance(data, list) and data
+                                    and all(_is_matrix(x) or x is None for x in data)
+                                    and any(isinstance(x, list) and x and isinstance(x[0], list)
+                                            for x in data))
+        return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=bool(flow))
+
+    _Dumper.add_representer(list, _list)
+    text = yaml.dump(mapping, Dumper=_Dumper, sort_keys=False, default_flow_style=False,
+                     width=1000, allow_unicode=False)
+    head = "".join(f"# {ln}\n" if ln else "#\n" for ln in header.splitlines())
+    return head + text

@@ -329,7 +329,7 @@ def simulate(certificate, *, t_final: float | None = None, dt: float | None = No
     ok = bool(devs) and max(devs) <= 1e-3
     msg = (f"simulated {t_final:.4g} s ({loop.feedback} feedback, the certificate's given "
            f"perturbation): max over the last period of |e_i - Rres_i w| / max|e_i| = "
-           f"{max(devs) if devs else float('nan'):.3g} ({'OK' if ok else 'ABOVE'} 1e-3)")
+           f"{max(devs) if devs else float('nan'):.3g} ({'OK, below' if ok else 'ABOVE'} 1e-3)")
     if skipped:
         msg += f"; agent(s) {skipped} not certified under the given perturbation (skipped)"
     if plot:

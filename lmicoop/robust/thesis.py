@@ -25,6 +25,7 @@ __all__ = [
     "plot_residual",
     "plot_margins",
     "run_ch3_example",
+    "ch3_problem_mapping",
 ]
 
 #: ``||e_i||`` printed after Fig. 3.2 for agents 1..4.
@@ -84,6 +85,32 @@ def ch3_cdf_uncertainty(problem=None):
     return Uncertainty.along(problem, {i: ch3_perturbation(i, cdf=True)
                                        for i in range(1, problem.N + 1)},
                              fixed=CH3_FIXED, name="(3.27) + dC, dD, dF")
+
+
+def ch3_problem_mapping(*, cdf: bool = False) -> dict:
+    """The problem file of Example 3.6 (``examples/ch3.yaml``; ``cdf``: ``examples/ch3_cdf.yaml``)
+    from the data above: Example 2.6's agents, the direction (3.27) (with ``cdf`` the uncertain
+    ``C, D, F`` of Section 3.6, output feedback), the fixed entries and the printed gains."""
+    from ..examples import builtin_problem_file
+    from ..model.io import plain
+
+    raw = builtin_problem_file("ch2").raw
+    N = len(raw["agents"])
+    tg = ch3_thesis_gains("output")
+    return {
+        "kind": "robust",
+        "name": "thesis-ch3-cdf" if cdf else "thesis-ch3",
+        "description": ("Example 3.6 (Section 3.6): Example 2.6's agents, perturbation (3.27)"
+                        + (" with the uncertain C, D, F given after Fig. 3.2" if cdf else "")),
+        **{k: raw[k] for k in ("leader", "defaults", "agents", "graph")},
+        "uncertainty": {
+            "name": "(3.27) + dC, dD, dF" if cdf else "(3.27)",
+            "direction": [plain(ch3_perturbation(i, cdf=cdf)) for i in range(1, N + 1)],
+            "fixed": {k: [list(e) for e in v] for k, v in CH3_FIXED.items()},
+        },
+        "thesis_gains": plain({k: tg[k] for k in ("K1", "K2", "J", "G", "P")}),
+        "design": {"feedback": "output" if cdf else "state", "mu": 1.0},
+    }
 
 
 def residual_table(design, *, w0=None) -> list:

@@ -41,7 +41,7 @@ from ..errors import DimensionError, InputValueError
 from ..model.io import agent_index, graph_from_spec, leader_and_agents, reject_unknown
 
 __all__ = ["CERTIFICATE_KINDS", "SwitchingProblemFile", "parse", "check", "design",
-           "simulate", "describe", "loop_from_certificate"]
+           "simulate", "describe", "loop_from_certificate", "problem_mapping"]
 
 #: certificate kinds (prefixes) whose loop :func:`simulate` rebuilds
 CERTIFICATE_KINDS = ("corp-switching-periodic-",)
@@ -190,6 +190,41 @@ def parse(data: dict, *, source: str = "problem") -> SwitchingProblemFile:
                                 dict(design_opts), data)
 
 
+def problem_mapping(topology, signal, *, description: str | None = None) -> dict:
+    """The file mapping of a :class:`SwitchingTopology` and a periodic signal (the inverse
+    of :func:`parse`; used to generate ``examples/ch4.yaml``, ``ch5.yaml``)."""
+    from ..model.io import agents_mapping, edges_mapping, plain
+    from .topology import PeriodicSignal
+
+    if not isinstance(signal, PeriodicSignal):
+        raise InputValueError("problem_mapping writes periodic signals only")
+    modes = {}
+    # an agent that never measures the leader but has p_i rows keeps them (a zero C_wi in the
+    # first mode), so that its G_i stays q x p_i
+    silent = [i for i in range(1, topology.N + 1) if topology.p(i) and
+              not any(topology.measures_leader(k, i) for k in topology.labels)]
+    for n, k in enumerate(topology.labels):
+        m = edges_mapping(topology.graph(k))
+        cw = {i: plain(topology.Cw_of(k, i)) for i in range(1, topology.N + 1)
+              if topology.measures_leader(k, i) or (n == 0 and i in silent)}
+        if cw:
+            m["Cw"] = cw
+        modes[k] = m
+    durs = set(signal.durations)
+    sig = {"sequence": list(signal.sequence)}
+    if len(durs) == 1:
+        sig["period"] = plain(signal.period)
+    else:
+        sig["durations"] = plain(list(signal.durations))
+    head = {"kind": "switching", "name": topology.name}
+    if description:
+        head["description"] = description
+    return {**head,
+            "leader": {"S": plain(topology.S)},
+            **agents_mapping(topology.agents, keys=("A", "B", "C", "D", "E", "F", "Cx")),
+            "modes": modes, "signal": sig}
+
+
 def _feedback(pf, feedback):
     fb = feedback or pf.design.get("feedback", "state")
     if fb not in ("state", "output"):
@@ -254,8 +289,9 @@ def design(pf: SwitchingProblemFile, *, feedback: str | None = None,
     if g:
         opts["gains"] = g
     if progress is not None:
-        progress.step(f"{fb} feedback under {pf.signal}: gains, averaged observer, "
-                      "periodic certificates")
+        progress.step(f"{fb} feedback, periodic sequence {list(pf.signal.sequence)} over "
+                      f"T = {pf.signal.period:g} s: gains, averaged observer, periodic "
+                      "certificates")
     return design_switching(pf.topology, pf.signal, fb, **opts)
 
 

@@ -45,6 +45,8 @@ __all__ = [
     "ch5_tracking",
     "run_ch4_example",
     "run_ch5_example",
+    "ch4_problem_mapping",
+    "ch5_problem_mapping",
 ]
 
 S1 = np.array([[0.0, -1.0], [1.0, 0.0]])
@@ -179,6 +181,34 @@ def ch5_thesis_gains() -> dict:
     """Section 5.4: ``K1 = [-8, -4]``, the printed ``K2`` and the ``G_i`` of (4.31)."""
     return {"K1": np.array([[-8.0, -4.0]]), "K2_printed": np.array([[-7.994, 4.043, -1.0, 0.0]]),
             "G": [CW1.T.copy(), CW2.T.copy(), np.zeros((4, 2))]}
+
+
+def ch4_problem_mapping() -> dict:
+    """The problem file of Example 4.5 (``examples/ch4.yaml``) from the data above."""
+    from ..model.io import plain
+    from .problem_file import problem_mapping
+
+    m = problem_mapping(ch4_topology(), ch4_signal(),
+                        description=("Example 4.5: three double integrators, six switching "
+                                     "graphs, the sequence (4.29) over T* = 1 s"))
+    m["thesis_gains"] = plain(ch4_thesis_gains("output"))
+    m["design"] = {"feedback": "state", "mu": 1.5}
+    return m
+
+
+def ch5_problem_mapping() -> dict:
+    """The problem file of Section 5.3 (``examples/ch5.yaml``) from the data above (mu = 50
+    as in ``lmicoop example ch5``: the thesis does not print mu for ch. 5)."""
+    from ..model.io import plain
+    from .problem_file import problem_mapping
+
+    m = problem_mapping(ch5_topology(), ch5_signal(),
+                        description=("Section 5.3: three Qube-Servo 2 motors (5.1), five "
+                                     "switching graphs, period 0.005 s"))
+    tg = ch5_thesis_gains()
+    m["thesis_gains"] = plain({"K1": tg["K1"], "G": tg["G"]})
+    m["design"] = {"feedback": "state", "mu": 50.0}
+    return m
 
 
 # ---------------------------------------------------------------------------

@@ -36,6 +36,7 @@ def run_ch2_example(out: Path, *, t_final: float = 40.0) -> bool:
     """Design -> certificate -> verify -> simulate -> plots for Example 2.6. Returns overall ok."""
     from ..examples import ch2_problem, ch2_thesis_gains
     from ..plots import save_all
+    from ..progress import Progress
     from ..verify import verify_file
     from .checks import check
     from .design import design_corp
@@ -43,6 +44,7 @@ def run_ch2_example(out: Path, *, t_final: float = 40.0) -> bool:
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    prog = Progress("ch2")
     prob = ch2_problem()
     print("== Example 2.6 (thesis ch. 2): 4 double integrators, dual-frequency leader ==")
     print(f"active agents {prob.active}, passive {prob.passive}, zeta = {np.round(prob.zeta, 6)}")
@@ -56,6 +58,7 @@ def run_ch2_example(out: Path, *, t_final: float = 40.0) -> bool:
 
     ok = True
     print("\n-- the thesis's own gains and P = 1.5 I, checked --")
+    prog.step("the thesis's gains: certificate and exact verification")
     tg = ch2_thesis_gains()
     th = design_corp(prob, feedback="state", mu=1.0,
                      gains={k: tg[k] for k in ("K1", "G", "P")})
@@ -66,6 +69,7 @@ def run_ch2_example(out: Path, *, t_final: float = 40.0) -> bool:
     results = {}
     for fb in ("state", "output"):
         print(f"\n-- designed {fb} feedback --")
+        prog.step(f"designed {fb} feedback: design, certificate, verify, simulate")
         d = design_corp(prob, feedback=fb, mu=1.0)
         path = d.certificate.save(out / f"ch2_{fb}.json")
         for i, g in enumerate(d.gains, start=1):
@@ -83,7 +87,6 @@ def run_ch2_example(out: Path, *, t_final: float = 40.0) -> bool:
         print(f"certificate: {path}; plots: {', '.join(str(f) for f in figs)}")
         results[fb] = exact.ok and fast.ok and traj.check.ok
         ok = ok and results[fb]
-    print("\n== summary ==")
     for fb, r in results.items():
         print(f"{fb} feedback: design, certificate, verify, simulate {'OK' if r else 'FAILED'}")
     return ok

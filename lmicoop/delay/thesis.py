@@ -25,6 +25,8 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import expm
 
+from ..progress import Progress
+
 __all__ = [
     "run_ch6_example",
     "run_ch7_example",
@@ -296,6 +298,7 @@ def run_ch6_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    prog = Progress("ch6")
     ex = thesis_example_ch6()
     _A, _B, K1, K2 = followers_ch6(ex)
     print("== Example 6.5 (thesis ch. 6): three predictor observers (6.3), directed cycle ==")
@@ -310,6 +313,7 @@ def run_ch6_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
             return ex.predictor_error(m, tau1=tau1, tau2=tau2)
 
         t0 = time.perf_counter()
+        prog.step(f"case tau1 = {tau1}, tau2 = {tau2}: exact gain margin (characteristic roots)")
         exact = exact_gain_margin(family, h, mu_min=0.01, mu_max=1.0, grid=25, rtol=1e-5)
         t_exact = time.perf_counter() - t0
         tb = thesis_bounds_ch6(ex, tau1=tau1, tau2=tau2, mu=mu_th)
@@ -325,6 +329,7 @@ def run_ch6_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
         for label, kw in (("LK Jensen", dict(method="jensen")),
                           ("LK Wirtinger", dict(method="wirtinger")),
                           ("LK Bessel-Legendre N=2", dict(method="bessel-legendre", order=2))):
+            prog.step(f"case tau1 = {tau1}, tau2 = {tau2}: largest mu certified by {label}")
             rows.append((label, certify_max_gain(family, h, mu_min=0.005, mu_max=exact,
                                                  mu_max_is_limit=True, rtol=1e-3, **kw)))
         _table(f"Case tau1 = {tau1}, tau2 = {tau2}: largest low gain mu (exact {exact:.5f}, "
@@ -333,6 +338,7 @@ def run_ch6_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
 
         # simulation at the thesis's gain (Figs. 6.2 / 6.3, and 6.4 for case 2)
         loop = closed_loop_ch6(ex, mu_th, tau1=tau1, tau2=tau2, K1=K1, K2=K2)
+        prog.step(f"case tau1 = {tau1}, tau2 = {tau2}: simulation ({t_final:g} s)")
         t, z = simulate_delay(loop, h=h, history=_history(ex, loop.n), t_final=t_final, dt=0.02)
         eta, e = _errors(ex, t, z)
         delta = np.abs(eta).sum(axis=2)
@@ -438,6 +444,7 @@ def run_ch7_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
     out.mkdir(parents=True, exist_ok=True)
     ex = thesis_example_ch6()
     mu = ex.printed["ch7"]["mu"]
+    prog = Progress("ch7")
     _A, _B, K1, K2 = followers_ch6(ex)
     print("== Example 7.4 (thesis ch. 7): three observers (7.3), time-varying delays ==")
     print(f"followers: double integrators, K1 = {K1.ravel().tolist()}, K2 = U - K1 X = "
@@ -447,6 +454,7 @@ def run_ch7_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
     common = ex.observer_error(mu, delays="common")
     hetero = ex.observer_error(mu)
     t0 = time.perf_counter()
+    prog.step("exact constant-delay margin")
     exact = exact_delay_margin(hetero)
     t_exact = time.perf_counter() - t0
     runs = [
@@ -459,7 +467,10 @@ def run_ch7_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
         ("fast, 4 delay functions: Jensen + RCC", hetero,
          dict(variation="fast", method="jensen")),
     ]
-    rows = [(label, certify_max_delay(s, rtol=1e-3, **kw)) for label, s, kw in runs]
+    rows = []
+    for label, s, kw in runs:
+        prog.step(f"largest delay certified by LK, {label}")
+        rows.append((label, certify_max_delay(s, rtol=1e-3, **kw)))
     _table(f"Observer error (7.4), mu = {mu}: largest certified delay (exact constant-delay "
            f"margin {exact:.6f}, {t_exact:.2f} s)",
            [("thesis (7.11), fast, 4 delays: D_bar", tb["D_bar_711"])], rows, exact, "h")
@@ -477,6 +488,7 @@ def run_ch7_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
         sims.append(("fig7_scaled", [(lambda t, f=f: s * f(t)) for f in funcs],
                      f"delays scaled x{s:.1f} (D = {s * dmax:.3g} < certified {b_fast.value:.4g})"))
     for stem, delays, what in sims:
+        prog.step(f"simulation ({t_final:g} s), {what}")
         t, z = simulate_delay(loop, delays=delays, history=_history(ex, loop.n),
                               t_final=t_final, dt=0.005)
         eta, e = _errors(ex, t, z)

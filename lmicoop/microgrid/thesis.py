@@ -39,8 +39,11 @@ def _f(x, nd=4):
 
 
 def bounds_table(graph=None, tau_bar: float = TAU_BAR, mu: float = MU_THESIS, *,
-                 verbose: bool = True) -> dict:
-    """Compute every number of the bounds table; returns a dict (also the certified bounds)."""
+                 verbose: bool = True, progress=None) -> dict:
+    """Compute every number of the bounds table; returns a dict (also the certified bounds).
+
+    ``progress``: a :class:`lmicoop.progress.Progress` told about each certificate.
+    """
     from . import (
         certify_mu,
         certify_tau,
@@ -55,20 +58,26 @@ def bounds_table(graph=None, tau_bar: float = TAU_BAR, mu: float = MU_THESIS, *,
     g = chain_graph() if graph is None else graph
     tb = thesis_bounds_ch8(g, tau_bar)
     t0 = time.perf_counter()
-    res = {
-        "thesis": tb,
-        "lk_known": certify_mu(g, tau_bar, protocol="known", variation="fast", method="jensen"),
-        "lk_known_const": certify_mu(g, tau_bar, protocol="known", variation="constant",
-                                     method="bessel-legendre"),
-        "lk_unknown": certify_mu(g, tau_bar, protocol="unknown", variation="fast",
-                                 method="jensen"),
-        "lk_known_tau": certify_tau(g, mu, protocol="known", variation="fast", method="jensen"),
-        "exact_known": exact_mu_limit(g, tau_bar, protocol="known"),
-        "exact_known_tau": exact_tau_limit(g, mu, protocol="known"),
-        "exact_unknown_tau": exact_tau_limit(g, mu, protocol="unknown"),
-        "yorke": yorke_mu_limit(g, tau_bar),
-        "positive": positive_certificate(g, mu),
+    jobs = {
+        "lk_known": lambda: certify_mu(g, tau_bar, protocol="known", variation="fast",
+                                       method="jensen"),
+        "lk_known_const": lambda: certify_mu(g, tau_bar, protocol="known",
+                                             variation="constant", method="bessel-legendre"),
+        "lk_unknown": lambda: certify_mu(g, tau_bar, protocol="unknown", variation="fast",
+                                         method="jensen"),
+        "lk_known_tau": lambda: certify_tau(g, mu, protocol="known", variation="fast",
+                                            method="jensen"),
+        "exact_known": lambda: exact_mu_limit(g, tau_bar, protocol="known"),
+        "exact_known_tau": lambda: exact_tau_limit(g, mu, protocol="known"),
+        "exact_unknown_tau": lambda: exact_tau_limit(g, mu, protocol="unknown"),
+        "yorke": lambda: yorke_mu_limit(g, tau_bar),
+        "positive": lambda: positive_certificate(g, mu),
     }
+    res = {"thesis": tb}
+    for key, job in jobs.items():
+        if progress is not None:
+            progress.step(f"bounds table: {key}")
+        res[key] = job()
     res["time_s"] = time.perf_counter() - t0
     # the thesis's bounds solved for the delay at the given mu (both are ~ 1/tau)
     res["thesis_tau_843"] = tb.mu_bar_843 * tau_bar / mu
@@ -149,6 +158,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
     from ..certificate import Certificate
     from ..errors import AssumptionError, CertificateFormatError
     from ..model import Digraph
+    from ..progress import Progress
     from . import (
         MicrogridModel,
         SecondaryControl,
@@ -164,6 +174,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
     )
     from . import plots as mplots
 
+    prog = Progress("ch8")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ok = True
@@ -173,7 +184,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
           f"{table.bound:g})")
 
     # ---------------------------------------------------------------- thesis numbers
-    res = bounds_table(g, TAU_BAR, MU_THESIS)
+    res = bounds_table(g, TAU_BAR, MU_THESIS, progress=prog)
     tb = res["thesis"]
     print("\n-- thesis ingredients and bounds, tau_bar = 0.5 --")
     for name, val in tb.rows():
@@ -202,6 +213,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
 
     # ---------------------------------------------------------------- certificates
     print("\n-- certificates (verified without any solver, exact and fast mode) --")
+    prog.step("certificates: write, re-load, verify (exact and fast)")
     certs = {}
     for key, proto, label in (("lk_known", "known", "known-delay protocol (8.23), LK Jensen, "
                                                     "time-varying delays in [0, 0.5]"),
@@ -264,6 +276,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
     ok = ok and rejected == 3
 
     # ---------------------------------------------------------------- linearized simulation
+    prog.step("droop steady state and linearized simulations")
     params = thesis_microgrid()
     model = MicrogridModel(params)
     x0 = model.droop_steady_state()
@@ -302,6 +315,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
     }
     trajs = {}
     for name, ctl in runs.items():
+        prog.step(f"large-signal simulation {name} ({t_final:g} s)")
         tr = simulate_microgrid(params, ctl, t_final=t_final, x0=x0, record_dt=0.05)
         trajs[name] = tr
         print(f"  {name:22s} ({tr.info['time_s']:.1f} s, {tr.info['steps']} steps): "
@@ -336,5 +350,4 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
               f"{MU_THESIS} needs ~60 s; convergence reported, not judged")
     ok = ok and all(np.all(np.isfinite(tr.V_od)) for tr in trajs.values())
     print(f"\nplots and certificates written to {out}")
-    print(f"ch8 example: {'SUCCESS' if ok else 'FAILURE'}")
     return bool(ok)

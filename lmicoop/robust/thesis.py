@@ -236,6 +236,7 @@ def _margin_table(design) -> str:
 def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
     """Example 3.6: internal model, gains, certificates (exact and fast), margins, residuals,
     simulations and plots.  Prints a report; returns overall success."""
+    from ..progress import Progress
     from ..verify import verify_file
     from .design import design_robust_corp
     from .residual import robust_closed_loop
@@ -245,6 +246,7 @@ def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
     out.mkdir(parents=True, exist_ok=True)
     prob = ch3_problem()
     ok = True
+    prog = Progress("ch3")
     print("== Example 3.6 (thesis ch. 3): robust CORP with a p-copy internal model ==")
 
     cases = [
@@ -264,6 +266,7 @@ def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
     designs = {}
     for key, fb, unc, gains, label in cases:
         opts = {"gains": gains} if gains is not None else {}
+        prog.step(label)
         d = design_robust_corp(prob, fb, unc, **opts)
         designs[key] = d
         if key == "thesis_state":
@@ -306,6 +309,7 @@ def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
                 ok = False
         ok = ok and exact.ok and fast.ok
 
+    prog.step("residual error (3.26) and its simulation")
     print("\n-- residual error (3.26): output feedback, thesis gains, (3.27) + dC, dD, dF --")
     dcdf = designs["thesis_output_cdf"]
     rows = residual_table(dcdf)
@@ -328,6 +332,7 @@ def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
     ok = ok and m.ok
 
     print("\n-- simulations and plots --")
+    prog.step("simulations and plots")
     figs = []
     for key, fig, title in (
             ("thesis_state", "fig3_1_state_feedback.png",
@@ -348,7 +353,4 @@ def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
                              title="State feedback, thesis gains: abscissa along (3.27), "
                                    "theta in [-1, 1]"))
     print("plots: " + ", ".join(f.name for f in figs))
-    print("\n== summary ==")
-    print(f"certificates verify (exact and fast), certified eps <= exact limit, residual "
-          f"simulation within 1 %: {'OK' if ok else 'FAILED'}")
     return ok

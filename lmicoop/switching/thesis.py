@@ -307,6 +307,7 @@ def _thesis_loop_gains(top, feedback: str, thesis: dict) -> dict:
 def run_ch4_example(out_dir: Path, *, t_final: float = 120.0) -> bool:
     """Example 4.5: reproduce, design, certify (exact), verify, simulate, plot.  Returns ok."""
     from ..errors import AssumptionError
+    from ..progress import Progress
     from .design import design_switching, nonconvergence_certificate
     from .dwell import dwell_time_certificate, minimum_dwell_time
     from .floquet import averaged_R_certificate, averaging_report, rigorous_floquet
@@ -318,6 +319,7 @@ def run_ch4_example(out_dir: Path, *, t_final: float = 120.0) -> bool:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ok = True
+    prog = Progress("ch4")
     top = ch4_topology()
     sig = ch4_signal()
     sig1246 = ch4_signal((1, 2, 4, 6))
@@ -341,6 +343,7 @@ def run_ch4_example(out_dir: Path, *, t_final: float = 120.0) -> bool:
     print("\n-- the thesis gains (4.31), mu = 1.5: exact periodic certificates --")
     designs = {}
     for fb in ("state", "output"):
+        prog.step(f"thesis gains, {fb} feedback: periodic certificates")
         d = design_switching(top, sig, fb, mu=1.5, gains=_thesis_loop_gains(top, fb,
                                                                             ch4_thesis_gains(fb)))
         designs[fb] = d
@@ -350,6 +353,7 @@ def run_ch4_example(out_dir: Path, *, t_final: float = 120.0) -> bool:
         ok &= _verify_both(d.certificate, f"ch4_thesis_{fb}.json", out)
 
     print("\n-- designed by the averaged LMIs of Lemma 4.3.2 (mu = 1.5), then certified --")
+    prog.step("averaged design (Lemma 4.3.2) and its certificates")
     dd = design_switching(top, sig, "state", mu=1.5)
     print("G_i = " + "; ".join(np.round(g["G"], 4).tolist().__repr__() for g in dd.gains[:2]))
     print(f"averaged R decay {dd.info['observer']['decay_R']:.4f}; true rho(Phi) = "
@@ -357,6 +361,7 @@ def run_ch4_example(out_dir: Path, *, t_final: float = 120.0) -> bool:
     ok &= _verify_both(dd.certificate, "ch4_designed_state.json", out)
 
     print("\n-- sequence {1, 2, 4, 6}: Assumption 4.2.1 fails --")
+    prog.step("sequence {1, 2, 4, 6}: non-convergence certificate")
     rep1246 = check_switching(top, sig1246)
     print(rep1246.first_failure())
     cert, ver = nonconvergence_certificate(top, sig1246, ch4_thesis_gains()["G"], 1.5, agent=2)
@@ -366,6 +371,7 @@ def run_ch4_example(out_dir: Path, *, t_final: float = 120.0) -> bool:
     ok &= ver.ok and not rep1246.ok
 
     print("\n-- where averaging misleads (graphs of Example 4.5) --")
+    prog.step("where averaging misleads: R and periodic certificates")
     for name, c in averaging_counterexamples().items():
         ar = averaging_report(top, c["signal"], c["G"], c["mu"])
         rc, rv, hur = averaged_R_certificate(top, c["signal"], c["G"], c["mu"])
@@ -383,6 +389,7 @@ def run_ch4_example(out_dir: Path, *, t_final: float = 120.0) -> bool:
         ok &= (hur != pc.stable)
 
     print("\n-- dwell-time classes --")
+    prog.step("dwell-time classes")
     obs = observer_error_system(top, ch4_thesis_gains()["G"], 1.5)
     try:
         dwell_time_certificate(obs, DwellTimeClass(tuple(range(1, 7)), 1.0))
@@ -399,6 +406,7 @@ def run_ch4_example(out_dir: Path, *, t_final: float = 120.0) -> bool:
     b.certificate.certificate.save(out / "gc_dwell_time.json")
 
     print(f"\n-- simulations ({t_final:g} s) --")
+    prog.step(f"simulations ({t_final:g} s)")
     tr_s = simulate_switched(designs["state"], sig, t_final=t_final, dt=0.05)
     tr_o = simulate_switched(designs["output"], sig, t_final=t_final, dt=0.05)
     tr_f = simulate_switched(designs["state"], sig1246, t_final=t_final, dt=0.05)
@@ -421,7 +429,6 @@ def run_ch4_example(out_dir: Path, *, t_final: float = 120.0) -> bool:
           f"{tr_f.final_ratio():.3g} -> does not converge")
     ok &= const < 1e-6
     print("plots: " + ", ".join(str(f) for f in figs))
-    print(f"\n== ch. 4 example: {'OK' if ok else 'FAILED'} ==")
     return bool(ok)
 
 
@@ -460,6 +467,7 @@ def ch5_tracking(t_final: float = 20.0, *, delay: float = 1e-3, error: float = 0
 def run_ch5_example(out_dir: Path, *, t_final: float = 20.0) -> bool:
     """Section 5: networked Qube-Servo 2 motors; certificates, prior method, tracking errors."""
     from ..corp.regulator import feedforward_gain, solve_regulator
+    from ..progress import Progress
     from .design import design_switching
     from .systems import prior_method_applicable
     from .topology import check_switching
@@ -467,6 +475,7 @@ def run_ch5_example(out_dir: Path, *, t_final: float = 20.0) -> bool:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ok = True
+    prog = Progress("ch5")
     top = ch5_topology()
     sig = ch5_signal()
     sig124 = ch5_signal((1, 2, 4))
@@ -493,12 +502,14 @@ def run_ch5_example(out_dir: Path, *, t_final: float = 20.0) -> bool:
     print(f"\n-- certificates (state feedback (4.3), G_i of (4.31), mu = {mu:g}; the thesis "
           "does not print mu for ch. 5) --")
     for s_, nm in ((sig, "12345"), (sig124, "124")):
+        prog.step(f"sequence {nm}: periodic certificates")
         d = design_switching(top, s_, "state", mu=mu,
                              gains={"K1": K1, "G": ch5_thesis_gains()["G"]})
         print(f"sequence {nm}: rho(Phi) = {d.spectral_radius:.6f}, observer decay "
               f"{d.observer_rate:.3f}, closed loop decay {d.decay_rate:.3f} 1/s")
         ok &= _verify_both(d.certificate, f"ch5_state_{nm}.json", out)
     print(f"\n-- simulations ({t_final:g} s, w(0) = [1, 0, 1, 0]) --")
+    prog.step(f"tracking simulations ({t_final:g} s, 1 ms delay, parameter errors, prior method)")
     res = ch5_tracking(t_final)
     pc = res["percent"]
     for k, v in pc.items():
@@ -519,5 +530,4 @@ def run_ch5_example(out_dir: Path, *, t_final: float = 20.0) -> bool:
             _plot_errors(runs["ours_124"], out / "ch5_ours_124.png",
                          "ours on {1,2,4}", percent_of=amp)]
     print("plots: " + ", ".join(str(f) for f in figs))
-    print(f"\n== ch. 5 example: {'OK' if ok else 'FAILED'} ==")
     return bool(ok)

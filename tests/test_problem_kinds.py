@@ -363,3 +363,36 @@ def test_docs_minimal_examples_parse_and_check(tmp_path, capsys):
     for b in blocks:
         code, out, err = run(capsys, "check", _write(tmp_path, b, f"{b['kind']}.yaml"))
         assert code == 0, (b["kind"], out, err)
+
+
+DWELL = {
+    "kind": "switching", "name": "dwell example",
+    "leader": {"S": [[0, 1], [-1, 0]]},
+    "defaults": {"A": [[0, 1], [0, 0]], "B": [[0], [1]], "C": [[1, 0]], "D": 0,
+                 "E": [[0, 0], [1, 0]], "F": [[-1, 0]]},
+    "agents": [{}, {}],
+    "modes": {"a": {"edges": [[0, 1], [0, 2], [1, 2]], "Cw": {1: [[1, 0], [0, 1]],
+                                                              2: [[1, 0], [0, 1]]}},
+              "b": {"edges": [[0, 1], [0, 2], [2, 1]], "Cw": {1: [[1, 0], [0, 1]],
+                                                              2: [[1, 0], [0, 1]]}}},
+    "dwell": {"min": 0.5},
+    "gains": {"G": [[[1, 0], [0, 1]], [[1, 0], [0, 1]]]},
+    "design": {"mu": 1.0},
+}
+
+
+def test_switching_dwell_time_class_from_a_file(tmp_path, capsys):
+    path = _write(tmp_path, DWELL)
+    pf = lc.load_problem(path)
+    assert pf.signal.min_dwell == 0.5 and pf.signal.modes == ("a", "b")
+    code, out, err = run(capsys, "check", path)
+    assert code == 0, (out, err)
+    cert = tmp_path / "d.json"
+    code, out, err = run(capsys, "design", path, "--out", str(cert))
+    assert code == 0 and "for every signal of the dwell-time class" in out, (out, err)
+    assert json.loads(cert.read_text())["kind"] == "switching-dwell-time"
+    assert run(capsys, "verify", str(cert))[0] == 0
+    # without observer gains there is nothing to certify for a dwell-time class
+    path2 = _write(tmp_path, {k: v for k, v in DWELL.items() if k != "gains"}, "p2.yaml")
+    code, _out, err = run(capsys, "design", path2, "--out", str(tmp_path / "e.json"))
+    assert code == 2 and "needs gains: {G: [...]}" in err and err.count("\n") == 1

@@ -146,10 +146,10 @@ def cmd_example(args) -> int:
     mod, fn, title = EXAMPLES[args.name]
     runner = getattr(importlib.import_module(mod), fn)
     out = Path(args.out or f"out/{args.name}")
-    t0 = time.perf_counter()
+    t0, wall0 = time.perf_counter(), time.time()
     # each example has its own default horizon (e.g. 100 s for the microgrid)
     ok = runner(out) if args.t_final is None else runner(out, t_final=args.t_final)
-    n = len(list(out.glob("*.json")))
+    n = sum(1 for f in out.glob("*.json") if f.stat().st_mtime >= wall0 - 1)  # this run's
     print(f"{args.name}: {title}: {n} certificate(s) written to {out} and verified by the run; "
           f"{'ok' if ok else 'FAILED'} ({time.perf_counter() - t0:.0f} s)")
     return EXIT_OK if ok else EXIT_FAIL

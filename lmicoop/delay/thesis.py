@@ -356,6 +356,7 @@ def run_ch6_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
                       [f"e_{i + 1}" for i in range(ex.corp.N)], "x1_i - (w1 + w3)",
                       f"Tracking errors (6.56), tau1 = {tau1}, tau2 = {tau2}, mu = {mu_th}")
             print(f"  plot {p.name}")
+            prog.step(f"noisy measurements (6.47): two simulations ({t_final:g} s)")
             ok &= _noisy_case(ex, out, mu_th, tau1, tau2, K1, K2, t_final, family, sa)
     return ok
 

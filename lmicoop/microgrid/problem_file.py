@@ -32,12 +32,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import DimensionError, InputValueError
-from ..model.io import graph_from_spec, reject_unknown
+from ..model.io import KindFile, graph_from_spec, reject_unknown
 from ..results import ResultProtocol
 from ..validation import check_scalar
 
@@ -52,19 +52,28 @@ _TOP = {"kind", "name", "description", "graph", "protocol", "mu", "tau_bar", "de
 _DESIGN = {"variation", "method", "groups", "rtol"}
 
 
-@dataclass(frozen=True, eq=False)
-class MicrogridProblemFile:
-    """A parsed ``microgrid`` problem file (see the module docstring for the keys)."""
+@dataclass(frozen=True, eq=False, kw_only=True)
+class MicrogridProblemFile(KindFile):
+    """A parsed ``microgrid`` problem file (see the module docstring for the keys).
+
+    Attributes
+    ----------
+    name : str
+    graph : Digraph
+        Communication among the DGs, node 0 = the reference.
+    protocol : {"known", "unknown"}
+    mu, tau_bar : float or None
+    delays : DelayTable or None
+    network : MicrogridParams or None
+    """
 
     name: str
     graph: object
     protocol: str
     mu: float | None
     tau_bar: float | None
-    delays: object
-    network: object
-    design: dict
-    raw: dict = field(repr=False)
+    delays: object = None
+    network: object = None
     kind: str = "microgrid"
 
 
@@ -205,8 +214,9 @@ def parse(data: dict, *, source: str = "problem") -> MicrogridProblemFile:
         raise DimensionError(f"{source}: the network has {network.N} DGs but the communication "
                              f"graph {graph.N}")
     design_opts = reject_unknown(data.get("design"), _DESIGN, "'design'", source)
-    return MicrogridProblemFile(str(data.get("name", "microgrid")), graph, protocol, mu,
-                                tau_bar, delays, network, dict(design_opts), data)
+    return MicrogridProblemFile(name=str(data.get("name", "microgrid")), graph=graph,
+                                protocol=protocol, mu=mu, tau_bar=tau_bar, delays=delays,
+                                network=network, design=dict(design_opts), raw=data)
 
 
 def check(pf: MicrogridProblemFile, **_options):
@@ -253,7 +263,7 @@ def design(pf: MicrogridProblemFile, *, progress=None, **options) -> MicrogridCe
     )
     from .linear import error_system
 
-    opts = {**pf.design, **options}
+    opts = pf.design_options(options)
     bad = sorted(set(opts) - _DESIGN)
     if bad:
         raise InputValueError(f"unknown microgrid design option(s) {bad}; known: "

@@ -36,7 +36,8 @@ from .graphs import Digraph
 from .problems import CORP
 from .systems import Agent, Exosystem
 
-__all__ = ["load_problem_file", "load_problem", "problem_from_dict", "ProblemFile", "as_problem",
+__all__ = ["load_problem_file", "load_problem", "problem_from_dict", "ProblemFile", "KindFile",
+           "as_problem",
            "read_mapping", "leader_and_agents", "graph_from_spec", "reject_unknown",
            "agent_index"]
 
@@ -72,6 +73,53 @@ class ProblemFile:
     @property
     def name(self) -> str:
         return self.problem.name
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class KindFile:
+    """What the parsed files of the rooms' kinds share (``robust``, ``switching``, ...).
+
+    Attributes
+    ----------
+    gains, thesis_gains : dict or None
+        Gains to check instead of designing (the file's ``gains`` / ``thesis_gains``).
+    design : dict
+        Default design options (the file's ``design`` key, ``feedback`` included).
+    raw : dict
+        The parsed mapping.
+    kind : str
+    """
+
+    gains: dict | None = None
+    thesis_gains: dict | None = None
+    design: dict = field(default_factory=dict)
+    raw: dict = field(default_factory=dict, repr=False)
+    kind: str = ""
+
+    def feedback_of(self, feedback: str | None = None) -> str:
+        """``feedback`` if given, else the file's ``design.feedback``, else ``"state"``."""
+        fb = feedback or self.design.get("feedback", "state")
+        if fb not in ("state", "output"):
+            raise InputValueError(f"feedback must be 'state' or 'output', got {fb!r}")
+        return fb
+
+    def design_options(self, options: dict) -> dict:
+        """The file's ``design`` options (without ``feedback``), updated by ``options``."""
+        return {**{k: v for k, v in self.design.items() if k != "feedback"}, **options}
+
+    def gains_to_check(self, feedback: str, use_thesis_gains: bool, *, output_only=()) -> dict:
+        """The gains to check (``thesis_gains`` with ``use_thesis_gains``), without the
+        output-feedback gains ``output_only`` under state feedback; ``{}``: design them."""
+        gains = self.gains
+        if use_thesis_gains:
+            if not self.thesis_gains:
+                raise InputValueError("this problem file has no 'thesis_gains'")
+            gains = self.thesis_gains
+        g = dict(gains or {})
+        if feedback == "state":
+            for k in output_only:
+                g.pop(k, None)
+        return g
 
 
 def _need(d: dict, key: str, where: str, source: str = "problem file"):

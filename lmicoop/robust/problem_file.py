@@ -27,12 +27,12 @@ perturbed loop the certificate proves Hurwitz.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import DimensionError, InputValueError
-from ..model.io import agent_index, graph_from_spec, leader_and_agents, reject_unknown
+from ..model.io import KindFile, agent_index, graph_from_spec, leader_and_agents, reject_unknown
 
 __all__ = ["CERTIFICATE_KINDS", "RobustProblemFile", "parse", "check", "design", "simulate",
            "describe"]
@@ -46,9 +46,10 @@ _UNC = {"name", "direction", "symmetric", "fixed", "boxes", "given"}
 _PERT = {"A", "B", "C", "D", "E", "F"}
 
 
-@dataclass(frozen=True, eq=False)
-class RobustProblemFile:
-    """A parsed ``robust`` problem file.
+@dataclass(frozen=True, eq=False, kw_only=True)
+class RobustProblemFile(KindFile):
+    """A parsed ``robust`` problem file (and the ``gains``, ``design``, ... of
+    :class:`~lmicoop.model.io.KindFile`).
 
     Attributes
     ----------
@@ -56,21 +57,10 @@ class RobustProblemFile:
         The nominal data.
     uncertainty : Uncertainty or None
         The perturbation set (:class:`lmicoop.robust.Uncertainty`).
-    gains, thesis_gains : dict or None
-        Gains to check instead of designing (``K1``, ``K2``, ``J``, ``G``, ``P``).
-    design : dict
-        Default options of :func:`~lmicoop.robust.design_robust_corp` (and ``feedback``).
-    raw : dict
-    kind : str
-        ``"robust"``.
     """
 
     problem: object
-    uncertainty: object
-    gains: dict | None
-    thesis_gains: dict | None
-    design: dict
-    raw: dict = field(repr=False)
+    uncertainty: object = None
     kind: str = "robust"
 
     @property
@@ -111,10 +101,8 @@ def _uncertainty(spec, problem, source: str):
         fixed = reject_unknown(fixed, {f"{m}" for m in _PERT}
                                | {f"{m}_{i}" for m in _PERT for i in range(1, problem.N + 1)},
                                "'uncertainty.fixed'", source)
-        fixed = {k: [tuple(e) for e in v] if isinstance(v, list) and v
-                 and all(isinstance(e, list) and len(e) == 2
-                         and all(isinstance(x, int) for x in e) for e in v)
-                 else np.asarray(v) for k, v in fixed.items()}
+        # [[row, col], ...] entries or a boolean mask, as Uncertainty.along takes them
+        fixed = {k: np.asarray(v) for k, v in fixed.items()}
     name = str(spec.get("name", "uncertainty"))
     sym = spec.get("symmetric", False)
     if not isinstance(sym, bool):
@@ -160,8 +148,9 @@ def parse(data: dict, *, source: str = "problem") -> RobustProblemFile:
     design_opts = reject_unknown(data.get("design"), _DESIGN, "'design'", source)
     for key in ("gains", "thesis_gains"):
         reject_unknown(data.get(key), {"K1", "K2", "J", "G", "P"}, f"'{key}'", source)
-    return RobustProblemFile(problem, unc, data.get("gains"), data.get("thesis_gains"),
-                             dict(design_opts), data)
+    return RobustProblemFile(problem=problem, uncertainty=unc, gains=data.get("gains"),
+                             thesis_gains=data.get("thesis_gains"), design=dict(design_opts),
+                             raw=data)
 
 
 _DESIGN = {"feedback", "mu", "decay", "decay_J", "observer_decay", "gain_bound",
@@ -169,18 +158,11 @@ _DESIGN = {"feedback", "mu", "decay", "decay_J", "observer_decay", "gain_bound",
            "eps_range", "eps_rtol", "limit_grid", "margin_solvers"}
 
 
-def _feedback(pf, feedback):
-    fb = feedback or pf.design.get("feedback", "state")
-    if fb not in ("state", "output"):
-        raise InputValueError(f"feedback must be 'state' or 'output', got {fb!r}")
-    return fb
-
-
 def check(pf: RobustProblemFile, *, feedback: str | None = None):
     """Assumptions of ch. 2 plus (3.7), Remark 3.4.1 and 3.5.1 (:func:`check_robust`)."""
     from .radius import check_robust
 
-    return check_robust(pf.problem, feedback=_feedback(pf, feedback))
+    return check_robust(pf.problem, feedback=pf.feedback_of(feedback))
 
 
 def design(pf: RobustProblemFile, *, feedback: str | None = None,
@@ -189,18 +171,10 @@ def design(pf: RobustProblemFile, *, feedback: str | None = None,
     ``design`` key); returns the :class:`~lmicoop.robust.RobustDesign`."""
     from .design import design_robust_corp
 
-    fb = _feedback(pf, feedback)
-    opts = {k: v for k, v in pf.design.items() if k != "feedback"}
-    opts.update(options)
-    gains = pf.gains
-    if use_thesis_gains:
-        if not pf.thesis_gains:
-            raise InputValueError("this problem file has no 'thesis_gains'")
-        gains = pf.thesis_gains
-    if gains:
-        g = dict(gains)
-        if fb == "state":
-            g.pop("J", None)
+    fb = pf.feedback_of(feedback)
+    opts = pf.design_options(options)
+    g = pf.gains_to_check(fb, use_thesis_gains, output_only=("J",))
+    if g:
         opts["gains"] = g
     if progress is not None:
         progress.step(f"robust {fb} feedback: gains, exact limits, certified eps (bisection)")

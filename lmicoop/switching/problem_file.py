@@ -33,12 +33,12 @@ envelope ``kappa exp(-alpha t)``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import DimensionError, InputValueError
-from ..model.io import agent_index, graph_from_spec, leader_and_agents, reject_unknown
+from ..model.io import KindFile, agent_index, graph_from_spec, leader_and_agents, reject_unknown
 
 __all__ = ["CERTIFICATE_KINDS", "SwitchingProblemFile", "parse", "check", "design",
            "simulate", "describe", "loop_from_certificate", "problem_mapping"]
@@ -56,29 +56,19 @@ _DESIGN = {"feedback", "mu", "decay_K", "decay_H", "gain_bound", "observer_decay
 _DWELL_OPTIONS = {"alpha", "steps", "verify_mode", "method"}
 
 
-@dataclass(frozen=True, eq=False)
-class SwitchingProblemFile:
-    """A parsed ``switching`` problem file.
+@dataclass(frozen=True, eq=False, kw_only=True)
+class SwitchingProblemFile(KindFile):
+    """A parsed ``switching`` problem file (and the ``gains`` (``K1``, ``H``, ``G`` per agent
+    ``q x p_i``, ``P``), ``design``, ... of :class:`~lmicoop.model.io.KindFile`).
 
     Attributes
     ----------
     topology : SwitchingTopology
     signal : PeriodicSignal or DwellTimeClass
-    gains, thesis_gains : dict or None
-        ``K1``, ``H``, ``G`` (list per agent, ``q x p_i``), ``P``.
-    design : dict
-        Default options of :func:`~lmicoop.switching.design_switching` (and ``feedback``).
-    raw : dict
-    kind : str
-        ``"switching"``.
     """
 
     topology: object
     signal: object
-    gains: dict | None
-    thesis_gains: dict | None
-    design: dict
-    raw: dict = field(repr=False)
     kind: str = "switching"
 
     @property
@@ -97,8 +87,6 @@ def _label(k, labels, where, source):
 
 
 def _modes(spec, N: int, q: int, source: str) -> tuple:
-    from ..model.graphs import Digraph
-
     if not isinstance(spec, dict) or not spec:
         raise InputValueError(f"{source}: 'modes' must be a non-empty mapping label -> "
                               "{edges: ..., Cw: {agent: matrix}}")
@@ -108,7 +96,6 @@ def _modes(spec, N: int, q: int, source: str) -> tuple:
         m = reject_unknown(m, {"edges", "laplacian", "adjacency", "Cw"}, where, source)
         graphs[k] = graph_from_spec({a: b for a, b in m.items() if a != "Cw"}, N, source,
                                     where)
-        assert isinstance(graphs[k], Digraph)
         cw = m.get("Cw") or {}
         if not isinstance(cw, dict):
             raise InputValueError(f"{source}: {where}: Cw must be a mapping agent -> matrix")
@@ -186,8 +173,9 @@ def parse(data: dict, *, source: str = "problem") -> SwitchingProblemFile:
     design_opts = reject_unknown(data.get("design"), _DESIGN, "'design'", source)
     for key in ("gains", "thesis_gains"):
         reject_unknown(data.get(key), {"K1", "H", "G", "P"}, f"'{key}'", source)
-    return SwitchingProblemFile(top, sig, data.get("gains"), data.get("thesis_gains"),
-                                dict(design_opts), data)
+    return SwitchingProblemFile(topology=top, signal=sig, gains=data.get("gains"),
+                                thesis_gains=data.get("thesis_gains"), design=dict(design_opts),
+                                raw=data)
 
 
 def problem_mapping(topology, signal, *, description: str | None = None) -> dict:
@@ -225,30 +213,11 @@ def problem_mapping(topology, signal, *, description: str | None = None) -> dict
             "modes": modes, "signal": sig}
 
 
-def _feedback(pf, feedback):
-    fb = feedback or pf.design.get("feedback", "state")
-    if fb not in ("state", "output"):
-        raise InputValueError(f"feedback must be 'state' or 'output', got {fb!r}")
-    return fb
-
-
 def check(pf: SwitchingProblemFile, *, feedback: str | None = None):
     """Assumptions 2.3.1-2.3.3, 4.2.1 (and 2.5.1): :func:`~lmicoop.switching.check_switching`."""
     from .topology import check_switching
 
-    return check_switching(pf.topology, pf.signal, feedback=_feedback(pf, feedback))
-
-
-def _gains(pf, fb, use_thesis_gains):
-    gains = pf.gains
-    if use_thesis_gains:
-        if not pf.thesis_gains:
-            raise InputValueError("this problem file has no 'thesis_gains'")
-        gains = pf.thesis_gains
-    g = dict(gains or {})
-    if fb == "state":
-        g.pop("H", None)
-    return g
+    return check_switching(pf.topology, pf.signal, feedback=pf.feedback_of(feedback))
 
 
 def design(pf: SwitchingProblemFile, *, feedback: str | None = None,
@@ -258,10 +227,9 @@ def design(pf: SwitchingProblemFile, *, feedback: str | None = None,
     every signal of the class (a ``DwellTimeCertificate``)."""
     from .topology import DwellTimeClass
 
-    fb = _feedback(pf, feedback)
-    opts = {k: v for k, v in pf.design.items() if k != "feedback"}
-    opts.update(options)
-    g = _gains(pf, fb, use_thesis_gains)
+    fb = pf.feedback_of(feedback)
+    opts = pf.design_options(options)
+    g = pf.gains_to_check(fb, use_thesis_gains, output_only=("H",))
     if isinstance(pf.signal, DwellTimeClass):
         from ..validation import check_scalar
         from .dwell import dwell_time_certificate

@@ -276,7 +276,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
     ok = ok and rejected == 3
 
     # ---------------------------------------------------------------- linearized simulation
-    prog.step("droop steady state and linearized simulations")
+    prog.step("droop steady state")
     params = thesis_microgrid()
     model = MicrogridModel(params)
     x0 = model.droop_steady_state()
@@ -291,6 +291,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
     print(f"\n-- linearized (8.20), Table 8.1 delays, mu = {MU_THESIS}, t_final = {t_final:g} s --")
     lin = {}
     for proto in ("unknown", "known"):
+        prog.step(f"linearized simulations (8.20), {proto}-delay protocol ({t_final:g} s)")
         lin[("V", proto)] = simulate_linear(g, MU_THESIS, table, protocol=proto, y0=V0,
                                             ref=params.V_ref, t_final=t_final, dt=0.01)
         lin[("f", proto)] = simulate_linear(g, MU_THESIS, table, protocol=proto, y0=f0,

@@ -313,7 +313,8 @@ def test_help_names_the_kinds_and_every_default(capsys):
     for kind in KINDS:
         assert kind in text
     sub = next(a for a in p._actions if a.__class__.__name__ == "_SubParsersAction")
-    for cmd in ("check", "design", "verify", "simulate", "example"):
+    for cmd in ("check", "design", "verify", "simulate", "example", "delay-margin",
+                "certify-delay"):
         for a in sub.choices[cmd]._actions:
             if a.option_strings and a.dest != "help":
                 assert "default" in (a.help or ""), (cmd, a.option_strings)

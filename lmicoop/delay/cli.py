@@ -203,18 +203,27 @@ def add_delay_parsers(subparsers) -> None:
     m.add_argument("file", help="YAML/JSON delay-system file (A0, Ad, ratios, ...)")
     m.add_argument("--h-max", type=_rate, default=None, dest="h_max",
                    help="range of the stability windows (default 2 x the margin)")
-    m.add_argument("--json", action="store_true")
+    m.add_argument("--json", action="store_true", help="print the result as JSON (default: text)")
     m.set_defaults(func=cmd_delay_margin)
     c = subparsers.add_parser(
         "certify-delay", help="certify the largest delay with an LK LMI and write the certificate")
     c.add_argument("file", help="YAML/JSON delay-system file (A0, Ad, ratios, variation, ...)")
-    c.add_argument("--out", default="delay_certificate.json")
-    c.add_argument("--variation", choices=["constant", "rate", "fast"], default=None)
-    c.add_argument("--rate", type=_rate, default=None, help="d with tau' <= d < 1")
+    c.add_argument("--out", default="delay_certificate.json",
+                   help="certificate path (default: delay_certificate.json)")
+    c.add_argument("--variation", choices=["constant", "rate", "fast"], default=None,
+                   help="delay variation (default: the file's variation, else constant)")
+    c.add_argument("--rate", type=_rate, default=None,
+                   help="d with tau' <= d < 1, for --variation rate (default: the file's rate)")
     c.add_argument("--method", choices=["auto", "jensen", "wirtinger", "bessel-legendre"],
-                   default=None)
-    c.add_argument("--order", type=int, default=None, help="Bessel-Legendre order N")
-    c.add_argument("--h-max", type=_rate, default=None, dest="h_max")
-    c.add_argument("--h-lo", type=_rate, default=None, dest="h_lo")
-    c.add_argument("--rtol", type=_rate, default=None)
+                   default=None, help="LK inequality (default: the file's method, else auto)")
+    c.add_argument("--order", type=int, default=None,
+                   help="Bessel-Legendre order N (default: the file's order, else 2)")
+    c.add_argument("--h-max", type=_rate, default=None, dest="h_max",
+                   help="upper end of the search (default: the file's h_max, else the exact "
+                        "margin)")
+    c.add_argument("--h-lo", type=_rate, default=None, dest="h_lo",
+                   help="lower end of the search (default: the file's h_lo, else automatic)")
+    c.add_argument("--rtol", type=_rate, default=None,
+                   help="relative bracket width that stops the search (default: the file's "
+                        "rtol, else 1e-3)")
     c.set_defaults(func=cmd_certify_delay)

@@ -520,10 +520,13 @@ def cli_main(argv: list[str]) -> int:
     ap.add_argument("spec", help="sweep spec file (YAML or JSON)")
     ap.add_argument("--scheduler", metavar="ADDRESS", default=None,
                     help="Dask distributed scheduler address (default: local process pool)")
-    ap.add_argument("--out", metavar="DIR", default="sweep-out", help="output folder (default: sweep-out)")
-    ap.add_argument("--resume", action="store_true", help="continue an interrupted sweep (default: start afresh)")
+    ap.add_argument("--out", metavar="DIR", default="sweep-out",
+                    help="output folder (default: sweep-out)")
+    ap.add_argument("--resume", action="store_true",
+                    help="continue an interrupted sweep (default: start afresh)")
     ap.add_argument("--workers", type=int, default=None, help="local pool size (default: CPUs)")
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar (default: a progress bar)")
+    ap.add_argument("--no-progress", action="store_true",
+                    help="no progress bar (default: a progress bar)")
     try:
         args = ap.parse_args(argv)
     except SystemExit as exc:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["run_ch8_example", "bounds_table", "T_CONVERGE"]
+__all__ = ["run_ch8_example", "bounds_table", "T_CONVERGE", "ch8_problem_mapping"]
 
 #: Simulated time the chain needs at mu = 0.1153 (DG 4 within 1 V of 380 V at ~56 s).
 T_CONVERGE = 60.0
@@ -39,8 +39,11 @@ def _f(x, nd=4):
 
 
 def bounds_table(graph=None, tau_bar: float = TAU_BAR, mu: float = MU_THESIS, *,
-                 verbose: bool = True) -> dict:
-    """Compute every number of the bounds table; returns a dict (also the certified bounds)."""
+                 verbose: bool = True, progress=None) -> dict:
+    """Compute every number of the bounds table; returns a dict (also the certified bounds).
+
+    ``progress``: a :class:`lmicoop.progress.Progress` told about each certificate.
+    """
     from . import (
         certify_mu,
         certify_tau,
@@ -55,25 +58,66 @@ def bounds_table(graph=None, tau_bar: float = TAU_BAR, mu: float = MU_THESIS, *,
     g = chain_graph() if graph is None else graph
     tb = thesis_bounds_ch8(g, tau_bar)
     t0 = time.perf_counter()
-    res = {
-        "thesis": tb,
-        "lk_known": certify_mu(g, tau_bar, protocol="known", variation="fast", method="jensen"),
-        "lk_known_const": certify_mu(g, tau_bar, protocol="known", variation="constant",
-                                     method="bessel-legendre"),
-        "lk_unknown": certify_mu(g, tau_bar, protocol="unknown", variation="fast",
-                                 method="jensen"),
-        "lk_known_tau": certify_tau(g, mu, protocol="known", variation="fast", method="jensen"),
-        "exact_known": exact_mu_limit(g, tau_bar, protocol="known"),
-        "exact_known_tau": exact_tau_limit(g, mu, protocol="known"),
-        "exact_unknown_tau": exact_tau_limit(g, mu, protocol="unknown"),
-        "yorke": yorke_mu_limit(g, tau_bar),
-        "positive": positive_certificate(g, mu),
+    jobs = {
+        "lk_known": lambda: certify_mu(g, tau_bar, protocol="known", variation="fast",
+                                       method="jensen"),
+        "lk_known_const": lambda: certify_mu(g, tau_bar, protocol="known",
+                                             variation="constant", method="bessel-legendre"),
+        "lk_unknown": lambda: certify_mu(g, tau_bar, protocol="unknown", variation="fast",
+                                         method="jensen"),
+        "lk_known_tau": lambda: certify_tau(g, mu, protocol="known", variation="fast",
+                                            method="jensen"),
+        "exact_known": lambda: exact_mu_limit(g, tau_bar, protocol="known"),
+        "exact_known_tau": lambda: exact_tau_limit(g, mu, protocol="known"),
+        "exact_unknown_tau": lambda: exact_tau_limit(g, mu, protocol="unknown"),
+        "yorke": lambda: yorke_mu_limit(g, tau_bar),
+        "positive": lambda: positive_certificate(g, mu),
     }
+    res = {"thesis": tb}
+    for key, job in jobs.items():
+        if progress is not None:
+            progress.step(f"bounds table: {key}")
+        res[key] = job()
     res["time_s"] = time.perf_counter() - t0
     # the thesis's bounds solved for the delay at the given mu (both are ~ 1/tau)
     res["thesis_tau_843"] = tb.mu_bar_843 * tau_bar / mu
     res["thesis_tau_858"] = tb.mu_bar_858 * tau_bar / mu
     return res
+
+
+def ch8_problem_mapping(protocol: str = "unknown") -> dict:
+    """The problem file of Section 8.4 (``examples/ch8.yaml``; ``protocol="known"``:
+    ``examples/ch8_known.yaml``, the largest certified ``mu`` at ``tau_bar = 0.5``) from the
+    data of :mod:`lmicoop.microgrid` (chain graph (8.60), Table 8.1, parameters (8.59))."""
+    import dataclasses
+
+    from ..model.io import edges_mapping, plain
+    from .comm import chain_graph, table_8_1
+    from .params import thesis_microgrid
+
+    g, table, net = chain_graph(), table_8_1(), thesis_microgrid()
+    m = {"kind": "microgrid",
+         "name": f"thesis-ch8-{protocol}",
+         "description": ("Section 8.4: 4 DGs, chain communication (8.60), Table 8.1 delays, "
+                         + ("unknown-delay protocol (8.46) at the thesis's mu = 0.1153"
+                            if protocol == "unknown" else
+                            "known-delay protocol (8.23): the largest certified mu at "
+                            "tau_bar = 0.5")),
+         "graph": edges_mapping(g), "protocol": protocol, "tau_bar": TAU_BAR}
+    if protocol == "unknown":
+        m["mu"] = MU_THESIS
+    m["delays"] = {"period": plain(table.period), "breaks": plain(list(table.breaks)),
+                   "links": [{"link": list(k), "tau": plain(list(v))}
+                             for k, v in table.values.items()]}
+    m["network"] = {
+        "V_ref": plain(net.V_ref), "f_ref": plain(net.f_ref),
+        "dgs": [{f.name: plain(getattr(d, f.name)) for f in dataclasses.fields(d)
+                 if f.name != "name"} for d in net.dgs],
+        "lines": [plain([ln.a, ln.b, ln.R, ln.L]) for ln in net.lines],
+        "loads": [plain([ld.bus, ld.R, ld.L]) for ld in net.loads]}
+    if protocol == "known":
+        m["design"] = {"variation": "fast", "method": "jensen"}
+    return m
 
 
 def _print_table(res, tau_bar, mu):
@@ -114,6 +158,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
     from ..certificate import Certificate
     from ..errors import AssumptionError, CertificateFormatError
     from ..model import Digraph
+    from ..progress import Progress
     from . import (
         MicrogridModel,
         SecondaryControl,
@@ -129,6 +174,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
     )
     from . import plots as mplots
 
+    prog = Progress("ch8")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ok = True
@@ -138,7 +184,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
           f"{table.bound:g})")
 
     # ---------------------------------------------------------------- thesis numbers
-    res = bounds_table(g, TAU_BAR, MU_THESIS)
+    res = bounds_table(g, TAU_BAR, MU_THESIS, progress=prog)
     tb = res["thesis"]
     print("\n-- thesis ingredients and bounds, tau_bar = 0.5 --")
     for name, val in tb.rows():
@@ -167,6 +213,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
 
     # ---------------------------------------------------------------- certificates
     print("\n-- certificates (verified without any solver, exact and fast mode) --")
+    prog.step("certificates: write, re-load, verify (exact and fast)")
     certs = {}
     for key, proto, label in (("lk_known", "known", "known-delay protocol (8.23), LK Jensen, "
                                                     "time-varying delays in [0, 0.5]"),
@@ -229,6 +276,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
     ok = ok and rejected == 3
 
     # ---------------------------------------------------------------- linearized simulation
+    prog.step("droop steady state")
     params = thesis_microgrid()
     model = MicrogridModel(params)
     x0 = model.droop_steady_state()
@@ -243,6 +291,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
     print(f"\n-- linearized (8.20), Table 8.1 delays, mu = {MU_THESIS}, t_final = {t_final:g} s --")
     lin = {}
     for proto in ("unknown", "known"):
+        prog.step(f"linearized simulations (8.20), {proto}-delay protocol ({t_final:g} s)")
         lin[("V", proto)] = simulate_linear(g, MU_THESIS, table, protocol=proto, y0=V0,
                                             ref=params.V_ref, t_final=t_final, dt=0.01)
         lin[("f", proto)] = simulate_linear(g, MU_THESIS, table, protocol=proto, y0=f0,
@@ -267,6 +316,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
     }
     trajs = {}
     for name, ctl in runs.items():
+        prog.step(f"large-signal simulation {name} ({t_final:g} s)")
         tr = simulate_microgrid(params, ctl, t_final=t_final, x0=x0, record_dt=0.05)
         trajs[name] = tr
         print(f"  {name:22s} ({tr.info['time_s']:.1f} s, {tr.info['steps']} steps): "
@@ -301,5 +351,4 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
               f"{MU_THESIS} needs ~60 s; convergence reported, not judged")
     ok = ok and all(np.all(np.isfinite(tr.V_od)) for tr in trajs.values())
     print(f"\nplots and certificates written to {out}")
-    print(f"ch8 example: {'SUCCESS' if ok else 'FAILURE'}")
     return bool(ok)

@@ -25,6 +25,7 @@ __all__ = [
     "plot_residual",
     "plot_margins",
     "run_ch3_example",
+    "ch3_problem_mapping",
 ]
 
 #: ``||e_i||`` printed after Fig. 3.2 for agents 1..4.
@@ -84,6 +85,32 @@ def ch3_cdf_uncertainty(problem=None):
     return Uncertainty.along(problem, {i: ch3_perturbation(i, cdf=True)
                                        for i in range(1, problem.N + 1)},
                              fixed=CH3_FIXED, name="(3.27) + dC, dD, dF")
+
+
+def ch3_problem_mapping(*, cdf: bool = False) -> dict:
+    """The problem file of Example 3.6 (``examples/ch3.yaml``; ``cdf``: ``examples/ch3_cdf.yaml``)
+    from the data above: Example 2.6's agents, the direction (3.27) (with ``cdf`` the uncertain
+    ``C, D, F`` of Section 3.6, output feedback), the fixed entries and the printed gains."""
+    from ..examples import builtin_problem_file
+    from ..model.io import plain
+
+    raw = builtin_problem_file("ch2").raw
+    N = len(raw["agents"])
+    tg = ch3_thesis_gains("output")
+    return {
+        "kind": "robust",
+        "name": "thesis-ch3-cdf" if cdf else "thesis-ch3",
+        "description": ("Example 3.6 (Section 3.6): Example 2.6's agents, perturbation (3.27)"
+                        + (" with the uncertain C, D, F given after Fig. 3.2" if cdf else "")),
+        **{k: raw[k] for k in ("leader", "defaults", "agents", "graph")},
+        "uncertainty": {
+            "name": "(3.27) + dC, dD, dF" if cdf else "(3.27)",
+            "direction": [plain(ch3_perturbation(i, cdf=cdf)) for i in range(1, N + 1)],
+            "fixed": {k: [list(e) for e in v] for k, v in CH3_FIXED.items()},
+        },
+        "thesis_gains": plain({k: tg[k] for k in ("K1", "K2", "J", "G", "P")}),
+        "design": {"feedback": "output" if cdf else "state", "mu": 1.0},
+    }
 
 
 def residual_table(design, *, w0=None) -> list:
@@ -209,6 +236,7 @@ def _margin_table(design) -> str:
 def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
     """Example 3.6: internal model, gains, certificates (exact and fast), margins, residuals,
     simulations and plots.  Prints a report; returns overall success."""
+    from ..progress import Progress
     from ..verify import verify_file
     from .design import design_robust_corp
     from .residual import robust_closed_loop
@@ -218,6 +246,7 @@ def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
     out.mkdir(parents=True, exist_ok=True)
     prob = ch3_problem()
     ok = True
+    prog = Progress("ch3")
     print("== Example 3.6 (thesis ch. 3): robust CORP with a p-copy internal model ==")
 
     cases = [
@@ -237,6 +266,7 @@ def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
     designs = {}
     for key, fb, unc, gains, label in cases:
         opts = {"gains": gains} if gains is not None else {}
+        prog.step(label)
         d = design_robust_corp(prob, fb, unc, **opts)
         designs[key] = d
         if key == "thesis_state":
@@ -279,6 +309,7 @@ def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
                 ok = False
         ok = ok and exact.ok and fast.ok
 
+    prog.step("residual error (3.26) and its simulation")
     print("\n-- residual error (3.26): output feedback, thesis gains, (3.27) + dC, dD, dF --")
     dcdf = designs["thesis_output_cdf"]
     rows = residual_table(dcdf)
@@ -301,6 +332,7 @@ def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
     ok = ok and m.ok
 
     print("\n-- simulations and plots --")
+    prog.step("simulations and plots")
     figs = []
     for key, fig, title in (
             ("thesis_state", "fig3_1_state_feedback.png",
@@ -321,7 +353,4 @@ def run_ch3_example(out_dir: Path, *, t_final: float = 40.0) -> bool:
                              title="State feedback, thesis gains: abscissa along (3.27), "
                                    "theta in [-1, 1]"))
     print("plots: " + ", ".join(f.name for f in figs))
-    print("\n== summary ==")
-    print(f"certificates verify (exact and fast), certified eps <= exact limit, residual "
-          f"simulation within 1 %: {'OK' if ok else 'FAILED'}")
     return ok

@@ -59,7 +59,7 @@ def load_delay_file(path) -> tuple:
 
     path = Path(path)
     data = read_mapping(path, what="delay file", hint="with keys A0, Ad, ...")
-    reject_unknown(data, DELAY_FILE_KEYS, source=str(path))
+    reject_unknown(data, DELAY_FILE_KEYS, "the top level", str(path))
     for key in ("A0", "Ad"):
         if data.get(key) is None:
             raise InputValueError(f"{path}: missing key {key!r}")

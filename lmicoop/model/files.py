@@ -7,7 +7,6 @@ YAML is read with ``yaml.safe_load`` only: loading never executes anything.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable
 from pathlib import Path
 
 from ..errors import InputValueError
@@ -57,11 +56,15 @@ def read_mapping(path, *, what: str = "input file", hint: str = "") -> dict:
     return data
 
 
-def reject_unknown(data: dict, known: Iterable[str], *, source: str, where: str = "") -> None:
-    """Raise a one-line :class:`InputValueError` naming the unknown keys and the known ones."""
-    known = list(known)
-    unknown = sorted(str(k) for k in data if k not in known)
-    if unknown:
-        at = f" {where}" if where else ""
-        raise InputValueError(f"{source}:{at} unknown key(s) {', '.join(unknown)}; known: "
-                              f"{', '.join(sorted(map(str, known)))}")
+def reject_unknown(d, allowed, where: str, source: str) -> dict:
+    """``d`` itself if it is a mapping with only ``allowed`` keys (``{}`` for ``None``), else
+    a one-line :class:`InputValueError` naming the unknown keys and the known ones."""
+    if d is None:
+        return {}
+    if not isinstance(d, dict):
+        raise InputValueError(f"{source}: {where} must be a mapping")
+    bad = sorted(str(k) for k in set(d) - set(allowed))
+    if bad:
+        raise InputValueError(f"{source}: {where}: unknown key(s) {bad}; known: "
+                              f"{sorted(allowed)}")
+    return d

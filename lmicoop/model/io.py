@@ -25,13 +25,14 @@ YAML is read with ``yaml.safe_load`` only: loading never executes anything.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 
 from ..errors import DimensionError, InputValueError
+from .files import read_mapping as _read_mapping
+from .files import reject_unknown
 from .graphs import Digraph
 from .problems import CORP
 from .systems import Agent, Exosystem
@@ -44,7 +45,6 @@ __all__ = ["load_problem_file", "load_problem", "problem_from_dict", "ProblemFil
 _TOP = {"name", "leader", "defaults", "agents", "graph", "gains", "thesis_gains", "design",
         "description"}
 _AGENT = {"A", "B", "C", "D", "E", "F", "Cw", "Cx", "name"}
-MAX_PROBLEM_BYTES = 16 * 1024 * 1024
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,19 +126,6 @@ def _need(d: dict, key: str, where: str, source: str = "problem file"):
     if not isinstance(d, dict) or key not in d:
         raise InputValueError(f"{source}: {where} needs the key '{key}'")
     return d[key]
-
-
-def reject_unknown(d, allowed, where: str, source: str) -> dict:
-    """``d`` itself if it is a mapping with only ``allowed`` keys, else a one-line error."""
-    if d is None:
-        return {}
-    if not isinstance(d, dict):
-        raise InputValueError(f"{source}: {where} must be a mapping")
-    bad = sorted(str(k) for k in set(d) - set(allowed))
-    if bad:
-        raise InputValueError(f"{source}: {where}: unknown key(s) {bad}; known: "
-                              f"{sorted(allowed)}")
-    return d
 
 
 def agent_index(i, N: int, where: str, source: str) -> int:
@@ -232,27 +219,8 @@ def problem_from_dict(data: dict, *, source: str = "problem") -> ProblemFile:
 
 
 def read_mapping(path) -> dict:
-    """The parsed mapping of a YAML (``.yaml``/``.yml``) or JSON file, read safely."""
-    path = Path(path)
-    try:
-        if path.stat().st_size > MAX_PROBLEM_BYTES:
-            raise InputValueError(f"{path}: problem file too large")
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputValueError(f"cannot read problem file {path}: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise InputValueError(f"{path}: not UTF-8 text") from None
-    try:
-        if path.suffix.lower() == ".json":
-            data = json.loads(text)
-        else:
-            data = yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as exc:
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InputValueError(f"{path}: cannot parse ({first})") from None
-    if not isinstance(data, dict):
-        raise InputValueError(f"{path}: the top level must be a mapping")
-    return data
+    """The parsed mapping of a YAML (``.yaml``/``.yml``) or JSON problem file, read safely."""
+    return _read_mapping(path, what="problem file")
 
 
 def load_problem(path):

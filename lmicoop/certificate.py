@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .claims import Claim, Constraint
+from .claims import Claim, Constraint, sense_rule
 from .errors import CertificateFormatError
 
 __all__ = ["Certificate", "CERTIFICATE_VERSION", "MAX_FILE_BYTES", "canonical_hash",
@@ -324,12 +324,11 @@ class Certificate:
                     raise CertificateFormatError(
                         f"{source}: claim '{claim.name}', constraint '{con.name}', margin: {exc}"
                     ) from None
-                rule = {"<": m > 0, ">": m > 0, "<=": m == 0, ">=": m == 0, "norm<=": m >= 0}
-                if not rule[con.sense]:
-                    need = {"<": "> 0", ">": "> 0", "<=": "= 0", ">=": "= 0", "norm<=": ">= 0"}
+                why = sense_rule(con.sense, m, con.expr)
+                if why is not None:
                     raise CertificateFormatError(
-                        f"{source}: claim '{claim.name}', constraint '{con.name}': sense "
-                        f"{con.sense!r} needs a margin {need[con.sense]}, got {con.margin!r}")
+                        f"{source}: claim '{claim.name}', constraint '{con.name}': "
+                        f"{why}"[:400])
                 try:
                     r, c = infer_shape(con.expr, shapes)
                 except CertificateFormatError as exc:

@@ -13,6 +13,12 @@ sense        meaning proved by :mod:`lmicoop.verify`
 ``"<="``     ``expr`` negative semidefinite (margin 0)
 ``">="``     ``expr`` positive semidefinite (margin 0)
 ``"norm<="`` ``||expr||_F <= margin`` (e.g. a residual of the regulator equations)
+``"root"``   (op ``delay_char``) a characteristic root ``s`` of the delay system in the
+             stored box with ``Re s >= margin > 0`` (:mod:`lmicoop.verification.roots`)
+``"segment-hurwitz"``   (op ``segment``) ``A + t D`` Hurwitz for every ``t in [lo, hi]``
+             (margin 0; exact guardian-map decision, :mod:`lmicoop.verification.segment`)
+``"segment-unstable"``  (op ``segment``) ``A + t D`` not Hurwitz for some ``t in [lo, hi]``
+             (margin 0; exact)
 ===========  ==========================================================
 
 Claims are built by the synthesis modules and never talk about solver variables.
@@ -25,9 +31,37 @@ from fractions import Fraction
 
 from .errors import InputValueError
 
-__all__ = ["Constraint", "Claim", "SENSES", "number_str"]
+__all__ = ["Constraint", "Claim", "SENSES", "SPECIAL_SENSES", "number_str", "sense_rule"]
 
-SENSES = ("<", ">", "<=", ">=", "norm<=")
+#: [two-sided] senses decided by a dedicated decider, each with its top-level op
+SPECIAL_SENSES = {"root": "delay_char", "segment-hurwitz": "segment",
+                  "segment-unstable": "segment"}
+
+SENSES = ("<", ">", "<=", ">=", "norm<=", *SPECIAL_SENSES)
+
+_NEED = {"<": "> 0", ">": "> 0", "<=": "= 0", ">=": "= 0", "norm<=": ">= 0", "root": "> 0",
+         "segment-hurwitz": "= 0", "segment-unstable": "= 0"}
+
+
+def sense_rule(sense: str, margin, expr) -> str | None:
+    """Why ``(sense, margin, expr)`` is not a well-formed constraint, or None.
+
+    The margin rule of each sense (``"<"``: ``margin > 0``, ...) and the pairing of the
+    special senses with their top-level ops (a ``"root"`` constraint is a ``delay_char``
+    tree and a ``delay_char`` tree is only ever a ``"root"`` constraint; likewise
+    ``segment``).  Used on load of both certificate formats.
+    """
+    ok = {">": margin > 0, "<": margin > 0, "root": margin > 0, "norm<=": margin >= 0}
+    if not ok.get(sense, margin == 0):
+        return f"sense {sense!r} needs a margin {_NEED[sense]}, got {margin}"
+    op = expr.get("op") if isinstance(expr, dict) else None
+    want = SPECIAL_SENSES.get(sense)
+    if want is not None and op != want:
+        return f"sense {sense!r} needs an expression with op {want!r} at its root"
+    if want is None and op in SPECIAL_SENSES.values():
+        return f"op {op!r} belongs to the sense(s) " + ", ".join(
+            repr(k) for k, v in SPECIAL_SENSES.items() if v == op)
+    return None
 
 
 def number_str(x) -> str:

@@ -173,6 +173,14 @@ def _decide_constraint(con, env, mode: str):
     rows, cols = _shape_of(con, env)
     use = mode if mode != "auto" else ("exact" if rows <= EXACT_AUTO_LIMIT else "fast")
     ctx = f"constraint '{con.name}'"
+    if con.sense == "root":  # [two-sided] a characteristic root of a delay system
+        from .verification.roots import decide_root_constraint
+
+        return decide_root_constraint(con, env, margin), use
+    if con.sense in ("segment-hurwitz", "segment-unstable"):  # [two-sided] guardian map
+        from .verification.segment import decide_segment_constraint
+
+        return decide_segment_constraint(con, env), use
     from .verification.sparse_decide import maybe_decide  # large sparse blocks (issue 8)
 
     if (d := maybe_decide(con, env, margin, use, rows)) is not None:

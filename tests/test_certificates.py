@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 
 import lmicoop as lc
 from lmicoop.certificate import MAX_FILE_BYTES, canonical_hash
+from lmicoop.claims import SPECIAL_SENSES
 from lmicoop.verification.exact_matrix import decode_matrix
 
 
@@ -158,6 +159,15 @@ def _delay_at_h():
                          method="jensen").certificate
 
 
+def _delay_instability():
+    """Ex1 just above its delay margin (6.172581): a verified root with Re s > 0."""
+    from lmicoop.delay import DelaySystem
+    from lmicoop.delay.refute import delay_instability_certificate
+
+    sys = DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]])
+    return delay_instability_certificate(sys, 6.18).certificate
+
+
 def _ch8_lk():
     from lmicoop import microgrid as mg
 
@@ -201,6 +211,7 @@ SUITE = {
     "delay-ex1-wirtinger": (_delay_ex1, "delay-max-h", ALL_MODES, 10),
     "delay-ex1-gain": (_delay_gain, "delay-max-gain", ALL_MODES, 10),
     "delay-ex1-at-h": (_delay_at_h, "delay-at-h", ALL_MODES, 10),
+    "delay-ex1-instability": (_delay_instability, "delay-instability", ALL_MODES, 10),
     "ch8-positive": (_ch8_positive, "microgrid-positive-delay", ALL_MODES, 10),
     "ch8-lk": (_ch8_lk, "microgrid-lk-delay", ALL_MODES, 6),
 }
@@ -332,7 +343,7 @@ def _falsify_margin(d, claim_name):
     for c in d["claims"]:
         if c["name"] == claim_name:
             for k in c["constraints"]:
-                if k["sense"] in ("<", ">"):
+                if k["sense"] in ("<", ">", "root"):
                     k["margin"] = "1000000"
                     return True
                 if k["sense"] == "norm<=":
@@ -616,6 +627,41 @@ def _float_value(cert, con, env):
     return np.asarray(V, dtype=float), float(np.linalg.norm(np.asarray(E, dtype=float)))
 
 
+def _special_true_by_floats(con, env, res):
+    """Independent float check of a proved special claim: the root (numpy Newton from the
+    box centre) lies in the box with Re s >= margin; a Hurwitz segment has Hurwitz samples;
+    an unstable point has an eigenvalue with Re >= 0 (up to rounding)."""
+    from lmicoop.verification.expr_float import eval_float
+    from lmicoop.verification.numbers import parse_number
+
+    def val(tree):
+        return np.asarray(eval_float(tree, env)[0], dtype=float)
+
+    node = con.expr
+    if con.sense == "root":
+        mats = [val(a) for a in node["A"]]
+        taus = [float(val(t)[0, 0]) for t in node["tau"]]
+        (rl, rh), (il, ih) = val(node["box"])
+        n = mats[0].shape[0]
+        s = complex(0.5 * (rl + rh), 0.5 * (il + ih))
+        for _ in range(60):
+            D = s * np.eye(n) - mats[0] - sum(A * np.exp(-s * t) for A, t in zip(mats[1:], taus))
+            Dp = np.eye(n) + sum(t * A * np.exp(-s * t) for A, t in zip(mats[1:], taus))
+            s = s - 1.0 / np.trace(np.linalg.solve(D, Dp))
+        slack = 1e-7 * (1 + abs(s))
+        assert rl - slack <= s.real <= rh + slack and il - slack <= s.imag <= ih + slack, s
+        assert s.real >= float(parse_number(con.margin)) - slack, (s, con.margin)
+        return
+    A, Dm = val(node["A"]), val(node["D"])
+    lo, hi = float(val(node["lo"])[0, 0]), float(val(node["hi"])[0, 0])
+    absc = [max(np.linalg.eigvals(A + t * Dm).real) for t in np.linspace(lo, hi, 41)]
+    tol = 1e-7 * max(1.0, np.linalg.norm(A) + np.linalg.norm(Dm) * max(abs(lo), abs(hi)))
+    if con.sense == "segment-hurwitz":
+        assert max(absc) < tol, (con.name, max(absc))
+    elif lo == hi:
+        assert absc[0] > -tol, (con.name, absc[0])
+
+
 def _true_by_floats(cert, rep):
     """Independent float sanity check of every proved constraint (eigenvalues via numpy)."""
     from lmicoop.verification.numbers import parse_number
@@ -627,6 +673,10 @@ def _true_by_floats(cert, rep):
         r = rep[c.name]
         for con, res in zip(c.constraints, r.constraints):
             if res.status != "proved":
+                continue
+            if con.sense in SPECIAL_SENSES:
+                _special_true_by_floats(con, env, res)
+                checked += 1
                 continue
             F, err = _float_value(cert, con, env)
             if not np.all(np.isfinite(F)) or not np.isfinite(err):

@@ -35,7 +35,7 @@ from ..certificate import (
     read_limited,
     write_atomic,
 )
-from ..claims import Claim
+from ..claims import SPECIAL_SENSES, Claim, sense_rule
 from ..errors import CertificateFormatError, InputValueError
 
 __all__ = ["StructuredCertificate", "STRUCTURED_VERSION", "load_certificate"]
@@ -196,11 +196,15 @@ class StructuredCertificate:
                 parse_number(val)
             for con in claim.constraints:
                 m = parse_number(con.margin)
-                rule = {"<": m > 0, ">": m > 0, "<=": m == 0, ">=": m == 0, "norm<=": m >= 0}
-                if not rule[con.sense]:
+                if con.sense in SPECIAL_SENSES:  # [two-sided] dense certificates only
                     raise CertificateFormatError(
                         f"{source}: claim '{claim.name}', constraint '{con.name}': sense "
-                        f"{con.sense!r} with margin {con.margin!r}")
+                        f"{con.sense!r} is not available in structured certificates")
+                why = sense_rule(con.sense, m, con.expr)
+                if why is not None:
+                    raise CertificateFormatError(
+                        f"{source}: claim '{claim.name}', constraint '{con.name}': sense "
+                        f"{con.sense!r} with margin {con.margin!r} ({why})"[:400])
                 r, c = infer_shape_sparse(con.expr, shapes, int_vectors=iv,
                                           context=f"claim '{claim.name}', constraint "
                                                   f"'{con.name}'")

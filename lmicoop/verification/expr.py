@@ -71,7 +71,8 @@ from .exact_matrix import ExactMatrix
 from .numbers import format_fraction, parse_number
 
 __all__ = [
-    "MAX_DEPTH", "MAX_NODES", "MAX_RESULT_DIM", "MAX_RESULT_ENTRIES", "OPS", "infer_shape",
+    "MAX_DEPTH", "MAX_NODES", "MAX_RESULT_DIM", "MAX_RESULT_ENTRIES", "OPS", "SPECIAL_OPS",
+    "infer_shape", "delay_char", "segment",
     "eval_exact", "matrix_names", "mat", "eye", "zeros", "add", "sub", "neg", "matmul", "scale",
     "T", "sym", "kron", "blkdiag", "block", "expm", "contains_expm", "UNIT_ROUNDOFF", "ETA",
 ]
@@ -123,7 +124,17 @@ OPS: dict[str, frozenset[str]] = {
     # string.  It has no exact rational value: eval_float encloses it rigorously (python-flint
     # arb_mat.exp), eval_ball returns an exact center and a rigorous radius, eval_exact refuses.
     "expm": frozenset({"op", "arg", "t"}),
+    # [two-sided, issue 15] top-level ops of the special senses (only at the root of a tree):
+    # the characteristic matrix sI - A0 - sum_k A_k exp(-s tau_k) of a delay system with a
+    # complex box (sense "root", lmicoop.verification.roots), and the segment A + t D,
+    # t in [lo, hi] (senses "segment-hurwitz" / "segment-unstable",
+    # lmicoop.verification.segment).  No evaluator computes them; their deciders do.
+    "delay_char": frozenset({"op", "A", "tau", "box"}),
+    "segment": frozenset({"op", "A", "D", "lo", "hi"}),
 }
+
+#: the special top-level ops and the sense each one belongs to
+SPECIAL_OPS = {"delay_char": ("root",), "segment": ("segment-hurwitz", "segment-unstable")}
 
 
 MAX_EXPM_DIM = 400
@@ -225,6 +236,18 @@ def expm(a: dict, t: Fraction | int | str = 1) -> dict:
     else:
         ts = format_fraction(t)
     return {"op": "expm", "arg": a, "t": ts}
+
+
+def delay_char(A: Sequence[dict], tau: Sequence[dict], box: dict) -> dict:
+    """[two-sided] ``sI - A[0] - sum_k A[k] exp(-s tau[k-1])`` with a complex box (2x2 tree
+    ``[[re_lo, re_hi], [im_lo, im_hi]]``); the root of a ``"root"`` constraint."""
+    return {"op": "delay_char", "A": list(A), "tau": list(tau), "box": box}
+
+
+def segment(A: dict, D: dict, lo: dict, hi: dict) -> dict:
+    """[two-sided] The segment ``A + t D``, ``t in [lo, hi]`` (1x1 trees); the root of a
+    ``"segment-hurwitz"`` / ``"segment-unstable"`` constraint."""
+    return {"op": "segment", "A": A, "D": D, "lo": lo, "hi": hi}
 
 
 def contains_expm(tree: Any) -> bool:
@@ -359,6 +382,8 @@ def _shape(
         if r != c:
             raise _fail(ctx, path, f"'laplacian' needs a square argument, got ({r}, {c})")
         return r, c
+    if op in SPECIAL_OPS:  # [two-sided]
+        return _special_shape(node, op, sub_shape, ctx, path)
     if op == "expm":  # [switching]
         r, c = sub_shape(node["arg"], "arg")
         if r != c:
@@ -447,6 +472,45 @@ def _shape(
     return _check_size(ctx, path, sum(heights), sum(widths))
 
 
+def _special_shape(node: dict, op: str, sub_shape, ctx: str, path: str) -> tuple[int, int]:
+    """[two-sided] Shapes of ``delay_char`` / ``segment`` (allowed only at the root)."""
+    if path:
+        raise _fail(ctx, path, f"'{op}' is only allowed at the root of a constraint")
+
+    def square(child, part):
+        r, c = sub_shape(child, part)
+        if r != c or r == 0:
+            raise _fail(ctx, path, f"'{op}': {part} must be a non-empty square matrix, got "
+                                   f"({r}, {c})")
+        return r
+
+    def scalar(child, part):
+        if sub_shape(child, part) != (1, 1):
+            raise _fail(ctx, path, f"'{op}': {part} must be 1x1")
+
+    if op == "segment":
+        n = square(node["A"], "A")
+        if square(node["D"], "D") != n:
+            raise _fail(ctx, path, "'segment': A and D differ in size")
+        scalar(node["lo"], "lo")
+        scalar(node["hi"], "hi")
+        return n, n
+    A, tau = node["A"], node["tau"]
+    if not isinstance(A, list) or len(A) < 2 or not isinstance(tau, list) \
+            or len(tau) != len(A) - 1:
+        raise _fail(ctx, path, "'delay_char': A must list A0, A1, ..., AK (K >= 1) and tau "
+                               "the K delays")
+    sizes = {square(a, f"A[{i}]") for i, a in enumerate(A)}
+    if len(sizes) != 1:
+        raise _fail(ctx, path, "'delay_char': the matrices A_k differ in size")
+    for i, t in enumerate(tau):
+        scalar(t, f"tau[{i}]")
+    if sub_shape(node["box"], "box") != (2, 2):
+        raise _fail(ctx, path, "'delay_char': box must be 2x2 [[re_lo, re_hi], [im_lo, im_hi]]")
+    n = sizes.pop()
+    return n, n
+
+
 def infer_shape(
     tree: Any, shapes: Mapping[str, tuple[int, int]], *, context: str = "expression"
 ) -> tuple[int, int]:
@@ -495,6 +559,10 @@ def matrix_names(tree: Any) -> set[str]:
             for r in node["rows"]:
                 if isinstance(r, list):
                     stack.extend(r)
+        if node.get("op") in SPECIAL_OPS:  # [two-sided]
+            for key in ("A", "tau", "D", "box", "lo", "hi"):
+                v = node.get(key)
+                stack.extend(v if isinstance(v, list) else [v])
     return out
 
 

@@ -1,0 +1,225 @@
+"""Instability certificates for delay systems: a verified characteristic root with ``Re s > 0``.
+
+The other side of :func:`~lmicoop.delay.search.certify_max_delay`: at a given delay scale
+``h`` (constant delays ``tau_k = r_k h``), :func:`delay_instability_certificate` takes the
+rightmost root of the spectral method (:func:`~lmicoop.delay.spectrum.rightmost_roots`:
+collocation + Newton, floating point), encloses it rigorously (Krawczyk test in ball
+arithmetic, :mod:`lmicoop.verification.roots`) and writes a certificate of kind
+``delay-instability``: the system data ``A0, A1, ..., AK``, the 1x1 matrix ``h``, the box
+``[[re_lo, re_hi], [im_lo, im_hi]]`` and one claim
+
+    ``det(s I - A0 - sum_k A_k e^{-s r_k h}) = 0`` *for some* ``s`` *in the box, with*
+    ``Re s >= margin > 0``
+
+(constraint sense ``"root"``; the delays are the trees ``scale(r_k, h)``, so editing ``h``,
+a ratio, a matrix or the box changes what is checked).  ``lmicoop verify`` re-derives the
+enclosure from these data alone.  Such a root gives the solution ``x(t) = Re(e^{st} v)``,
+which grows like ``e^{margin t}``: the system is unstable at this ``h`` (for constant delays,
+and therefore for every class of time-varying delays that contains the constant one).
+
+:func:`instability_above` searches the smallest certifiable ``h`` just above a crossing of
+the spectral method (``h* (1 + d)`` for ``d = 1e-6, 1e-5, ...``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+
+from ..claims import Claim, Constraint, number_str
+from ..errors import CertificateError, InputValueError
+from ..results import ResultProtocol
+from ..validation import check_scalar
+from ..verification import expr as E
+from .systems import DelaySystem
+
+__all__ = ["DelayInstability", "delay_instability_certificate", "instability_above",
+           "REFUTE_STEPS"]
+
+#: relative steps above a spectral crossing tried by :func:`instability_above`
+REFUTE_STEPS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
+
+
+@dataclass(frozen=True, eq=False)
+class DelayInstability(ResultProtocol):
+    """A verified characteristic root with ``Re s > 0`` at delay scale ``h``.
+
+    Attributes
+    ----------
+    h : float
+        Delay scale (constant delays ``tau_k = r_k h``).
+    gain : float or None
+        The gain ``mu`` of the family the system came from (gain brackets), else None.
+    root : complex
+        Floating-point root (Newton), inside the certified box.
+    box : tuple of float
+        ``(re_lo, re_hi, im_lo, im_hi)`` stored in the certificate.
+    growth : float
+        Certified lower bound of ``Re s`` (the margin the verifier proved, rounded down).
+    certificate : Certificate
+        Kind ``delay-instability``; verified before it is returned.
+    verification : VerificationReport
+    system_name : str
+    """
+
+    _SUMMARY = (("h (unstable)", "h"), ("gain", "gain"), ("Re s >=", "growth"),
+                ("root", "root"))
+
+    h: float
+    gain: float | None
+    root: complex
+    box: tuple
+    growth: float
+    certificate: object
+    verification: object
+    system_name: str = ""
+
+    def __repr__(self) -> str:
+        g = "" if self.gain is None else f", gain={self.gain:.8g}"
+        return (f"DelayInstability(h={self.h:.10g}{g}, root={self.root:.6g}, "
+                f"Re s >= {self.growth:.3g}, verified={self.verification.ok})")
+
+
+def _exact(a) -> list:
+    return [[Fraction(float(x)) for x in row] for row in np.atleast_2d(np.asarray(a, float))]
+
+
+def _down(x: float) -> float:
+    return float(np.nextafter(x, -np.inf))
+
+
+def _up(x: float) -> float:
+    return float(np.nextafter(x, np.inf))
+
+
+def _pick_root(system: DelaySystem, h: float) -> complex:
+    from .spectrum import rightmost_roots
+
+    roots = rightmost_roots(system, h, count=6)
+    best = max(roots, key=lambda z: (round(z.real, 12), z.imag))
+    return complex(best.real, abs(best.imag))
+
+
+def delay_instability_certificate(system: DelaySystem, h: float, *, root: complex | None = None,
+                                  gain: float | None = None, margin_fraction: float = 0.5,
+                                  verify_mode: str = "auto") -> DelayInstability:
+    """Certify that ``system`` is unstable at the constant delay scale ``h``.
+
+    Parameters
+    ----------
+    system : DelaySystem
+    h : float
+        Delay scale, ``>= 0`` (``tau_k = r_k h``).
+    root : complex, optional
+        Approximate root to enclose (default: the rightmost root of
+        :func:`~lmicoop.delay.spectrum.rightmost_roots`, upper half-plane).
+    gain : float, optional
+        Recorded in the certificate (a member of a gain family).
+    margin_fraction : float
+        The claimed margin is this fraction of the certified ``Re s`` (in ``(0, 1]``).
+    verify_mode : {"auto", "exact", "fast"}
+
+    Returns
+    -------
+    DelayInstability
+
+    Raises
+    ------
+    CertificateError
+        No root with ``Re s > 0`` near the guess, or the Krawczyk test fails (e.g. a multiple
+        root), or the certificate does not verify.
+    """
+    from ..certificate import Certificate
+    from ..verification.roots import enclose_delay_root
+    from .bound import _system_dict
+
+    if not isinstance(system, DelaySystem):
+        raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
+    h = check_scalar(h, name="h", low=0.0)
+    frac = check_scalar(margin_fraction, name="margin_fraction", low=0.0, high=1.0,
+                        strict_low=True)
+    s0 = _pick_root(system, h) if root is None else complex(root)
+    if not s0.real > 0:
+        raise CertificateError(f"{system.name}: no characteristic root with Re s > 0 at h = "
+                               f"{h:.10g} (rightmost {s0:.6g}); nothing to certify as unstable")
+    mats_f = [system.A0, *system.Ad]
+    exact = [_exact(a) for a in mats_f]
+    hq = Fraction(h)
+    taus = [Fraction(float(r)) * hq for r in system.ratios]
+    enc = enclose_delay_root(exact, taus, s0)
+    if enc is None:
+        raise CertificateError(f"{system.name}: the Krawczyk test fails at h = {h:.10g} near "
+                               f"s = {s0:.6g} (multiple or ill-conditioned root?)")
+    rl, rh, il, ih = (float(x) for x in enc)
+    if not rl > 0:
+        raise CertificateError(f"{system.name}: the enclosed root at h = {h:.10g} is not "
+                               f"certified in Re s > 0 (Re s in [{rl:.3g}, {rh:.3g}])")
+    s = complex(0.5 * (rl + rh), 0.5 * (il + ih))
+    w = 1e-9 * (1.0 + abs(s))
+    box = (_down(rl - min(w, 0.5 * rl)), _up(rh + w), _down(il - w), _up(ih + w))
+    margin = _down(frac * rl)
+    names = [f"A{k}" for k in range(len(mats_f))]
+    mats = {nm: np.asarray(a, float) for nm, a in zip(names, mats_f)}
+    mats["h"] = np.array([[h]])
+    mats["box"] = np.array([[box[0], box[1]], [box[2], box[3]]])
+    tau_trees = [E.scale(number_str(float(r)), E.mat("h")) for r in system.ratios]
+    con = Constraint("characteristic_root",
+                     E.delay_char([E.mat(nm) for nm in names], tau_trees, E.mat("box")),
+                     "root", number_str(margin))
+    g = "" if gain is None else f" (gain {gain:.10g})"
+    claim = Claim(
+        name="delay_unstable",
+        reference="characteristic equation of x' = A0 x + sum_k A_k x(t - r_k h) (constant "
+                  "delays); Krawczyk (1969) / Moore (1977) in ball arithmetic",
+        kind="instability",
+        values={"h": h, "re_s": s.real, "im_s": s.imag, "growth_rate": margin,
+                **({} if gain is None else {"gain": gain})},
+        statement=(f"{system.name}{g} at h = {h:.12g}: det(s I - A0 - sum_k A_k exp(-s r_k h)) "
+                   "= 0 for some s in the stored box with Re s >= margin > 0, so "
+                   "x(t) = Re(exp(s t) v) is a solution growing like exp(margin t): the system "
+                   "is unstable at this h")[:2000],
+        constraints=(con,))
+    problem = {"system": _system_dict(system), "h": float(h).hex(),
+               "gain": None if gain is None else float(gain).hex(),
+               "root_estimate": [float(s0.real).hex(), float(s0.imag).hex()]}
+    provenance = {"generator": "lmicoop.delay.refute",
+                  "method": "spectral collocation + Newton (rightmost_roots), Krawczyk "
+                            "enclosure (python-flint acb, lmicoop.verification.roots)"}
+    title = f"{system.name}: unstable at h = {h:.10g}{g} (a characteristic root in Re s > 0)"
+    cert = Certificate.build(kind="delay-instability", title=title[:500], matrices=mats,
+                             claims=[claim], problem=problem, provenance=provenance)
+    ver = cert.verify(mode=verify_mode)
+    if not ver.ok:
+        raise CertificateError(f"the delay-instability certificate of {system.name!r} at h = "
+                               f"{h:.10g} does not verify ({', '.join(ver.failed)})")
+    cm = ver["delay_unstable"].constraints[0].certified_margin
+    growth = float(Fraction(cm)) if cm is not None else margin
+    return DelayInstability(h=float(h), gain=gain, root=s, box=box, growth=_down(growth),
+                            certificate=cert, verification=ver, system_name=system.name)
+
+
+def instability_above(system_at, x_star: float, *, steps=REFUTE_STEPS, h: float | None = None,
+                      verify_mode: str = "auto"):
+    """The first ``x = x_star (1 + d)`` (``d`` in ``steps``) at which instability is certified.
+
+    ``system_at(x)`` gives ``(system, h, gain)``: for a delay search ``x`` is ``h``, for a gain
+    search the gain.  Returns ``(DelayInstability, tried)`` with the list of points tried;
+    the result is None when no point could be certified.
+    """
+    tried = []
+    for d in steps:
+        x = float(x_star) * (1.0 + d)
+        if not math.isfinite(x):
+            break
+        system, hh, gain = system_at(x)
+        try:
+            res = delay_instability_certificate(system, hh, gain=gain, verify_mode=verify_mode)
+        except CertificateError as exc:
+            tried.append({"x": x, "certified": False, "reason": str(exc)[:200]})
+            continue
+        tried.append({"x": x, "certified": True, "growth": res.growth})
+        return res, tried
+    return None, tried

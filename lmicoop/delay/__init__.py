@@ -17,6 +17,8 @@ Modules: :mod:`~lmicoop.delay.systems` (delay systems; observer error (7.4), pre
 :mod:`~lmicoop.delay.solve` (solve a program, re-check its point without the solver),
 :mod:`~lmicoop.delay.bound` (:class:`DelayBound` and its certificate),
 :mod:`~lmicoop.delay.search` (the certified searches ``certify_*``),
+:mod:`~lmicoop.delay.refute` (instability certificates: a verified root with ``Re s > 0``),
+:mod:`~lmicoop.delay.bracket` (two-sided margins ``certified <= true <= refuted``),
 :mod:`~lmicoop.delay.spectrum` (exact delay margins, characteristic roots),
 :mod:`~lmicoop.delay.closed_forms` (the thesis's closed-form bounds of ch. 6-7),
 :mod:`~lmicoop.delay.simulate` (delay-differential simulation), :mod:`~lmicoop.delay.cli`
@@ -25,6 +27,7 @@ examples, ``lmicoop example ch6|ch7``).
 """
 
 from .bound import DelayBound
+from .bracket import BracketReport, DelayBracket, bracket_max_delay, bracket_max_gain
 from .closed_forms import (
     D_bar_711,
     ThesisDelayExample,
@@ -49,6 +52,7 @@ from .closed_forms import (
     thesis_example_ch7,
 )
 from .lk import METHODS, delay_lmi_program, evaluate_expr
+from .refute import DelayInstability, delay_instability_certificate, instability_above
 from .search import certify_delay, certify_max_delay, certify_max_gain
 from .simulate import DelayTrajectory, simulate_delay
 from .spectrum import (
@@ -69,6 +73,8 @@ from .systems import (
 )
 
 __all__ = [
+    "BracketReport", "DelayBracket", "DelayInstability", "bracket_max_delay",
+    "bracket_max_gain", "delay_instability_certificate", "instability_above",
     "Crossing", "D_bar_711", "DelayBound", "DelaySystem", "DelayTrajectory", "METHODS",
     "ThesisDelayExample", "VARIATIONS", "alpha_lmi", "c0_711", "certify_delay",
     "certify_max_delay", "certify_max_gain", "check_variation", "delay_crossings",

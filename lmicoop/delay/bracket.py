@@ -1,0 +1,304 @@
+"""Two-sided delay and gain margins: a proved "stable" beside a proved "unstable" (issue 15).
+
+:func:`bracket_max_delay` (constant delays) and :func:`bracket_max_gain` return a
+:class:`DelayBracket`:
+
+* ``certified`` — the largest value at which a Lyapunov–Krasovskii certificate proves
+  stability (:func:`~lmicoop.delay.search.certify_max_delay` /
+  :func:`~lmicoop.delay.search.certify_max_gain`, certificate kind ``delay-max-h`` /
+  ``delay-max-gain``);
+* ``refuted`` — a value just above it at which a characteristic root with ``Re s > 0`` is
+  enclosed rigorously (:func:`~lmicoop.delay.refute.delay_instability_certificate`, kind
+  ``delay-instability``), searched from the spectral method's crossing upwards
+  (``x* (1 + d)``, ``d = 1e-6, 1e-5, ...``);
+* ``gap = (refuted - certified) / certified``.
+
+So ``certified <= true <= refuted``, where *true* is the end of the stability interval that
+contains the certified value (stability is proved at ``certified`` and instability at
+``refuted``, so stability is lost somewhere in between).  Where the spectral method finds no
+loss of stability in the searched range (delay-independent stability, or no gain limit below
+``mu_max``), ``refuted`` is None and the note says so; the certified side is still proved.
+For Bessel–Legendre certificates the order is raised (``N = 2, 3, ...`` up to
+``max_order``) until the gap meets ``target_gap``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+from ..errors import InputValueError
+from ..results import ResultProtocol
+from ..validation import check_scalar
+from .bound import DelayBound
+from .refute import REFUTE_STEPS, DelayInstability, instability_above
+from .systems import DelaySystem
+
+__all__ = ["DelayBracket", "BracketReport", "bracket_max_delay", "bracket_max_gain"]
+
+
+@dataclass(frozen=True)
+class BracketReport:
+    """Verification of both sides of a :class:`DelayBracket` (each certificate re-checked)."""
+
+    lower: object
+    upper: object | None
+
+    @property
+    def ok(self) -> bool:
+        return self.lower.ok and (self.upper is None or self.upper.ok)
+
+    def summary(self) -> str:
+        out = ["-- certified side (stable) --", self.lower.summary()]
+        if self.upper is not None:
+            out += ["-- refuted side (unstable) --", self.upper.summary()]
+        return "\n".join(out)
+
+
+@dataclass(frozen=True, eq=False)
+class DelayBracket(ResultProtocol):
+    """``certified <= true <= refuted``: both sides of a delay (or gain) margin, each proved.
+
+    Attributes
+    ----------
+    parameter : {"h", "gain"}
+    certified : float or None
+        Proved stable (the LK bound; None when nothing was certified).
+    refuted : float or None
+        Proved unstable (None: no instability found in the searched range).
+    lower : DelayBound
+        The certified side with its certificate (kind ``delay-max-h`` / ``delay-max-gain``).
+    upper : DelayInstability or None
+        The refuted side with its certificate (kind ``delay-instability``).
+    estimate : float or None
+        The floating-point margin of the spectral method (not a proof; inf when no loss of
+        stability was found).
+    attempts : tuple of dict
+        Every LK search run (method, order, rtol, value, gap) and the refutation points tried.
+    note : str
+    time_s : float
+    system_name : str
+    """
+
+    parameter: str
+    certified: float | None
+    refuted: float | None
+    lower: DelayBound
+    upper: DelayInstability | None
+    estimate: float | None
+    attempts: tuple = ()
+    note: str = ""
+    time_s: float = 0.0
+    system_name: str = ""
+    h: float | None = None
+    info: dict = field(default_factory=dict)
+
+    _SUMMARY = (("certified (stable)", "certified"), ("refuted (unstable)", "refuted"),
+                ("gap", "gap"), ("spectral estimate", "estimate"))
+
+    @property
+    def gap(self) -> float | None:
+        """``(refuted - certified) / certified`` (None when a side is missing)."""
+        if self.certified is None or self.refuted is None or self.certified <= 0:
+            return None
+        return (self.refuted - self.certified) / self.certified
+
+    @property
+    def certificate(self):
+        """The certificate of the certified (stable) side."""
+        return self.lower.certificate
+
+    @property
+    def refutation(self):
+        """The certificate of the refuted (unstable) side, or None."""
+        return None if self.upper is None else self.upper.certificate
+
+    @property
+    def certificates(self) -> tuple:
+        return tuple(c for c in (self.certificate, self.refutation) if c is not None)
+
+    def verify(self, mode: str = "auto") -> BracketReport:
+        """Re-check both certificates from their stored data (no solver)."""
+        from ..errors import CertificateError
+
+        if self.certificate is None:
+            raise CertificateError("nothing was certified: the bracket has no stable side")
+        up = None if self.refutation is None else self.refutation.verify(mode=mode)
+        return BracketReport(self.certificate.verify(mode=mode), up)
+
+    def summary(self) -> str:
+        """``certified <= true <= refuted`` with the gap and both certificates."""
+        p = "h" if self.parameter == "h" else "mu"
+        lo = "-" if self.certified is None else f"{self.certified:.8g}"
+        hi = "none found" if self.refuted is None else f"{self.refuted:.8g}"
+        order = f" N={self.lower.order}" if self.lower.method == "bessel-legendre" else ""
+        where = "" if self.parameter == "h" else f" at h = {self.h:.6g}"
+        lines = [f"DelayBracket ({self.system_name}{where})",
+                 f"  certified (stable)    {p} = {lo}   [{self.lower.method}{order}; "
+                 f"{'-' if self.certificate is None else self.certificate.kind}]"]
+        if self.upper is not None:
+            lines.append(f"  refuted (unstable)    {p} = {hi}   [delay-instability: root "
+                         f"{self.upper.root.real:.4g}{self.upper.root.imag:+.6g}j, "
+                         f"Re s >= {self.upper.growth:.3g}]")
+            g = self.gap
+            lines.append(f"  {lo} <= true {p} <= {hi}   gap {100 * g:.3g} %"
+                         if g is not None else f"  {lo} <= true {p} <= {hi}")
+        else:
+            lines.append(f"  refuted (unstable)    none: {self.note}")
+        if self.estimate is not None:
+            lines.append(f"  spectral estimate     {p} = {self.estimate:.8g} (floating point, "
+                         "not a proof)")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        d = super().to_dict()
+        d.update({"parameter": self.parameter, "note": self.note, "h": self.h,
+                  "refutation": None if self.refutation is None else {
+                      "kind": self.refutation.kind,
+                      "sha256": self.refutation.to_dict()["sha256"]},
+                  "attempts": [dict(a) for a in self.attempts]})
+        return d
+
+
+def _check_gap(target_gap) -> float:
+    return check_scalar(target_gap, name="target_gap", low=0.0, strict_low=True, high=1.0)
+
+
+def _orders(method: str, order: int | None, max_order: int):
+    if method != "bessel-legendre":
+        return [order]
+    first = 2 if order is None else int(order)
+    return list(range(first, max(first, int(max_order)) + 1))
+
+
+def _gap(lo: DelayBound, refuted):
+    if lo.value is None or refuted is None or lo.value <= 0:
+        return None
+    return (refuted - lo.value) / lo.value
+
+
+def _best(runs):
+    good = [r for r in runs if r.value is not None]
+    return max(good, key=lambda r: r.value) if good else runs[-1]
+
+
+def bracket_max_delay(system: DelaySystem, *, method: str = "bessel-legendre",
+                      order: int | None = None, max_order: int = 4, rtol: float | None = None,
+                      target_gap: float = 1e-3, h_max: float | None = None,
+                      margin: float | None = None, steps=REFUTE_STEPS) -> DelayBracket:
+    """Both sides of the constant-delay margin of ``system``, each with its certificate.
+
+    Parameters
+    ----------
+    system : DelaySystem
+    method : {"bessel-legendre", "wirtinger", "jensen", "auto"}
+        LK method of the certified side; Bessel–Legendre orders are raised from ``order``
+        (default 2) to ``max_order`` until ``gap <= target_gap``.
+    rtol : float, optional
+        Bracket of the LK search (default ``min(target_gap / 3, 1e-3)``).
+    target_gap : float
+        Relative gap aimed at (default 0.1 %).
+    h_max : float, optional
+        Search range when the spectral method finds no crossing (default 100).
+    margin : float, optional
+        Check margin of the LK points (see :func:`~lmicoop.delay.search.certify_max_delay`).
+    steps : sequence of float
+        Relative steps above the spectral crossing tried for the refutation.
+
+    Returns
+    -------
+    DelayBracket
+    """
+    from .search import certify_max_delay
+    from .spectrum import exact_delay_margin
+
+    if not isinstance(system, DelaySystem):
+        raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
+    tg = _check_gap(target_gap)
+    rt = min(tg / 3, 1e-3) if rtol is None else check_scalar(rtol, name="rtol", low=0.0, strict_low=True)
+    t0 = time.perf_counter()
+    hstar = exact_delay_margin(system, h_max=h_max)
+    upper, tried, note = None, [], ""
+    if math.isfinite(hstar) and hstar > 0:
+        upper, tried = instability_above(lambda h: (system, h, None), hstar, steps=steps)
+        if upper is None:
+            note = (f"the spectral crossing at h = {hstar:.8g} could not be certified unstable "
+                    f"at h* (1 + d), d in {list(steps)}")
+    else:
+        note = ("no destabilizing crossing found by the spectral method (floating point) "
+                f"{'for any h' if h_max is None else f'up to h = {h_max:g}'}: stability may be "
+                "delay-independent; nothing refuted")
+    runs, attempts = [], [{"refutation": t} for t in tried]
+    for N in _orders(method, order, max_order):
+        lo = certify_max_delay(system, variation="constant", method=method, order=N,
+                               rtol=rt, margin=margin,
+                               h_max=None if math.isfinite(hstar) else h_max)
+        runs.append(lo)
+        g = _gap(lo, None if upper is None else upper.h)
+        attempts.append({"method": method, "order": N, "rtol": rt, "certified": lo.value,
+                         "gap": g, "time_s": round(lo.time_s, 3)})
+        if upper is None or (g is not None and g <= tg):
+            break
+    lo = _best(runs)
+    return DelayBracket(parameter="h", certified=lo.value,
+                        refuted=None if upper is None else upper.h, lower=lo, upper=upper,
+                        estimate=float(hstar), attempts=tuple(attempts), note=note,
+                        time_s=time.perf_counter() - t0, system_name=system.name)
+
+
+def bracket_max_gain(builder, h: float, *, mu_max: float, mu_min: float | None = None,
+                     method: str = "bessel-legendre", order: int | None = None,
+                     max_order: int = 3, rtol: float | None = None, target_gap: float = 2e-2,
+                     margin: float | None = None, steps=REFUTE_STEPS) -> DelayBracket:
+    """Both sides of the gain margin of a family ``mu -> DelaySystem`` at delay scale ``h``.
+
+    The refuted side is searched above the spectral method's gain limit
+    (:func:`~lmicoop.delay.spectrum.exact_gain_margin`); the certified side is
+    :func:`~lmicoop.delay.search.certify_max_gain` with that limit as ``mu_max``
+    (``mu_max_is_limit=True``).  See :func:`bracket_max_delay` for the other options
+    (default ``target_gap`` 2 %).
+
+    Returns
+    -------
+    DelayBracket
+        ``parameter="gain"``.
+    """
+    from .search import certify_max_gain
+    from .spectrum import exact_gain_margin
+
+    if not callable(builder):
+        raise InputValueError("builder must be a callable mu -> DelaySystem")
+    tg = _check_gap(target_gap)
+    rt = min(tg / 3, 1e-3) if rtol is None else check_scalar(rtol, name="rtol", low=0.0, strict_low=True)
+    h = check_scalar(h, name="h", low=0.0, strict_low=True)
+    mu_max = check_scalar(mu_max, name="mu_max", low=0.0, strict_low=True)
+    t0 = time.perf_counter()
+    mstar = exact_gain_margin(builder, h, mu_max=mu_max, mu_min=mu_min)
+    upper, tried, note = None, [], ""
+    limit = mstar < mu_max
+    if limit and mstar > 0:
+        upper, tried = instability_above(lambda mu: (builder(mu), h, mu), mstar, steps=steps)
+        if upper is None:
+            note = (f"the spectral gain limit {mstar:.8g} could not be certified unstable at "
+                    f"mu* (1 + d), d in {list(steps)}")
+    else:
+        note = (f"no loss of stability found by the spectral method up to mu_max = {mu_max:g}; "
+                "nothing refuted")
+    top = mstar if limit and mstar > 0 else mu_max
+    runs, attempts = [], [{"refutation": t} for t in tried]
+    for N in _orders(method, order, max_order):
+        lo = certify_max_gain(builder, h, mu_max=top, mu_min=mu_min, method=method, order=N,
+                              rtol=rt, margin=margin, mu_max_is_limit=limit)
+        runs.append(lo)
+        g = _gap(lo, None if upper is None else upper.gain)
+        attempts.append({"method": method, "order": N, "rtol": rt, "certified": lo.value,
+                         "gap": g, "time_s": round(lo.time_s, 3)})
+        if upper is None or (g is not None and g <= tg):
+            break
+    lo = _best(runs)
+    name = lo.system_name or (upper.system_name if upper is not None else "")
+    return DelayBracket(parameter="gain", certified=lo.value,
+                        refuted=None if upper is None else upper.gain, lower=lo, upper=upper,
+                        estimate=float(mstar), attempts=tuple(attempts), note=note,
+                        time_s=time.perf_counter() - t0, system_name=name, h=h)

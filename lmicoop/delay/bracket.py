@@ -165,6 +165,12 @@ def _check_gap(target_gap) -> float:
     return check_scalar(target_gap, name="target_gap", low=0.0, strict_low=True, high=1.0)
 
 
+def _rtol(rtol, tg: float) -> float:
+    if rtol is None:
+        return min(tg / 3, 1e-3)
+    return check_scalar(rtol, name="rtol", low=0.0, strict_low=True, high=0.5)
+
+
 def _orders(method: str, order: int | None, max_order: int):
     if method != "bessel-legendre":
         return [order]
@@ -216,7 +222,7 @@ def bracket_max_delay(system: DelaySystem, *, method: str = "bessel-legendre",
     if not isinstance(system, DelaySystem):
         raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
     tg = _check_gap(target_gap)
-    rt = min(tg / 3, 1e-3) if rtol is None else check_scalar(rtol, name="rtol", low=0.0, strict_low=True)
+    rt = _rtol(rtol, tg)
     t0 = time.perf_counter()
     hstar = exact_delay_margin(system, h_max=h_max)
     upper, tried, note = None, [], ""
@@ -270,7 +276,7 @@ def bracket_max_gain(builder, h: float, *, mu_max: float, mu_min: float | None =
     if not callable(builder):
         raise InputValueError("builder must be a callable mu -> DelaySystem")
     tg = _check_gap(target_gap)
-    rt = min(tg / 3, 1e-3) if rtol is None else check_scalar(rtol, name="rtol", low=0.0, strict_low=True)
+    rt = _rtol(rtol, tg)
     h = check_scalar(h, name="h", low=0.0, strict_low=True)
     mu_max = check_scalar(mu_max, name="mu_max", low=0.0, strict_low=True)
     t0 = time.perf_counter()

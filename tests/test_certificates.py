@@ -168,6 +168,20 @@ def _delay_instability():
     return delay_instability_certificate(sys, 6.18).certificate
 
 
+def _hurwitz_segment():
+    """Ch. 3, thesis output-feedback loop of agent 1 along (3.27): the exact margin 13.985."""
+    from lmicoop.robust.internal_model import internal_model
+    from lmicoop.robust.residual import robust_closed_loop
+    from lmicoop.robust.segment import segment_certificate
+    from lmicoop.robust.thesis import ch3_perturbation, ch3_problem, ch3_thesis_gains
+
+    prob, g = ch3_problem(), ch3_thesis_gains("output")
+    im, ag = internal_model(prob.S, 1), prob.agent(1)
+    A0 = robust_closed_loop(ag, g, im, "output")
+    D = robust_closed_loop(ag, g, im, "output", ch3_perturbation(1)) - A0
+    return segment_certificate(A0, D, eps_max=20.0, title="ch. 3 agent 1").certificate
+
+
 def _ch8_lk():
     from lmicoop import microgrid as mg
 
@@ -212,6 +226,7 @@ SUITE = {
     "delay-ex1-gain": (_delay_gain, "delay-max-gain", ALL_MODES, 10),
     "delay-ex1-at-h": (_delay_at_h, "delay-at-h", ALL_MODES, 10),
     "delay-ex1-instability": (_delay_instability, "delay-instability", ALL_MODES, 10),
+    "ch3-hurwitz-segment": (_hurwitz_segment, "hurwitz-segment", ALL_MODES, 6),
     "ch8-positive": (_ch8_positive, "microgrid-positive-delay", ALL_MODES, 10),
     "ch8-lk": (_ch8_lk, "microgrid-lk-delay", ALL_MODES, 6),
 }

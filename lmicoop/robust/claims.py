@@ -282,5 +282,24 @@ def robust_claims(problem: CORP, feedback: str, ims, gains, mu: float, P, observ
                 values={"eps": eps},
                 constraints=tuple(cons)))
             eps_cert_all.append(eps)
+        # (b') one parameter: both sides of the exact margin along the segment (issue 15)
+        seg = rob.segment
+        if seg is not None:
+            from .segment import segment_claims
+
+            k = uncertainty.relevant(i, keys)[0]
+            pert1 = {}
+            for key, G in uncertainty.generators[k].for_agent(i).items():
+                if key in keys:
+                    mats[f"d{key}_{i}_{k}"] = G
+                    pert1[key] = E.mat(f"d{key}_{i}_{k}")
+            A_tree = _loop_tree(i, feedback, p, {})
+            D_tree = E.sub(_loop_tree(i, feedback, p, pert1), A_tree)
+            claims += segment_claims(
+                f"seg_{i}_", A_tree, D_tree, seg, mats,
+                f"agent {i}: A_c(eps theta) = A_c + eps theta D, theta in "
+                f"[{seg.low:g}, {seg.high:g}]",
+                "Lemma 3.4.1 / 3.5.1, one uncertainty direction; guardian map (Saydy, Tits & "
+                "Abed 1990)")
     values["eps_certified"] = min(eps_cert_all) if eps_cert_all else None
     return mats, claims, values

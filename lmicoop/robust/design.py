@@ -60,6 +60,7 @@ from .claims import robust_claims
 from .internal_model import InternalModel, internal_model
 from .radius import AgentRobustness, certify_common_lyapunov, check_robust, stability_limit_along
 from .residual import internal_model_gain, residual_error, robust_closed_loop, stability_keys
+from .segment import segment_margin
 from .uncertainty import Uncertainty
 
 __all__ = ["RobustDesign", "design_robust_corp"]
@@ -112,7 +113,24 @@ class RobustDesign(ResultProtocol):
     """
 
     _SUMMARY = (("mu", "mu"), ("certified eps (all agents)", "eps_certified"),
+                ("certified eps, exact decision", "eps_lower"),
+                ("refuted eps (proved unstable)", "eps_refuted"),
                 ("exact eps limit", "eps_exact"))
+
+    @property
+    def eps_lower(self) -> float | None:
+        """Smallest over the agents of the best certified ``eps`` (the exact segment decision
+        where one parameter acts, else the common-Lyapunov value); None if an agent has none."""
+        if not self.robustness:
+            return None
+        vals = [r.eps_lower for r in self.robustness]
+        return None if any(v is None for v in vals) else min(vals)
+
+    @property
+    def eps_refuted(self) -> float | None:
+        """Smallest ``eps`` proved to destabilize some agent's loop (None: none found)."""
+        vals = [r.eps_refuted for r in self.robustness if r.eps_refuted is not None]
+        return min(vals) if vals else None
 
     problem: CORP
     feedback: str
@@ -210,8 +228,15 @@ def _robustness(problem, feedback, ims, gains, unc: Uncertainty, *, eps_lo, eps_
             steps = b.steps
             if b.best is not None:
                 eps_c, Y = float(b.best), b.best_payload
+        seg = None
+        if len(rel) == 1:  # one parameter: exact decision along the segment (issue 15)
+            gen = unc.generators[rel[0]]
+            pert = {k: G for k, G in gen.for_agent(i).items() if k in keys}
+            D = robust_closed_loop(ag, g, im, feedback, pert) - A0
+            if np.any(D != 0):
+                seg = segment_margin(A0, D, low=gen.low, high=gen.high, eps_max=eps_hi)
         out.append(AgentRobustness(i, gabs, glim, tuple(vlims), float(eps_exact), len(rel) <= 1,
-                                   eps_c, Y, tuple(vkeep), tuple(rays), steps))
+                                   eps_c, Y, tuple(vkeep), tuple(rays), steps, seg))
     return tuple(out)
 
 
@@ -421,7 +446,9 @@ def design_robust_corp(problem: CORP, feedback: str = "state",
             {"agent": r.agent, "eps_certified": _num(r.eps_certified),
              "eps_exact_along_vertex_rays": _num(r.eps_exact), "exact": r.exact,
              "given_abscissa": r.given_abscissa,
-             "given_destabilizes": r.given_hurwitz is False}
+             "given_destabilizes": r.given_hurwitz is False,
+             "eps_segment": None if r.segment is None else _num(r.segment.certified),
+             "eps_refuted": _num(r.eps_refuted)}
             for r in robustness]
         prob_meta["eps_certified"] = _num(eps_c)
     cert = Certificate.build(

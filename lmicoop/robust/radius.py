@@ -174,6 +174,10 @@ class AgentRobustness:
         ``A1_v`` with ``A_c_i(eps v) = A0 + eps A1_v``.
     steps : list
         Bisection steps (provenance).
+    segment : SegmentMargin or None
+        One uncertain parameter: the exact margin by the guardian map
+        (:mod:`lmicoop.robust.segment`), ``segment.certified <= exact <= segment.refuted``
+        (both sides certified in the design's certificate); None with several parameters.
     """
 
     agent: int
@@ -187,6 +191,21 @@ class AgentRobustness:
     vertices: tuple
     rays: tuple
     steps: list = field(default_factory=list)
+    segment: object = None
+
+    @property
+    def eps_lower(self) -> float | None:
+        """Best certified ``eps``: the exact segment decision where it applies, else the
+        common-Lyapunov value."""
+        vals = [v for v in (self.eps_certified,
+                            None if self.segment is None else self.segment.certified)
+                if v is not None]
+        return max(vals) if vals else None
+
+    @property
+    def eps_refuted(self) -> float | None:
+        """Proved unstable beyond (None: nothing refuted in the searched range)."""
+        return None if self.segment is None else self.segment.refuted
 
     @property
     def given_hurwitz(self) -> bool | None:

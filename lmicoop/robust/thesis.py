@@ -189,7 +189,8 @@ def _f(x, nd=4) -> str:
 
 
 def _margin_table(design) -> str:
-    lines = ["  agent | given abscissa | eps certified | exact limit (ray)       | cert/exact"]
+    lines = ["  agent | given abscissa | eps certified | exact limit (ray)       | cert/exact"
+             " | guardian: certified <= exact <= refuted (gap)"]
     for r in design.robustness:
         lim = min(r.vertex_limits, key=lambda L: L.t_star) if r.vertex_limits else None
         ex = r.eps_exact
@@ -201,8 +202,16 @@ def _margin_table(design) -> str:
             ex_s = f"> {_f(bound)} (no crossing)"
         ratio = (r.eps_certified / ex) if (r.eps_certified is not None and np.isfinite(ex)
                                            and ex > 0) else None
+        seg = r.segment
+        if seg is None:
+            two = "-" if r.exact else "- (several parameters: not decided exactly)"
+        elif seg.refuted is None:
+            two = f"{_f(seg.certified, 10)} <= exact (nothing refuted up to {_f(seg.eps_max)})"
+        else:
+            two = (f"{_f(seg.certified, 10)} <= exact <= {_f(seg.refuted, 10)} "
+                   f"({100 * seg.gap:.1g} %)")
         lines.append(f"  {r.agent:5d} | {_f(r.given_abscissa, 5):>14} | "
-                     f"{_f(r.eps_certified, 6):>13} | {ex_s:<23} | {_f(ratio, 3)}")
+                     f"{_f(r.eps_certified, 6):>13} | {ex_s:<23} | {_f(ratio, 3):>10} | {two}")
     return "\n".join(lines)
 
 

@@ -176,6 +176,21 @@ def roots_in(p, lo: Fraction, hi: Fraction, seq=None) -> int:
     return at_lo + _variations(seq, lo) - _variations(seq, hi)
 
 
+def _float_guess(p, lo: Fraction, hi: Fraction):
+    """Smallest real root of ``p`` in ``[lo, hi]`` by numpy (a guess, nothing is trusted)."""
+    import numpy as np
+
+    c = [float(_F(x)) for x in reversed(p.coeffs())]
+    big = max(abs(x) for x in c) or 1.0
+    try:
+        r = np.roots([x / big for x in c])
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    real = sorted(x.real for x in r if abs(x.imag) <= 1e-9 * (1 + abs(x)) and
+                  float(lo) <= x.real <= float(hi))
+    return Fraction(real[0]) if real else None
+
+
 def first_root_bracket(p, lo: Fraction, hi: Fraction, *, rtol: float = 1e-12):
     """``(a, b)`` (dyadic) with no root of ``p`` in ``[lo, a]`` and a root in ``(a, b]``,
     ``b - a <= rtol * |b|``; None when ``p`` has no root in ``[lo, hi]``."""
@@ -183,6 +198,13 @@ def first_root_bracket(p, lo: Fraction, hi: Fraction, *, rtol: float = 1e-12):
     if roots_in(p, lo, hi, seq) == 0:
         return None
     a, b = lo, hi
+    g = _float_guess(p, lo, hi)
+    if g is not None:  # a floating-point guess, accepted only when two Sturm counts agree
+        ga = Fraction(float(g * (1 - rtol / 4)) if g > 0 else float(g * (1 + rtol / 4)))
+        gb = Fraction(float(g * (1 + rtol / 4)) if g > 0 else float(g * (1 - rtol / 4)))
+        if lo <= ga < gb <= hi and roots_in(p, lo, ga, seq) == 0 and \
+                roots_in(p, lo, gb, seq) > 0:
+            a, b = ga, gb
     while b - a > Fraction(rtol) * max(abs(a), abs(b)):
         m = Fraction((float(a) + float(b)) / 2)
         if not a < m < b:

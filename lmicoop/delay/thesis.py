@@ -273,6 +273,33 @@ def _save_certificates(out: Path, stem: str, rows, exact) -> bool:
     return ok
 
 
+def _two_sided(out: Path, stem: str, system_at, exact, rows, unit: str) -> bool:
+    """[issue 15] The refuted side next to the best certified one: an instability certificate
+    just above the exact limit (saved, re-loaded, verified), printed as
+    ``certified <= true <= refuted`` with the gap."""
+    from ..verify import verify_file
+    from .refute import instability_above
+
+    good = [b for _, b in rows if b.certified and b.variation == "constant"]
+    if not good or exact is None or not math.isfinite(exact):
+        return True
+    best = max(good, key=lambda b: b.value)
+    res, _ = instability_above(system_at, exact)
+    if res is None:
+        print(f"  two-sided: no instability certificate just above {exact:.6g} (see "
+              "bracket_max_*)")
+        return True
+    path = res.certificate.save(out / f"{stem}_refuted.json")
+    rep = verify_file(path)
+    hi = res.h if unit == "h" else res.gain
+    order = f" N={best.order}" if best.method == "bessel-legendre" else ""
+    print(f"  two-sided: {best.value:.6g} <= true {unit} <= {hi:.6g}, gap "
+          f"{100 * (hi - best.value) / best.value:.3g} % (stable: {best.method}{order}; "
+          f"unstable: root {res.root.real:.3g}{res.root.imag:+.5g}j, {path.name}: "
+          f"{'VERIFIED' if rep.ok else 'FAILED'})")
+    return rep.ok
+
+
 # ---------------------------------------------------------------------------
 # Chapter 6
 # ---------------------------------------------------------------------------
@@ -330,6 +357,8 @@ def run_ch6_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
         _table(f"Case tau1 = {tau1}, tau2 = {tau2}: largest low gain mu (exact {exact:.5f}, "
                f"{t_exact:.1f} s)", thesis, rows, exact, "mu")
         ok &= _save_certificates(out, f"ch6_tau1_{tau1:g}_tau2_{tau2:g}", rows, exact)
+        ok &= _two_sided(out, f"ch6_tau1_{tau1:g}_tau2_{tau2:g}",
+                         lambda m, f=family, h=h: (f(m), h, m), exact, rows, "mu")
 
         # simulation at the thesis's gain (Figs. 6.2 / 6.3, and 6.4 for case 2)
         loop = closed_loop_ch6(ex, mu_th, tau1=tau1, tau2=tau2, K1=K1, K2=K2)
@@ -466,6 +495,7 @@ def run_ch7_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
     print(f"  alpha/mu = {tb['alpha_per_mu']:.6f}, mu* (7.23) = {tb['mu_star_723']:.6f} "
           f"(thesis 0.0731), D_bar = {tb['D_bar_711']:.6f} (thesis 0.0106)")
     ok &= _save_certificates(out, "ch7", rows, exact)
+    ok &= _two_sided(out, "ch7_common", lambda x: (common, x, None), exact, rows[:3], "h")
     b_fast = rows[-1][1]
 
     loop, keys = closed_loop_ch7(ex, mu, K1=K1, K2=K2)

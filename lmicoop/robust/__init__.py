@@ -12,7 +12,9 @@ Modules: :mod:`~lmicoop.robust.uncertainty` (perturbation directions, vertices (
 :mod:`~lmicoop.robust.internal_model` (p-copy internal model (3.5), Remark 3.4.1),
 :mod:`~lmicoop.robust.residual` (closed loop (3.9) / (3.20), robust regulator equations,
 residual error), :mod:`~lmicoop.robust.radius` (stability limits, common Lyapunov radius,
-:func:`check_robust`), :mod:`~lmicoop.robust.claims` (the certificate's claims),
+:func:`check_robust`), :mod:`~lmicoop.robust.segment` (exact two-sided margin along one
+direction: guardian map, :func:`segment_margin`), :mod:`~lmicoop.robust.claims` (the
+certificate's claims),
 :mod:`~lmicoop.robust.design` (:func:`design_robust_corp`), :mod:`~lmicoop.robust.simulate` (the
 original perturbed loop, Figs. 3.1-3.2), :mod:`~lmicoop.robust.thesis` (Example 3.6,
 ``lmicoop example ch3``).
@@ -35,13 +37,15 @@ _LAZY = {
     "stability_keys": ".residual",
     "check_robust": ".radius", "StabilityLimit": ".radius", "stability_limit_along": ".radius",
     "AgentRobustness": ".radius", "certify_common_lyapunov": ".radius",
+    "SegmentMargin": ".segment", "segment_margin": ".segment",
+    "segment_certificate": ".segment",
     "RobustDesign": ".design", "design_robust_corp": ".design",
     "RobustTrajectory": ".simulate", "ResidualMatch": ".simulate", "simulate_robust": ".simulate",
     "residual_match": ".simulate", "robust_loop_matrix": ".simulate",
     "run_ch3_example": ".thesis",
     # the modules themselves: lc.robust.<module>
     "claims": "", "design": "", "internal_model": "", "radius": "", "residual": "",
-    "simulate": "", "thesis": "", "uncertainty": "",
+    "segment": "", "simulate": "", "thesis": "", "uncertainty": "",
 }
 __getattr__, __dir__ = lazy(__name__, _LAZY, globals())
 
@@ -53,6 +57,7 @@ __all__ = [
     "exosystem_spectrum_on_axis", "internal_model_checks",
     "internal_model_gain", "minimal_polynomial", "rank_condition_defects", "rational_matrix",
     "require_marginal_spectrum", "residual_error", "residual_match", "robust_closed_loop",
-    "robust_loop_matrix", "run_ch3_example", "simulate_robust", "solve_robust_regulator",
+    "robust_loop_matrix", "run_ch3_example", "SegmentMargin", "segment_certificate",
+    "segment_margin", "simulate_robust", "solve_robust_regulator",
     "stability_keys", "stability_limit_along",
 ]

@@ -369,7 +369,8 @@ def _falsify_margin(d, claim_name):
 
 def _tampered(base, claim):
     """Falsifications of one claim: its margin inflated, then entries of each matrix its
-    constraints read shifted, negated or blown up (what an editor of the file could do)."""
+    constraints read shifted, negated, blown up or zeroed (what an editor of the file could
+    do)."""
     from lmicoop.verification.expr import matrix_names
     from lmicoop.verification.numbers import parse_number
 
@@ -378,7 +379,7 @@ def _tampered(base, claim):
         yield "margin", d
     names = sorted(set().union(*(matrix_names(k["expr"]) for k in claim["constraints"])))
     for name in names:
-        for how in ("shift", "negate", "blow-up"):
+        for how in ("shift", "negate", "blow-up", "zero"):
             d = copy.deepcopy(base)
             x = _data(d, name)
             if not x:
@@ -388,8 +389,10 @@ def _tampered(base, claim):
                 x[0] = str(v[0] + Fraction(1, 1000) * (1 + abs(v[0])))
             elif how == "negate":
                 x[:] = [str(-e) for e in v]
-            else:
+            elif how == "blow-up":
                 x[:] = [str(e * 10**6 + 10**6) for e in v]
+            else:  # e.g. the point of an instability claim moved to the stable nominal one
+                x[:] = ["0"] * len(x)
             yield f"{how} {name}", d
         if name in base.get("sparse_matrices", {}):  # a structural zero made nonzero
             d = copy.deepcopy(base)

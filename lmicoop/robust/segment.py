@@ -4,8 +4,9 @@ For a one-parameter family ``A(t) = A0 + t D`` (one uncertainty generator ``thet
 ``[low, high]`` scaled by ``eps``: ``t in [low eps, high eps]``) "Hurwitz on the whole
 segment" is decided exactly by the guardian map (Saydy, Tits & Abed 1990,
 :mod:`lmicoop.verification.segment`): ``nu(t) = det A(t) det(A(t) (+) A(t))`` is a polynomial,
-its real roots are isolated by Sturm sequences in exact rational arithmetic, and the first
-root on each side of 0 is bracketed to a relative width ``rtol``.  Result:
+its real roots are isolated rigorously (exact integer polynomial, Arb's root isolation), and
+the first root on each side of 0 is bracketed between neighbouring doubles (``rtol`` caps the
+width).  Result:
 
 * ``certified``: a rational ``eps`` (a double) with ``A(t)`` Hurwitz for every
   ``t in [low eps, high eps]`` — claim ``segment-hurwitz``;
@@ -175,8 +176,8 @@ def segment_claims(prefix: str, A_tree: dict, D_tree: dict, m: SegmentMargin, ma
         name=f"{prefix}hurwitz_on_segment", reference=reference, kind="hurwitz",
         values={"eps": m.certified, "low": m.low, "high": m.high},
         statement=(f"{label}: A + t D is Hurwitz for every t in [low eps, high eps] (guardian "
-                   "map det M det(M (+) M), Sturm sequence in exact arithmetic; Saydy, Tits & "
-                   "Abed 1990)")[:2000],
+                   "map det M det(M (+) M), exact polynomial, rigorous real-root isolation; "
+                   "Saydy, Tits & Abed 1990)")[:2000],
         constraints=(Constraint("guardian", E.segment(A_tree, D_tree, lo, hi),
                                 "segment-hurwitz", "0"),))]
     if m.t_refuted is not None:

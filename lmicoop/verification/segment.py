@@ -19,8 +19,12 @@ integer points, exact interpolation).  Hence, exactly:
   has a root in ``[lo, hi]``.
 
 "``M(lo)`` Hurwitz" is decided by the Routh–Hurwitz criterion on the exact characteristic
-polynomial, "no root in ``[lo, hi]``" by a Sturm sequence of the square-free part of ``nu``
-(exact rational arithmetic).  Constraint senses ``"segment-hurwitz"`` /
+polynomial, "no root in ``[lo, hi]``" by rigorous real-root isolation of the exact integer
+polynomial (Arb's ``arb_fmpz_poly_complex_roots`` via python-flint: isolating balls, the real
+roots with imaginary part exactly zero; the precision is raised until no root straddles
+``lo`` or ``hi``, and roots at ``lo`` or ``hi`` are found by exact evaluation).  (Sturm
+sequences were the first implementation: over Q their coefficients explode -- 42 s for one
+sequence at degree 36, against 0.04 s for the isolation.)  Constraint senses ``"segment-hurwitz"`` /
 ``"segment-unstable"`` (op ``segment``, margin 0) are decided here, identically in every mode.
 """
 
@@ -32,10 +36,10 @@ from ..errors import CertificateFormatError, VerificationError
 from .decision import Decision
 
 __all__ = ["bialternate_sum", "guardian_polynomial", "hurwitz_exact", "roots_in",
-           "first_root_bracket", "decide_segment", "decide_segment_constraint"]
+           "first_root_bracket", "decide_segment", "decide_segment_constraint", "MAX_ORDER"]
 
 #: largest matrix order decided (the bialternate sum has order n(n-1)/2)
-MAX_ORDER = 40
+MAX_ORDER = 24
 
 
 def _flint():
@@ -138,81 +142,96 @@ def hurwitz_exact(M) -> bool:
     return _routh(coeffs)
 
 
-def _sturm(p):
+#: precisions [bits] tried by the real-root isolation before giving up on separating a root
+#: from an end point
+_PRECS = (128, 512, 2048, 8192)
+
+
+def _real_roots(p, prec: int):
+    """Isolating intervals ``(lo, hi)`` (exact Fractions) of the real roots of ``p``.
+
+    Arb's ``arb_fmpz_poly_complex_roots`` (python-flint ``fmpz_poly.complex_roots``) returns
+    isolating balls of all complex roots, the real ones with imaginary part exactly zero
+    (a ball that isolates one root of a real polynomial and meets the real axis holds a real
+    root).  A non-real ball whose imaginary part contains 0 would be ambiguous: reported as
+    None.
+    """
+    from .roots import _bounds
+
     fl = _flint()
-    g = p.gcd(p.derivative())
-    sf = p / g if g.degree() > 0 else p
-    if not isinstance(sf, fl.fmpq_poly):  # pragma: no cover - defensive
-        sf = fl.fmpq_poly(sf)
-    seq = [sf, sf.derivative()]
-    while seq[-1].degree() > 0:
-        r = seq[-2] % seq[-1]
-        if r == 0:
-            break
-        seq.append(-r)
-    return seq
+    old = fl.ctx.prec
+    fl.ctx.prec = prec
+    try:
+        roots = p.numer().complex_roots()
+    finally:
+        fl.ctx.prec = old
+    out = []
+    for c, _m in roots:
+        if c.imag.is_zero():
+            b = _bounds(c.real)
+            if b is None:
+                return None
+            out.append(b)
+        elif c.imag.contains(0):
+            return None
+    return sorted(out)
 
 
-def _variations(seq, x: Fraction) -> int:
-    xq = _q(x)
-    signs = [s for s in ((1 if v > 0 else -1 if v < 0 else 0) for v in (p(xq) for p in seq))
-             if s != 0]
-    return sum(1 for a, b in zip(signs, signs[1:]) if a != b)
+def _isolated(p, cuts):
+    """Real-root intervals of ``p`` none of which straddles a point of ``cuts`` (precision
+    raised as needed); raises VerificationError when a root cannot be separated."""
+    for prec in _PRECS:
+        iv = _real_roots(p, prec)
+        if iv is None:
+            continue
+        if all(not (a < c < b) and not (a == c < b) and not (a < c == b)
+               for a, b in iv for c in cuts):
+            return iv
+    exact = [c for c in cuts if p(_q(c)) == 0]
+    raise VerificationError("a real root of the guardian polynomial could not be separated "
+                            f"from the end point(s) {[float(c) for c in cuts]}"
+                            + (" (it is a root there)" if exact else ""))
 
 
-def roots_in(p, lo: Fraction, hi: Fraction, seq=None) -> int:
-    """Number of distinct real roots of ``p`` in ``[lo, hi]`` (exact; Sturm)."""
+def roots_in(p, lo: Fraction, hi: Fraction) -> int:
+    """Number of distinct real roots of ``p`` in ``[lo, hi]`` (rigorous isolation, exact
+    evaluation at the end points)."""
     if p == 0:
         raise VerificationError("the guardian polynomial vanishes identically")
-    if p.degree() == 0 or lo > hi:
+    if p.degree() <= 0 or lo > hi:
         return 0
-    seq = seq or _sturm(p)
-    sf = seq[0]
-    # square-free Sturm sequence, zeros dropped: V(a) - V(b) counts the roots in (a, b]
-    # whether or not a or b is a root
-    at_lo = int(sf(_q(lo)) == 0)
-    if lo == hi:
-        return at_lo
-    return at_lo + _variations(seq, lo) - _variations(seq, hi)
-
-
-def _float_guess(p, lo: Fraction, hi: Fraction):
-    """Smallest real root of ``p`` in ``[lo, hi]`` by numpy (a guess, nothing is trusted)."""
-    import numpy as np
-
-    c = [float(_F(x)) for x in reversed(p.coeffs())]
-    big = max(abs(x) for x in c) or 1.0
-    try:
-        r = np.roots([x / big for x in c])
-    except (np.linalg.LinAlgError, ValueError):
-        return None
-    real = sorted(x.real for x in r if abs(x.imag) <= 1e-9 * (1 + abs(x)) and
-                  float(lo) <= x.real <= float(hi))
-    return Fraction(real[0]) if real else None
+    n = sum(1 for c in (lo, hi) if p(_q(c)) == 0) - (1 if lo == hi and p(_q(lo)) == 0 else 0)
+    iv = [(a, b) for a, b in _isolated(p, [lo, hi]) if not (a == b and a in (lo, hi))]
+    return n + sum(1 for a, b in iv if lo <= a and b <= hi)
 
 
 def first_root_bracket(p, lo: Fraction, hi: Fraction, *, rtol: float = 1e-12):
-    """``(a, b)`` (dyadic) with no root of ``p`` in ``[lo, a]`` and a root in ``(a, b]``,
-    ``b - a <= rtol * |b|``; None when ``p`` has no root in ``[lo, hi]``."""
-    seq = _sturm(p)
-    if roots_in(p, lo, hi, seq) == 0:
+    """``(a, b)`` (doubles, as Fractions) with no root of ``p`` in ``[lo, a]`` and a root in
+    ``(a, b)``; None when ``p`` has no root in ``(lo, hi]``.  ``p(lo) != 0`` is required.
+
+    The bracket comes from the isolating interval of the first root (width ~ 2^-128
+    relative), widened to the neighbouring doubles; ``rtol`` only caps it.
+    """
+    import numpy as np
+
+    if p(_q(lo)) == 0:
+        raise VerificationError("the guardian vanishes at the start of the segment")
+    iv = [(a, b) for a, b in _isolated(p, [lo, hi]) if a > lo and b <= hi]
+    if not iv and p(_q(hi)) != 0:
         return None
-    a, b = lo, hi
-    g = _float_guess(p, lo, hi)
-    if g is not None:  # a floating-point guess, accepted only when two Sturm counts agree
-        ga = Fraction(float(g * (1 - rtol / 4)) if g > 0 else float(g * (1 + rtol / 4)))
-        gb = Fraction(float(g * (1 + rtol / 4)) if g > 0 else float(g * (1 - rtol / 4)))
-        if lo <= ga < gb <= hi and roots_in(p, lo, ga, seq) == 0 and \
-                roots_in(p, lo, gb, seq) > 0:
-            a, b = ga, gb
-    while b - a > Fraction(rtol) * max(abs(a), abs(b)):
-        m = Fraction((float(a) + float(b)) / 2)
-        if not a < m < b:
-            m = (a + b) / 2
-        if roots_in(p, lo, m, seq) > 0:
-            b = m
-        else:
-            a = m
+    if not iv:  # the first root is hi itself (p(hi) = 0, no other root inside)
+        a0 = b0 = hi
+    else:
+        a0, b0 = iv[0]
+    a = Fraction(float(np.nextafter(float(a0), -np.inf)))
+    while a >= a0:
+        a = Fraction(float(np.nextafter(float(a), -np.inf)))
+    b = Fraction(float(np.nextafter(float(b0), np.inf)))
+    while b <= b0:
+        b = Fraction(float(np.nextafter(float(b), np.inf)))
+    a = max(a, lo)
+    if b - a > Fraction(rtol) * max(abs(a), abs(b)):  # pragma: no cover - arb is tighter
+        raise VerificationError("the first root could not be bracketed to rtol")
     return a, b
 
 
@@ -236,10 +255,10 @@ def decide_segment(A, D, lo: Fraction, hi: Fraction, sense: str) -> Decision:
     k = roots_in(nu, lo, hi)
     if k == 0:
         why = (f"A + t D is Hurwitz at t = lo and its guardian (degree {nu.degree()}) has no "
-               f"root in [{float(lo):.12g}, {float(hi):.12g}] (Sturm, exact)")
+               f"root in [{float(lo):.12g}, {float(hi):.12g}] (exact)")
         return dec("proved" if sense == "segment-hurwitz" else "refuted", why)
     why = (f"the guardian det(M) det(M (+) M) has {k} root(s) in [{float(lo):.12g}, "
-           f"{float(hi):.12g}]: A + t D is not Hurwitz there (Sturm, exact)")
+           f"{float(hi):.12g}]: A + t D is not Hurwitz there (exact)")
     return dec("proved" if sense == "segment-unstable" else "refuted", why)
 
 

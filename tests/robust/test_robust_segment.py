@@ -97,12 +97,13 @@ def test_unstable_start_is_rejected():
 
 def test_ch3_output_cdf_gap_below_one_percent(thesis_output_cdf):
     """The case where the common Lyapunov matrix reaches only 0.467 of the exact limit: the
-    guardian decision certifies the exact limit up to 1e-9 and refutes just beyond."""
+    guardian decision certifies the exact limit (to the neighbouring double) and refutes just
+    beyond (the float limit of the eigenvalue path agrees to 1e-9)."""
     d = thesis_output_cdf
     for r in d.robustness:
         seg = r.segment
         assert seg is not None and seg.refuted is not None
-        assert seg.certified <= r.eps_exact * (1 + 1e-8) <= seg.refuted * (1 + 1e-8)
+        assert seg.certified * (1 - 1e-9) <= r.eps_exact <= seg.refuted * (1 + 1e-9)
         assert seg.gap <= 1e-2 and r.eps_lower == seg.certified
         assert r.eps_certified / r.eps_exact < 0.5  # the LMI side, for comparison
         assert d.verification[f"seg_{r.agent}_hurwitz_on_segment"].holds
@@ -115,7 +116,7 @@ def test_ch3_symmetric_state_two_sided(thesis_state_sym):
     for r in thesis_state_sym.robustness:
         seg = r.segment
         assert seg.low == -1 and seg.gap <= 1e-2
-        assert seg.certified <= r.eps_exact * (1 + 1e-8) <= seg.refuted * (1 + 1e-8)
+        assert seg.certified * (1 - 1e-9) <= r.eps_exact <= seg.refuted * (1 + 1e-9)
 
 
 def test_ch3_no_crossing_nothing_refuted(thesis_state):

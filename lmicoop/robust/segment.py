@@ -14,7 +14,8 @@ width).  Result:
   Routh–Hurwitz), or, when the crossing is tangential, the segment ``[a, b]`` between the
   two brackets holds a non-Hurwitz point — claim ``segment-unstable``.
 
-So ``certified <= exact limit <= refuted`` with ``refuted / certified - 1 <= rtol``:
+So ``certified <= exact limit <= refuted`` with ``refuted / certified - 1 ~ rtol`` (default
+1e-9, a slack for the rounding between these doubles and the certificate's trees):
 certified = exact up to the rational ``eps`` chosen.  :func:`segment_certificate` writes the
 stand-alone certificate kind ``hurwitz-segment``; :func:`segment_claims` gives the same
 claims as trees over a robust design's data (added to its ``robust-corp-*`` certificate).
@@ -126,7 +127,9 @@ def segment_margin(A0, D, *, low: float = 0.0, high: float = 1.0, eps_max: float
     eps_max : float
         Search range of ``eps``.
     rtol : float
-        Relative width of the bracket of the first guardian root.
+        Relative slack kept on each side of the first guardian root (the gap is ~``rtol``):
+        a verifier that rebuilds ``A0`` and ``D`` from expression trees may see them
+        differ from these doubles by rounding.
 
     Raises
     ------
@@ -156,6 +159,10 @@ def segment_margin(A0, D, *, low: float = 0.0, high: float = 1.0, eps_max: float
         return SegmentMargin(float(eps_max), None, None, False, low, high, float(eps_max),
                              nu.degree())
     (ea, eb), (ta, tb), side = min(cands, key=lambda c: c[0][0])
+    # a relative slack rtol/2 on each side: the data the verifier rebuilds from trees may
+    # differ from these doubles by rounding (the certificate is verified before it is used)
+    sl = Fraction(rtol) / 2
+    ea, eb, ta, tb = ea * (1 - sl), eb * (1 + sl), ta * (1 - sl), tb * (1 + sl)
     eps_c = _down(ea)
     t_r = side * tb
     pointwise = not hurwitz_exact([[a + t_r * d for a, d in zip(ra, rd)]

@@ -19,6 +19,8 @@ Modules: :mod:`~lmicoop.delay.systems` (delay systems; observer error (7.4), pre
 :mod:`~lmicoop.delay.search` (the certified searches ``certify_*``),
 :mod:`~lmicoop.delay.refute` (instability certificates: a verified root with ``Re s > 0``),
 :mod:`~lmicoop.delay.bracket` (two-sided margins ``certified <= true <= refuted``),
+:mod:`~lmicoop.delay.synthesis` (delay-aware design: ``mu`` and a phase-advance coupling
+``exp(S theta)`` chosen for a delay range, ``lc.delay.design``),
 :mod:`~lmicoop.delay.spectrum` (exact delay margins, characteristic roots),
 :mod:`~lmicoop.delay.closed_forms` (the thesis's closed-form bounds of ch. 6-7),
 :mod:`~lmicoop.delay.simulate` (delay-differential simulation), :mod:`~lmicoop.delay.cli`
@@ -64,6 +66,7 @@ from .spectrum import (
     spectral_abscissa,
     stability_windows,
 )
+from .synthesis import DelayDesign, coupled_error_system, design_delay_observer
 from .systems import (
     VARIATIONS,
     DelaySystem,
@@ -72,7 +75,11 @@ from .systems import (
     predictor_error_system,
 )
 
+#: ``lc.delay.design``: the delay-aware observer design (issue 14)
+design = design_delay_observer
+
 __all__ = [
+    "DelayDesign", "coupled_error_system", "design", "design_delay_observer",
     "BracketReport", "DelayBracket", "DelayInstability", "bracket_max_delay",
     "bracket_max_gain", "delay_instability_certificate", "instability_above",
     "Crossing", "D_bar_711", "DelayBound", "DelaySystem", "DelayTrajectory", "METHODS",

@@ -1,0 +1,275 @@
+"""Delay-aware design of the distributed observer: a phase-advance coupling chosen for the
+delay range (issue 14, first part).
+
+The observer (7.3) couples *delayed* estimates and measurements. Applying a coupling matrix
+``Gamma = exp(S theta)`` to every delayed term,
+
+.. math::
+
+    \\dot\\eta_i = S\\eta_i + \\mu\\,\\Gamma\\Big(\\sum_j a_{ij}(\\eta_j - \\eta_i)(t-\\tau_{ij})
+    + a_{i0} G_i (y_i - C_{w_i}\\eta_i)(t-\\tau_{i0})\\Big),
+
+leaves the leader's trajectory a solution (``w`` cancels in every difference), so the error
+system is (7.4) with each delayed matrix ``A_k`` replaced by ``(I_N (x) Gamma) A_k``. With
+``theta`` near the delay, ``Gamma`` plays the ch. 6 predictor's role without knowing the delay:
+the stability window of constant delays moves to about ``[theta - h_0, theta + h_0]`` (``h_0``
+the uncoupled margin). :func:`design_delay_observer` picks ``theta`` (and ``mu`` from a grid)
+by the *exact* stability windows (:func:`lmicoop.delay.spectrum.stability_windows`) and then
+certifies the chosen point with the room's Lyapunov-Krasovskii machinery; the certificate is
+the coupled error system's own (``lmicoop verify`` re-checks it without a solver).
+
+What is certified depends on ``variation`` (as in :func:`certify_max_delay`): constant delays
+(a certificate at the reported ``h``), or time-varying delays in ``[h_min, h]`` with a rate
+bound or none, which covers every constant delay of the range as well.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import expm
+
+from ..errors import InfeasibleError, InputValueError
+from ..results import ResultProtocol
+from ..validation import Option, check_scalar, parse_options
+from .bound import DelayBound
+from .systems import DelaySystem
+
+__all__ = ["DelayDesign", "coupled_error_system", "design_delay_observer", "OPTIONS"]
+
+#: options of :func:`design_delay_observer`
+OPTIONS = {
+    "mu": Option(None, low=0.0, strict_low=True),
+    "mus": Option(None),
+    "thetas": Option(None),
+    "variation": Option("constant", choices=("constant", "rate", "fast")),
+    "rate": Option(None, low=0.0),
+    "method": Option("bessel-legendre",
+                     choices=("jensen", "wirtinger", "bessel-legendre", "auto")),
+    "order": Option(2),
+    "rtol": Option(2e-3, low=0.0, strict_low=True),
+}
+
+
+def coupled_error_system(system: DelaySystem, S, theta: float, N: int) -> DelaySystem:
+    """The error system (7.4) with the coupling ``Gamma = exp(S theta)`` on every delayed term.
+
+    ``A_k -> (I_N (x) Gamma) A_k``; ``A0 = I_N (x) S`` is unchanged. ``meta`` records
+    ``theta`` and ``Gamma``.
+    """
+    S = np.asarray(S, dtype=float)
+    theta = check_scalar(theta, name="theta", low=0.0)
+    q = S.shape[0]
+    if system.n != N * q:
+        raise InputValueError(f"the error system has {system.n} states, expected N q = {N * q}")
+    Gam = expm(S * theta)
+    T = np.kron(np.eye(N), Gam)
+    meta = dict(system.meta)
+    meta.update({"coupling": "phase-advance exp(S theta)", "theta": theta,
+                 "Gamma": Gam.tolist()})
+    return DelaySystem(system.A0, [T @ A for A in system.Ad], ratios=system.ratios,
+                       h_min=system.h_min, name=f"{system.name}, Gamma = exp(S*{theta:.4g})",
+                       meta=meta)
+
+
+@dataclass(frozen=True)
+class DelayDesign(ResultProtocol):
+    """A delay-aware observer design with its certificate (common result protocol).
+
+    Attributes
+    ----------
+    mu, theta : float
+        Chosen coupling gain and phase advance (``Gamma = exp(S theta)``).
+    gains : dict
+        ``{"mu": mu, "Gamma": Gamma, "G": (G_1, ..., G_N)}``.
+    h_range : tuple
+        The delay range asked for, ``(h_min, h_max)``.
+    exact_window : tuple
+        The exact stability window of constant delays containing the range (spectral method,
+        floating point; not a certificate).
+    certified_h : float or None
+        Largest certified delay (time-varying variations: for every delay in
+        ``[h_min, certified_h]``).
+    thesis_exact_margin : float
+        Exact constant-delay margin of the uncoupled observer at the same ``mu`` (the
+        thesis's design, ``Gamma = I``).
+    bound : DelayBound
+    system : DelaySystem
+        The coupled error system the certificate speaks of.
+    candidates : tuple of dict
+        Every ``(mu, theta)`` tried with its exact window.
+    """
+
+    _SUMMARY = (("mu", "mu"), ("theta", "theta"), ("certified h", "certified_h"),
+                ("exact window end", "exact_end"), ("thesis gains: exact margin",
+                                                    "thesis_exact_margin"),
+                ("variation", "variation"))
+
+    mu: float
+    theta: float
+    gains: dict
+    h_range: tuple
+    exact_window: tuple
+    certified_h: float | None
+    thesis_exact_margin: float
+    variation: str
+    bound: DelayBound
+    system: DelaySystem
+    candidates: tuple = ()
+    time_s: float = 0.0
+    info: dict = field(default_factory=dict)
+
+    @property
+    def certificate(self):
+        return self.bound.certificate
+
+    @property
+    def exact_end(self) -> float:
+        return float(self.exact_window[1])
+
+    @property
+    def meets_range(self) -> bool:
+        """Whether the certified delay reaches the top of the asked range."""
+        return self.certified_h is not None and self.certified_h >= self.h_range[1] * (1 - 1e-9)
+
+
+def _window_of(windows, h_min: float, h_max: float) -> tuple:
+    """The stability window holding ``[h_min, h_max]``, or ``(nan, nan)``."""
+    for lo, hi in windows:
+        if lo <= h_min + 1e-12 and hi >= h_max and (h_min > 0 or lo == 0.0):
+            return (lo, hi)
+    return (math.nan, math.nan)
+
+
+def exact_ok(system: DelaySystem, h_max: float) -> bool:
+    """Whether the uncoupled system is stable at every delay up to ``h_max`` (exactly)."""
+    from .spectrum import exact_delay_margin
+
+    return exact_delay_margin(system) > h_max
+
+
+def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayDesign:
+    """Design ``mu`` and the phase advance ``theta`` of the observer (7.3) for a delay range.
+
+    Parameters
+    ----------
+    system_of_mu : callable
+        ``mu -> DelaySystem``: the uncoupled observer error (7.4) at gain ``mu`` (e.g.
+        ``lambda mu: observer_error_system(corp, G, mu, delays="common")``).
+    S : array_like
+        Leader matrix (``Gamma = exp(S theta)``).
+    N : int
+        Number of agents.
+    h_range : (float, float)
+        ``(h_min, h_max)``: the delays the design must tolerate (``h_min = 0``: from 0).
+    mu : float, optional
+        Fix ``mu``; otherwise ``mus`` (default ``(0.03, 0.06, 0.12)``) are tried.
+    thetas : sequence of float, optional
+        Phase advances tried (default 7 points in ``[0, 1.2 h_max]``, refined around the
+        best by golden-section search).
+    variation : {"constant", "rate", "fast"}, default "constant"
+    rate : float, optional
+        Rate bound for ``variation="rate"``.
+    method : str, default "bessel-legendre"
+    order : int, default 2
+    rtol : float, default 2e-3
+
+    Returns
+    -------
+    DelayDesign
+
+    Raises
+    ------
+    InputValueError
+        Bad range or options.
+    """
+    from .search import certify_delay, certify_max_delay
+    from .spectrum import exact_delay_margin, spectral_abscissa, stability_windows
+
+    o = parse_options(options, OPTIONS, where="design_delay_observer")
+    if not (isinstance(h_range, list | tuple) and len(h_range) == 2):
+        raise InputValueError(f"h_range must be a pair (h_min, h_max), got {h_range!r}")
+    h_min = check_scalar(h_range[0], name="h_min", low=0.0)
+    h_max = check_scalar(h_range[1], name="h_max", low=0.0, strict_low=True)
+    if not h_min < h_max:
+        raise InputValueError(f"h_range needs h_min < h_max, got ({h_min}, {h_max})")
+    if h_min > 0 and o["variation"] == "constant":
+        raise InputValueError("a range [h_min, h_max] with h_min > 0 is certified for "
+                              "time-varying delays (variation='rate' or 'fast'), which covers "
+                              "every constant delay in it; a constant-delay certificate speaks "
+                              "of one h only")
+    mus = (o["mu"],) if o["mu"] is not None else tuple(o["mus"] or (0.03, 0.06, 0.12))
+    thetas = tuple(o["thetas"] or np.linspace(0.0, 1.2 * h_max, 7))
+    t0 = time.perf_counter()
+    cands = []
+
+    hs = np.linspace(h_min, h_max, 5)
+
+    def score(mu, th):
+        """The exact worst decay rate over the range (rightmost root at 5 delays)."""
+        sys = coupled_error_system(system_of_mu(mu), S, th, N)
+        sc = min(-spectral_abscissa(sys, float(h)) for h in hs)
+        cands.append({"mu": mu, "theta": float(th), "worst_decay": sc})
+        return sc
+
+    for mu in mus:
+        for th in thetas:
+            score(mu, th)
+    best = max(cands, key=lambda c: c["worst_decay"])
+    # golden-section refinement of theta around the best grid point
+    step = (thetas[1] - thetas[0]) if len(thetas) > 1 else 0.1 * h_max
+    a, b = max(0.0, best["theta"] - step), best["theta"] + step
+    g = (math.sqrt(5) - 1) / 2
+    mu = best["mu"]
+    c1, c2 = b - g * (b - a), a + g * (b - a)
+    f1, f2 = score(mu, c1), score(mu, c2)
+    for _ in range(4):
+        if f1 >= f2:
+            b, c2, f2 = c2, c1, f1
+            c1 = b - g * (b - a)
+            f1 = score(mu, c1)
+        else:
+            a, c1, f1 = c1, c2, f2
+            c2 = a + g * (b - a)
+            f2 = score(mu, c2)
+    best = max(cands, key=lambda c: c["worst_decay"])
+    mu, theta = best["mu"], best["theta"]
+    base = system_of_mu(mu)
+    thesis_exact = exact_delay_margin(base)
+    sys = coupled_error_system(base, S, theta, N)
+    window = _window_of(stability_windows(sys, 3.0 * h_max), h_min, h_max)
+    if not best["worst_decay"] > 0 or math.isnan(window[0]):
+        raise InfeasibleError(
+            f"no tried (mu, theta) makes the observer stable for every delay in "
+            f"[{h_min:g}, {h_max:g}] (best worst-case decay {best['worst_decay']:.3g}); try "
+            "a smaller range, other mus or thetas")
+    kw = dict(variation=o["variation"], method=o["method"])
+    if o["method"] == "bessel-legendre":
+        kw["order"] = o["order"]
+    if o["variation"] == "rate":
+        kw["rate"] = o["rate"]
+    top = min(window[1], 3.0 * h_max) * (1 - 1e-6)  # the certificate cannot pass the window
+    if o["variation"] == "constant":
+        if window[0] == 0.0:
+            bound = certify_max_delay(sys, h_max=top, rtol=o["rtol"], **kw)
+        else:
+            bound = certify_delay(sys, h_max, **kw)
+    else:
+        sys = DelaySystem(sys.A0, sys.Ad, ratios=sys.ratios, h_min=h_min, name=sys.name,
+                          meta=sys.meta)
+        bound = certify_max_delay(sys, h_max=top, h_lo=max(h_max * 0.5, h_min * 1.001)
+                                  if h_min > 0 else None, rtol=o["rtol"], **kw)
+    G = tuple(np.asarray(A) for A in base.meta.get("gains", ())) if "gains" in base.meta else ()
+    return DelayDesign(
+        mu=float(mu), theta=float(theta),
+        gains={"mu": float(mu), "Gamma": expm(np.asarray(S, float) * theta), "G": G},
+        h_range=(h_min, h_max), exact_window=tuple(window), certified_h=bound.value,
+        thesis_exact_margin=float(thesis_exact), variation=o["variation"], bound=bound,
+        system=sys, candidates=tuple(cands), time_s=time.perf_counter() - t0,
+        info={"method": bound.method, "order": bound.order,
+              "worst_decay_exact": best["worst_decay"],
+              "thesis_worst_decay_exact": min(-spectral_abscissa(base, float(h)) for h in hs)
+              if exact_ok(base, h_max) else None})

@@ -16,7 +16,7 @@ demo: $(STAMP)
 	$(BIN)/lmicoop example ch2 --out out/ch2
 
 test: $(STAMP)
-	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q --durations=20
 
 test-all: $(STAMP)  # also the slow end-to-end tests (every `lmicoop example`)
 	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q --run-slow

@@ -38,3 +38,17 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "slow" in item.keywords:
             item.add_marker(skip)
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _quiet_progress():
+    """Progress lines (stderr, lmicoop.delay.progress) are silenced in the tests."""
+    import os
+
+    old = os.environ.get("LMICOOP_PROGRESS")
+    os.environ["LMICOOP_PROGRESS"] = "0"
+    yield
+    if old is None:
+        os.environ.pop("LMICOOP_PROGRESS", None)
+    else:
+        os.environ["LMICOOP_PROGRESS"] = old

@@ -71,6 +71,10 @@ class DelayBound(ResultProtocol):
     statement, reference : str
     time_s : float
     system_name : str
+    info : dict
+        How the result was obtained: ``method_choice`` (what ``method="auto"`` chose and
+        why, :func:`lmicoop.delay.cost.choose_spec`), ``window`` (the stability window
+        searched), ``progress`` notes.
     """
 
     _SUMMARY = (("parameter", "parameter"), ("certified value", "value"), ("h", "h"),
@@ -97,6 +101,8 @@ class DelayBound(ResultProtocol):
     system_name: str = ""
     certificate: object = None
     exact_delays: dict = field(default_factory=dict)
+    #: how the result was obtained: e.g. ``method_choice`` (``method="auto"``), ``window``
+    info: dict = field(default_factory=dict)
 
     @property
     def certified(self) -> bool:
@@ -228,6 +234,7 @@ def _build_certificate(bound: DelayBound, system: DelaySystem, point: _Point, ki
         "search": _jsonable(search),
         "bracket": [float(b).hex() for b in bound.bracket],
         "steps": _jsonable(list(bound.steps)),
+        "info": _jsonable(bound.info),
         "note": ("constant-delay certificates speak of the stored h only; the LMIs are "
                  "multiplied by powers of h where they contain 1/h (named matrix 'h')"),
     }
@@ -251,14 +258,15 @@ def _build_certificate(bound: DelayBound, system: DelaySystem, point: _Point, ki
 
 
 def _make_bound(parameter, best, bis, log, spec, margin, t0, system, fixed_h=None,
-                kind=None, search=None):
+                kind=None, search=None, info=None):
     point: _Point | None = bis.best_payload
+    info = dict(info or {})
     if best is None or point is None:
         return DelayBound(
             parameter=parameter, value=None, h=fixed_h, gain=None, variation=spec["variation"],
             rate=spec["rate"], method=spec["method"], order=spec["order"], delays={},
             bracket=tuple(bis.bracket), steps=tuple(log), margin=margin,
-            time_s=time.perf_counter() - t0, system_name=system.name,
+            time_s=time.perf_counter() - t0, system_name=system.name, info=info,
         )
     prog = point.program
     cons = tuple(
@@ -285,6 +293,7 @@ def _make_bound(parameter, best, bis, log, spec, margin, t0, system, fixed_h=Non
         reference=prog.reference,
         time_s=time.perf_counter() - t0,
         system_name=system.name,
+        info=info,
     )
     cert = _build_certificate(bound, system, point, kind or KINDS[parameter], search or {})
     return replace(bound, certificate=cert, time_s=time.perf_counter() - t0)

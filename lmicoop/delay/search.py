@@ -19,7 +19,9 @@ from .. import sdp
 from ..errors import AssumptionError, InputValueError, LmicoopError
 from ..validation import check_options, check_scalar
 from .bound import DelayBound, _make_bound
+from .cost import TIME_BUDGET, choose_spec
 from .lk import _program_for, _spec
+from .progress import Progress
 from .solve import _margin_for, _SolverCache, _test_point
 from .systems import DelaySystem
 
@@ -146,6 +148,11 @@ def _default_h_max(system: DelaySystem) -> tuple[float, bool]:
     return 100.0, False
 
 
+def _delay_free_stable(system: DelaySystem) -> bool:
+    ev = np.linalg.eigvals(system.delay_free_matrix())
+    return bool(float(np.max(ev.real)) < 0)
+
+
 def _require_delay_free_stable(system: DelaySystem) -> None:
     """A search from ``h ~ 0`` needs ``A0 + sum_k A_k`` Hurwitz (stability at ``h = 0``)."""
     ev = np.linalg.eigvals(system.delay_free_matrix())
@@ -153,8 +160,21 @@ def _require_delay_free_stable(system: DelaySystem) -> None:
     if not a < 0:
         raise AssumptionError(
             f"{system.name}: the delay-free system A0 + sum_k A_k is not Hurwitz (spectral "
-            f"abscissa {a:.6g}), so it has no delay margin; to search a stability window away "
-            "from h = 0 give h_lo (see stability_windows)")
+            f"abscissa {a:.6g}); time-varying delays in [0, h] include tau = 0, so no such "
+            "delay range is stable (constant delays: see certify_windows)")
+
+
+def _method_spec(system, variation, rate, method, order, time_budget, prog, info):
+    """The LK spec; ``method="auto"`` (no order) chooses by estimated cost and says so."""
+    if method == "auto" and order is None:
+        spec, choice = choose_spec(system, variation, rate,
+                                   time_budget=TIME_BUDGET if time_budget is None else
+                                   check_scalar(time_budget, name="time_budget", low=0.0,
+                                                strict_low=True))
+        info["method_choice"] = choice
+        prog(f"method auto -> {choice['chosen']} ({choice['reason']})")
+        return spec
+    return _spec(variation, rate, method, order)
 
 
 def certify_delay(
@@ -174,10 +194,12 @@ def certify_delay(
     ``h`` is feasible and passes the rigorous check, else ``None``; a
     certified point carries its verified certificate (kind ``"delay-at-h"``).
     """
-    check_options(unknown, (), where="certify_delay")
+    check_options(unknown, ("progress",), where="certify_delay")
     if not isinstance(system, DelaySystem):
         raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
-    spec = _spec(variation, rate, method, order)
+    info: dict = {}
+    prog = Progress(f"certify_delay({system.name})", unknown.get("progress"))
+    spec = _method_spec(system, variation, rate, method, order, None, prog, info)
     h = check_scalar(h, name="h", low=0.0, strict_low=True)
     m = _margin_for(system, margin)
     t0 = time.perf_counter()
@@ -185,7 +207,7 @@ def certify_delay(
     verdict, point = _test_point(lambda: _program_for(system, h, spec), m, log, h, "h")
     bis = sdp.BisectionResult(h if verdict else None, point if verdict else None, (h, h), [])
     return _make_bound("h", h if verdict else None, bis, log, spec, m, t0, system,
-                       kind="delay-at-h", search={"h": h})
+                       kind="delay-at-h", search={"h": h}, info=info)
 
 
 def certify_max_delay(
@@ -200,6 +222,8 @@ def certify_max_delay(
     rtol: float = 1e-3,
     max_steps: int = 40,
     margin: float | None = None,
+    time_budget: float | None = None,
+    progress: bool | None = None,
     **unknown,
 ) -> DelayBound:
     """Largest verified delay scale ``h`` of a Lyapunov–Krasovskii LMI.
@@ -222,14 +246,20 @@ def certify_max_delay(
     rate : float, optional
         The rate bound ``d`` (``variation="rate"`` only).
     method : {"auto", "jensen", "wirtinger", "bessel-legendre"}
-        ``"auto"``: Bessel–Legendre of order 2 for constant delays, Wirtinger
-        with reciprocally convex combination for time-varying ones.
+        ``"auto"`` (without ``order``): the tightest method whose estimated search fits
+        ``time_budget`` (:func:`lmicoop.delay.cost.choose_spec`; constant delays:
+        Bessel–Legendre N=2, Wirtinger, Jensen; time-varying: Wirtinger + RCC, Jensen +
+        RCC); the choice and its reason are in ``info["method_choice"]`` and a progress
+        line.  ``"auto"`` with ``order``: Bessel–Legendre of that order (constant delays).
     order : int, optional
         Bessel–Legendre order ``N`` (default 2).
     h_max : float, optional
         Upper end of the search; default: the exact constant-delay margin
         (:func:`lmicoop.delay.spectrum.exact_delay_margin`) when
-        finite, else 100.
+        finite, else 100.  When the delay-free system is unstable (constant delays, no
+        ``h_lo``), the first stability window (of ``stability_windows`` up to ``h_max``, or
+        the default horizon of :func:`lmicoop.delay.windows.certify_windows`) is certified
+        instead: ``info["window"]``; every window: :func:`certify_windows`.
     h_lo : float, optional
         Lower end (tested first); default ``1e-3 h_max`` (above ``h_min`` for
         time-varying delays).
@@ -237,6 +267,12 @@ def certify_max_delay(
         Relative width of the final bracket.
     margin : float, optional
         Check margin; default ``1e-9 * system.scale``.
+    time_budget : float, optional
+        Seconds the automatic method choice aims at (default
+        :data:`lmicoop.delay.cost.TIME_BUDGET`).
+    progress : bool, optional
+        A line per step with the elapsed time on stderr (default on; ``LMICOOP_PROGRESS=0``
+        silences it).
 
     Returns
     -------
@@ -265,13 +301,17 @@ def certify_max_delay(
     check_options(unknown, (), where="certify_max_delay")
     if not isinstance(system, DelaySystem):
         raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
-    spec = _spec(variation, rate, method, order)
+    t0 = time.perf_counter()
+    prog = Progress(f"certify_max_delay({system.name})", progress)
+    info: dict = {}
+    spec = _method_spec(system, variation, rate, method, order, time_budget, prog, info)
     rtol = _check_rtol(rtol)
     m = _margin_for(system, margin)
-    t0 = time.perf_counter()
     floor = system.h_min if spec["variation"] != "constant" else 0.0
-    if h_lo is None and floor == 0.0:
-        _require_delay_free_stable(system)
+    if h_lo is None and floor == 0.0 and not _delay_free_stable(system):
+        if spec["variation"] != "constant":
+            _require_delay_free_stable(system)
+        return _first_window(system, spec, h_max, rtol, max_steps, margin, prog, info)
     exact_top = h_max is None
     if h_max is None:
         h_max, exact_top = _default_h_max(system)
@@ -288,12 +328,49 @@ def certify_max_delay(
     cache = _SolverCache(parametrized=True)
 
     def test(h):
-        return _test_point(lambda: _program_for(system, h, spec), m, log, h, "h", cache)
+        out = _test_point(lambda: _program_for(system, h, spec), m, log, h, "h", cache)
+        _report(prog, log[-1], h)
+        return out
 
     bis = _search(test, h_lo, h_max, rtol=rtol, max_steps=max_steps, test_hi=not exact_top)
     search = {"h_lo": h_lo, "h_max": h_max, "h_lo_given": explicit_lo, "rtol": rtol,
               "max_steps": max_steps, "h_max_is_exact_margin": exact_top}
-    return _make_bound("h", bis.best, bis, log, spec, m, t0, system, search=search)
+    out = _make_bound("h", bis.best, bis, log, spec, m, t0, system, search=search, info=info)
+    prog(f"certified h = {out.value} ({len(log)} points)")
+    return out
+
+
+def _report(prog, entry: dict, x: float, what: str = "h") -> None:
+    t = entry.get("t")
+    verdict = {True: "verified", False: "infeasible", None: "not verified"}[entry["verdict"]]
+    prog(f"step {what} = {x:.6g}: {verdict} (t = {'-' if t is None else f'{t:.3g}'}, "
+         f"{entry['time_s']:.1f} s)")
+
+
+def _first_window(system, spec, h_max, rtol, max_steps, margin, prog, info) -> DelayBound:
+    """The delay-free system is unstable: certify the first stability window's upper end."""
+    from .spectrum import stability_windows
+    from .windows import certify_window, default_horizon
+
+    horizon = default_horizon(system) if h_max is None else check_scalar(
+        h_max, name="h_max", low=0.0, strict_low=True)
+    wins = stability_windows(system, horizon)
+    if not wins:
+        raise AssumptionError(
+            f"{system.name}: the delay-free system A0 + sum_k A_k is not Hurwitz and no "
+            f"stability window was found for h <= {horizon:.6g}; nothing to certify")
+    a, b = wins[0]
+    prog(f"the delay-free system is unstable; certifying the first stability window "
+         f"({a:.6g}, {b:.6g}) of {len(wins)} (all: certify_windows)")
+    w = certify_window(system, a, b, spec=spec, rtol=rtol, margin=margin, progress=prog,
+                       info={**info, "windows": [list(x) for x in wins]}, lower=False,
+                       max_steps=max_steps)
+    if w.upper is not None:
+        return w.upper
+    m = _margin_for(system, margin)
+    bis = sdp.BisectionResult(None, None, (a, a), [])
+    return _make_bound("h", None, bis, [], spec, m, time.perf_counter(), system,
+                       info={**info, "window": [a, b], "notes": list(w.notes)})
 
 
 def certify_max_gain(

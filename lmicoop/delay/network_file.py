@@ -1,0 +1,353 @@
+"""The ``delay-network`` problem kind: a ch. 2 CORP with a delay on every link, from a file.
+
+Implements the contract of :mod:`lmicoop.model.kinds` (``parse``, ``check``, ``design``,
+``simulate``).  The file is a ``corp`` problem file (same keys, read by
+:func:`lmicoop.model.io.problem_from_dict`) plus::
+
+    kind: delay-network
+    delays:
+      h: 0.01                     # a delay for every link not listed below (optional)
+      edges:                      # [source, target, h] or [source, target, h, group]
+        - [2, 1, 0.01, tau12]     #   target listens to source (as in graph.edges)
+        - [0, 1, 0.006, tau10]    #   source 0 = the leader measurement of agent `target`
+      measurements: [[2, 0.006, tau10]]   # optional: [agent, h] or [agent, h, group]
+      variation: fast             # constant | slow (with rate) | fast
+      rate: 0.5                   # slow only: tau' <= rate < 1
+    gains:                        # optional observer gains of (7.3); default: designed
+      mu: 0.06
+      G: [[[1, 0], [0, 1], [0, 0], [0, 0]], ...]   # one q x p_i matrix per agent (or null)
+      K1: [[-8, -4]]              # optional, for the closed-loop simulation only
+    thesis_gains: {mu: ..., G: ...}          # optional (design option use_thesis_gains)
+    design:                       # optional: what `design` certifies
+      certify: max                # max (default): largest delay scale; given: the file's delays
+      method: auto                # auto | jensen | wirtinger | bessel-legendre
+      order: 2
+      rtol: 1.0e-3
+      h_max: 1.0
+
+Links with the same ``group`` carry one delay function (and must have one bound); links
+without a group share a term when their constant delays are equal, and are separate delay
+functions when delays vary in time (see :mod:`lmicoop.delay.network`).
+
+``design`` returns the :class:`~lmicoop.delay.bound.DelayBound` of
+:func:`lmicoop.delay.certify_max_delay` (or :func:`~lmicoop.delay.certify_delay` for
+``certify: given``) on the observer error (7.4) with the given, thesis or designed gains;
+its certificate verifies with ``lmicoop verify``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputValueError
+from ..model.io import problem_from_dict
+from ..validation import check_options
+from .network import VARIATION_ALIASES, DelayNetwork, network_links
+
+__all__ = ["DelayNetworkFile", "parse", "check", "design", "simulate", "network_from_file"]
+
+_CORP_KEYS = {"name", "leader", "defaults", "agents", "graph", "description"}
+_TOP = _CORP_KEYS | {"kind", "delays", "gains", "thesis_gains", "design"}
+_DELAYS = {"h", "edges", "measurements", "variation", "rate"}
+_GAINS = {"mu", "G", "K1", "K2"}
+_DESIGN = {"certify", "method", "order", "rtol", "h_max", "h_lo", "mu"}
+
+
+@dataclass(frozen=True, eq=False)
+class DelayNetworkFile:
+    """A parsed ``delay-network`` file: the CORP, delays, optional gains and design options."""
+
+    problem: object
+    delays: dict
+    groups: dict
+    variation: str
+    rate: float | None
+    gains: dict | None
+    thesis_gains: dict | None
+    design: dict
+    source: str = "problem"
+    raw: dict = field(default_factory=dict)
+
+
+def _bad(source, msg):
+    return InputValueError(f"{source}: {msg}")
+
+
+def _number(x, source, where) -> float:
+    if isinstance(x, bool) or not isinstance(x, int | float):
+        raise _bad(source, f"{where} must be a number, got {x!r}")
+    x = float(x)
+    if not np.isfinite(x) or x < 0:
+        raise _bad(source, f"{where} must be a finite number >= 0, got {x!r}")
+    return x
+
+
+def _link_entries(spec, source, N) -> tuple[dict, dict]:
+    delays, groups = {}, {}
+    edges = spec.get("edges") or []
+    meas = spec.get("measurements") or []
+    if not isinstance(edges, list) or not isinstance(meas, list):
+        raise _bad(source, "delays: 'edges' and 'measurements' must be lists")
+    rows = [("edges", e, e) for e in edges]
+    for m in meas:
+        if not isinstance(m, list) or len(m) not in (2, 3):
+            raise _bad(source, f"delays: a measurement must be [agent, h] or [agent, h, group], "
+                               f"got {m!r}")
+        rows.append(("measurements", m, [0, *m]))
+    for where, orig, e in rows:
+        if not isinstance(e, list) or len(e) not in (3, 4):
+            raise _bad(source, f"delays: an edge must be [source, target, h] or [source, target, "
+                               f"h, group], got {orig!r}")
+        src, tgt = e[0], e[1]
+        if any(isinstance(v, bool) or not isinstance(v, int) for v in (src, tgt)) or not (
+                0 <= src <= N and 1 <= tgt <= N):
+            raise _bad(source, f"delays: {where} entry {orig!r}: source must be 0..{N} and "
+                               f"target 1..{N}")
+        lk = (tgt, src)
+        if lk in delays:
+            raise _bad(source, f"delays: the link {src} -> {tgt} is listed twice")
+        delays[lk] = _number(e[2], source, f"delays: delay of {src} -> {tgt}")
+        if len(e) == 4:
+            if not isinstance(e[3], str | int):
+                raise _bad(source, f"delays: group of {src} -> {tgt} must be a name")
+            groups[lk] = str(e[3])
+    return delays, groups
+
+
+def parse(data: dict, *, source: str = "problem") -> DelayNetworkFile:
+    """A :class:`DelayNetworkFile` from a parsed YAML/JSON mapping (one-line errors)."""
+    if not isinstance(data, dict):
+        raise _bad(source, "the top level must be a mapping")
+    unknown = sorted(set(data) - _TOP)
+    if unknown:
+        raise _bad(source, f"unknown top-level key(s) {unknown}; known: {sorted(_TOP)}")
+    if data.get("kind", "delay-network") != "delay-network":
+        raise _bad(source, f"kind {data.get('kind')!r} is not delay-network")
+    pf = problem_from_dict({k: v for k, v in data.items() if k in _CORP_KEYS}, source=source)
+    corp = pf.problem
+    spec = data.get("delays")
+    if not isinstance(spec, dict):
+        raise _bad(source, "a delay-network needs a 'delays' mapping (h, edges, measurements, "
+                           "variation, rate)")
+    bad = sorted(set(spec) - _DELAYS)
+    if bad:
+        raise _bad(source, f"delays: unknown key(s) {bad}; known: {sorted(_DELAYS)}")
+    delays, groups = _link_entries(spec, source, corp.N)
+    links = network_links(corp)
+    extra = [lk for lk in delays if lk not in links]
+    if extra:
+        src, tgt = extra[0][1], extra[0][0]
+        raise _bad(source, f"delays: {src} -> {tgt} is not an edge of the graph")
+    if "h" in spec and spec["h"] is not None:
+        h = _number(spec["h"], source, "delays: h")
+        for lk in links:
+            delays.setdefault(lk, h)
+    missing = [lk for lk in links if lk not in delays]
+    if missing:
+        names = ", ".join(f"{j} -> {i}" for i, j in missing)
+        raise _bad(source, f"delays: no delay for the edge(s) {names} (give them or a common h)")
+    variation = spec.get("variation", "constant")
+    if variation not in VARIATION_ALIASES:
+        raise _bad(source, f"delays: variation must be constant, slow or fast, got {variation!r}")
+    rate = spec.get("rate")
+    if variation in ("slow", "rate"):
+        if rate is None:
+            raise _bad(source, "delays: variation slow needs a rate (tau' <= rate < 1)")
+        rate = _number(rate, source, "delays: rate")
+        if rate >= 1:
+            raise _bad(source, f"delays: rate {rate:g} >= 1; use variation: fast")
+    elif rate is not None:
+        raise _bad(source, f"delays: rate is for variation slow, not {variation}")
+    gains = {}
+    for key in ("gains", "thesis_gains"):
+        g = data.get(key)
+        if g is not None:
+            if not isinstance(g, dict) or set(g) - _GAINS:
+                raise _bad(source, f"'{key}' may only hold {sorted(_GAINS)}")
+        gains[key] = g
+    design = data.get("design") or {}
+    if not isinstance(design, dict) or set(design) - _DESIGN:
+        raise _bad(source, f"'design' may only hold {sorted(_DESIGN)}")
+    if design.get("certify", "max") not in ("max", "given"):
+        raise _bad(source, "design: certify must be max or given")
+    out = DelayNetworkFile(corp, delays, groups, VARIATION_ALIASES[variation], rate,
+                           gains["gains"], gains["thesis_gains"], dict(design), source, data)
+    network_from_file(out, gains=out.gains or {"mu": 1.0, "G": None}, _validate_only=True)
+    return out
+
+
+def _observer_gains(pf: DelayNetworkFile, gains: dict | None) -> tuple:
+    """``(G, mu, how)``: the file's gains, or gains designed for the delay-free ch. 2 problem."""
+    from ..corp.gains import observer_gains
+
+    corp = pf.problem
+    if gains and gains.get("G") is not None:
+        if gains.get("mu") is None:
+            raise _bad(pf.source, "gains: G given without mu")
+        return observer_gains(corp, list(gains["G"])), float(gains["mu"]), "given"
+    from ..corp.gain_design import design_distributed_observer
+
+    mu = (gains or {}).get("mu", pf.design.get("mu"))
+    obs = design_distributed_observer(corp, mu=mu, mu_given=mu is not None)
+    return list(obs.G), float(obs.mu), f"designed (ch. 2 {obs.family} family, delay-free)"
+
+
+def network_from_file(pf: DelayNetworkFile, *, gains: dict | None = None,
+                      _validate_only: bool = False) -> DelayNetwork:
+    """The :class:`DelayNetwork` of a parsed file (``gains``: override the file's)."""
+    corp = pf.problem
+    g = pf.gains if gains is None else gains
+    if _validate_only:  # shapes and links only; gains may be designed later
+        G = [np.zeros((corp.q, ag.Cw.shape[0])) for ag in corp.agents]
+        if g and g.get("G") is not None:
+            from ..corp.gains import observer_gains
+
+            G = observer_gains(corp, list(g["G"]))
+        mu = float(g.get("mu") or 1.0) if g else 1.0
+        return DelayNetwork(corp, G, mu, pf.delays, variation=pf.variation, rate=pf.rate,
+                            groups=pf.groups)
+    G, mu, _how = _observer_gains(pf, g)
+    return DelayNetwork(corp, G, mu, pf.delays, variation=pf.variation, rate=pf.rate,
+                        groups=pf.groups)
+
+
+# ---------------------------------------------------------------------------
+# the kind contract
+# ---------------------------------------------------------------------------
+
+
+def check(pf: DelayNetworkFile, **options):
+    """The ch. 2 assumptions of the CORP, the delay-free observer error and its delay margin.
+
+    Returns a :class:`lmicoop.corp.checks.CheckReport` (``.ok``, ``str``, ``.to_dict()``).
+    """
+    from ..corp.checks import CheckItem, CheckReport
+    from ..corp.checks import check as corp_check
+    from .spectrum import exact_delay_margin
+
+    check_options(options, {"feedback", "use_thesis_gains"}, where="check")
+    rep = corp_check(pf.problem, feedback=options.get("feedback") or "state")
+    items = list(rep.items)
+    gains = pf.thesis_gains if options.get("use_thesis_gains") else pf.gains
+    net = network_from_file(pf, gains=gains)
+    sys = net.observer_system()
+    M = sys.delay_free_matrix()
+    a = float(np.max(np.linalg.eigvals(M).real))
+    items.append(CheckItem("delay-free observer error", "(7.8), Theorem 7.2.1", a < 0,
+                           "" if a < 0 else f"M = I(x)S - mu(calL(x)I + G C) has spectral "
+                                            f"abscissa {a:.4g} >= 0"))
+    if a < 0 and net.variation == "constant":
+        hstar = exact_delay_margin(sys)
+        ok = hstar > 1.0
+        items.append(CheckItem("delays inside the exact margin", "(7.4), spectrum",
+                               ok, f"exact margin at {hstar:.6g} x the file's delays"
+                               + ("" if ok else ": the file's delays are not stable")))
+    return CheckReport(tuple(items))
+
+
+def design(pf: DelayNetworkFile, **options):
+    """Certify the largest delay scale (or the file's delays) of the observer error (7.4).
+
+    Options: ``use_thesis_gains`` (bool), ``method``, ``order``, ``rtol``, ``h_max``,
+    ``h_lo``, ``certify`` (``"max"`` / ``"given"``), ``progress``.  Returns the
+    :class:`~lmicoop.delay.bound.DelayBound`; ``info["network"]`` records the gains
+    (given / thesis / designed), ``mu`` and the file's delay scale ``h_ref``.
+    """
+    from ..errors import InfeasibleError
+    from .search import certify_delay, certify_max_delay
+
+    check_options(options, {"use_thesis_gains", "method", "order", "rtol", "h_max", "h_lo",
+                            "certify", "progress", "feedback"}, where="design")
+    opts = {**pf.design, **{k: v for k, v in options.items() if v is not None}}
+    use_thesis = bool(opts.pop("use_thesis_gains", False))
+    opts.pop("feedback", None)
+    if use_thesis and not pf.thesis_gains:
+        raise _bad(pf.source, "this problem file has no 'thesis_gains'")
+    gains = pf.thesis_gains if use_thesis else pf.gains
+    G, mu, how = _observer_gains(pf, gains)
+    if use_thesis:
+        how = "thesis"
+    net = DelayNetwork(pf.problem, G, mu, pf.delays, variation=pf.variation, rate=pf.rate,
+                       groups=pf.groups)
+    system = net.observer_system()
+    what = opts.pop("certify", "max")
+    opts.pop("mu", None)
+    kw = {k: opts[k] for k in ("method", "order", "progress") if k in opts}
+    if what == "given":
+        bound = certify_delay(system, net.h_ref, variation=net.variation, rate=net.rate, **kw)
+    else:
+        kw.update({k: opts[k] for k in ("rtol", "h_max", "h_lo") if k in opts})
+        bound = certify_max_delay(system, variation=net.variation, rate=net.rate, **kw)
+    if bound.value is None:
+        raise InfeasibleError(f"{pf.source}: no delay scale certified for the observer error "
+                              f"(7.4) of {net.name} ({bound.method}, {net.variation} delays)")
+    bound.info["network"] = {"gains": how, "mu": mu, "h_ref": net.h_ref,
+                             "scale_of_file_delays": bound.value / net.h_ref,
+                             "G": [np.asarray(g).tolist() for g in G]}
+    return bound
+
+
+def simulate(certificate, *, t_final: float | None = None, dt: float | None = None,
+             plot: str | None = None):
+    """Simulate the certified system (constant delays at the certified ``h``; time-varying:
+    delays switching at random inside their ranges) and compare with the claim (decay).
+
+    Returns ``(ok, message)``: ``ok`` when the state's peak over the last tenth of the run is
+    below half its peak over the first tenth (a sanity check of the stability claim).
+    """
+    from ..certificate import Certificate
+    from .simulate import simulate_delay
+    from .spectrum import spectral_abscissa
+    from .systems import DelaySystem
+
+    cert = certificate if isinstance(certificate, Certificate) else Certificate.load(certificate)
+    rep = cert.verify(mode="auto")
+    if not rep.ok:
+        return False, f"the certificate does not verify ({', '.join(rep.failed)})"
+    sd = cert.problem["system"]
+
+    def mat(rows):
+        return np.array([[float.fromhex(x) for x in r] for r in rows])
+
+    system = DelaySystem(mat(sd["A0"]), [mat(a) for a in sd["Ad"]],
+                         ratios=[float.fromhex(r) for r in sd["ratios"]],
+                         h_min=float.fromhex(sd["h_min"]), name=sd["name"])
+    h = float(cert.matrix("h")[0, 0])
+    variation = cert.problem["variation"]
+    rng = np.random.default_rng(0)
+    if t_final is None:
+        sa = spectral_abscissa(system, h)
+        t_final = float(min(600.0, max(20.0, 6.0 / max(-sa, 1e-3))))
+    dt = dt or min(0.01, h / 20)
+    if variation == "constant":
+        delays = [r * h for r in system.ratios]
+    else:
+        def switching(r):
+            lo, hi = r * system.h_min, r * h
+            times = np.sort(rng.uniform(0, t_final, 200))
+            vals = rng.uniform(lo, hi, 201)
+            return lambda t: float(vals[np.searchsorted(times, t)])
+        delays = [switching(r) for r in system.ratios]
+    x0 = rng.standard_normal(system.n)
+    t, x = simulate_delay(system, t_final=t_final, dt=dt, delays=delays, x0=x0)
+    nrm = np.linalg.norm(x, axis=1)
+    k = max(1, len(t) // 10)
+    first, last = float(np.max(nrm[:k])), float(np.max(nrm[-k:]))
+    ok = bool(np.all(np.isfinite(nrm)) and last < 0.5 * first)
+    if plot:
+        from ..plots import _plt
+
+        plt = _plt()
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        ax.semilogy(t, np.maximum(nrm, 1e-300))
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("||x(t)||")
+        ax.set_title(f"{system.name}: h = {h:.6g}, {variation} delays")
+        fig.tight_layout()
+        fig.savefig(plot, dpi=120)
+        plt.close(fig)
+    msg = (f"{variation} delays at h = {h:.6g}, {t_final:g} s: peak ||x|| {first:.3g} on the "
+           f"first tenth, {last:.3g} on the last ({'decays' if ok else 'does NOT decay'})")
+    return ok, msg

@@ -244,13 +244,21 @@ def certify_window(system: DelaySystem, a: float, b: float, *, spec: dict, rtol:
 
 
 def default_horizon(system: DelaySystem) -> float:
-    """``HORIZON_FACTOR`` x the end of the first stability window seen up to 100."""
+    """``HORIZON_FACTOR`` x the end of the first stability window (searched up to 100).
+
+    The horizon of the window search doubles from 1 until the first window is closed by a
+    crossing (so the windows are classified only where needed).
+    """
     from .spectrum import stability_windows
 
-    wins = stability_windows(system, 100.0)
-    if not wins:
-        return 100.0
-    return min(100.0, HORIZON_FACTOR * wins[0][1])
+    H = 1.0
+    while True:
+        wins = stability_windows(system, H)
+        if wins and wins[0][1] < H:
+            return min(100.0, HORIZON_FACTOR * wins[0][1])
+        if H >= 100.0:
+            return 100.0
+        H = min(100.0, 2.0 * H)
 
 
 def certify_windows(system: DelaySystem, *, h_max: float | None = None, method: str = "auto",

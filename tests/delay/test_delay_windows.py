@@ -1,0 +1,150 @@
+"""Every stability window certified, and method="auto" by estimated cost (issue 13 items 4, 3).
+
+Examples from PIETOOLS's DDE library (``PIETOOLS_examples/examples_DDE_library_PIETOOLS.m``,
+CyberneticSCL/PIETOOLS; Peet et al.), with the answers published there:
+
+* Example B (Gu, Kharitonov & Chen 2003, p. 193): ``x' = [[0,1],[-2,.1]] x + [[0,0],[1,0]]
+  x(t - tau)``, stable for ``tau in (0.100174, 1.71785)``;
+* Example D: ``x' = [[0,1],[-1,.1]] x + [[0,0],[-1,0]] x(t - tau/2) + [[0,0],[1,0]] x(t - tau)``,
+  ``tauN_max = 1.3722`` (window (0.2025, 1.3723), issue 13);
+* Example E: ``A0 = A - B K C``, ``A1 = B K C`` (4 states), windows ``[0, 1.4247)`` and
+  ``(2.6722, 3.9405)`` (PIETOOLS: "tauNmax in [3.9, 3.95]");
+* the spring-mass network, n = 3 (6 states, delays h, 2h, 3h).
+
+The exact windows are recomputed here by :func:`stability_windows` and must agree with the
+published ends; the certified ends are compared with those exact ends.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lmicoop.delay import DelaySystem, certify_max_delay, stability_windows
+from lmicoop.delay.cost import choose_spec, estimate_cost
+from lmicoop.delay.windows import certify_windows
+from lmicoop.errors import AssumptionError
+
+
+def ex_B():
+    return DelaySystem([[0, 1], [-2, 0.1]], [[[0, 0], [1, 0]]], name="PIETOOLS B")
+
+
+def ex_D():
+    return DelaySystem([[0, 1], [-1, 0.1]], [[[0, 0], [-1, 0]], [[0, 0], [1, 0]]],
+                       ratios=[0.5, 1.0], name="PIETOOLS D")
+
+
+def ex_E():
+    A = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [-10, 10, 0, 0], [5, -15, 0, -0.25]])
+    B = np.array([[0], [0], [1], [0]])
+    C = np.array([[1, 0, 0, 0]])
+    return DelaySystem(A - B @ C, [B @ C], name="PIETOOLS E")
+
+
+def spring(n=3, a=1.0, b=0.2):
+    """PIETOOLS spring-mass network: node 1 tied to the wall, delay i h between nodes."""
+    A0 = np.zeros((2 * n, 2 * n))
+    A0[:n, n:] = np.eye(n)
+    A0[n:, :n] = -2 * a * np.eye(n)
+    A0[n:, n:] = -b * np.eye(n)
+    A0[2 * n - 1, n - 1], A0[2 * n - 1, 2 * n - 1] = -a, -b
+    A0[n, 0], A0[n, n] = -a, -b
+    A1 = np.zeros((2 * n, 2 * n))
+    A1[n, 0], A1[n, n] = -a, -b
+    Ad = [A1]
+    for i in range(2, n + 1):
+        M = np.zeros((2 * n, 2 * n))
+        M[n + i - 1, i - 2] = a
+        M[n + i - 2, i - 1] = a
+        M[n + i - 1, n + i - 2] = b
+        M[n + i - 2, n + i - 1] = b
+        Ad.append(M)
+    return DelaySystem(A0, Ad, ratios=[float(i) for i in range(1, n + 1)], name=f"spring {n}")
+
+
+@pytest.mark.parametrize("system, published", [
+    (ex_B(), [(0.100174, 1.71785)]),
+    (ex_D(), [(0.2025, 1.3722)]),
+    (ex_E(), [(0.0, 1.4247), (2.6722, 3.9405)]),
+])
+def test_exact_windows_agree_with_the_published_ones(system, published):
+    wins = stability_windows(system, 5.0)
+    assert len(wins) >= len(published)
+    for (a, b), (pa, pb) in zip(wins, published):
+        assert a == pytest.approx(pa, abs=2e-4) and b == pytest.approx(pb, abs=2e-4)
+
+
+@pytest.mark.parametrize("system", [ex_B(), ex_D()], ids=["B", "D"])
+def test_window_away_from_zero_certified_without_h_lo(system):
+    (a, b), = stability_windows(system, 5.0)
+    res = certify_windows(system)
+    assert res.count == 1
+    w = res.windows[0]
+    assert w.ratio >= 0.99                        # target: >= 0.99 x the exact end
+    assert a < w.h_lower < a + 0.01 * (b - a)     # the lower end too
+    for bound in (w.upper, w.lower):
+        assert bound.verify("fast").ok
+        assert bound.info["window"] == [a, b]
+    assert "window" in res.summary()
+
+
+def test_delay_free_unstable_system_is_no_longer_refused():
+    s = ex_D()
+    assert np.max(np.linalg.eigvals(s.delay_free_matrix()).real) > 0
+    b = certify_max_delay(s)
+    assert b.certified and 0.99 * 1.37229 <= b.value < 1.37230
+    assert b.info["windows"][0][0] == pytest.approx(0.202452, abs=1e-5)
+    assert b.certificate.verify(mode="fast").ok
+    with pytest.raises(AssumptionError, match="include tau = 0"):
+        certify_max_delay(s, variation="fast")
+
+
+@pytest.mark.slow
+def test_example_E_both_windows():
+    res = certify_windows(ex_E())
+    assert res.count == 2
+    assert all(w.ratio >= 0.99 for w in res.windows), res.summary()
+    assert res.windows[1].h_upper >= 3.9            # PIETOOLS certifies up to 3.9
+
+
+@pytest.mark.slow
+def test_spring_network_window():
+    res = certify_windows(spring(3))
+    assert res.count == 1 and res.windows[0].ratio >= 0.99, res.summary()
+
+
+# ---------------------------------------------------------------- method="auto" by cost
+def test_auto_on_the_thesis_heterogeneous_fast_observer_avoids_wirtinger(thesis):
+    s = thesis.observer_error(0.06)            # 4 delay functions, two parts of 6 states
+    spec, info = choose_spec(s, "fast", None)
+    assert spec["method"] == "jensen" and info["chosen"] == "jensen + RCC"
+    est = {c["method"]: c for c in info["candidates"]}
+    assert est["wirtinger + RCC"]["search_s"] > 100 * est["jensen + RCC"]["search_s"]
+    assert est["wirtinger + RCC"]["lmis"] > 16      # 2^4 vertex LMIs and the others
+    spec, info = choose_spec(s, "constant", None)
+    assert spec["method"] == "bessel-legendre" and spec["order"] == 2
+
+
+def test_auto_respects_the_memory_budget():
+    rng = np.random.default_rng(0)
+    dense = DelaySystem(rng.standard_normal((12, 12)) - 4 * np.eye(12),
+                        [0.3 * rng.standard_normal((12, 12)) for _ in range(5)],
+                        ratios=[0.2, 0.4, 0.6, 0.8, 1.0])
+    bl2 = estimate_cost(dense, {"variation": "constant", "rate": None,
+                                "method": "bessel-legendre", "order": 2})
+    assert bl2["largest_lmi"] == 12 * (1 + 5 + 10) and bl2["memory_bytes"] > 2e9
+    spec, info = choose_spec(dense, "constant", None, time_budget=1e9)
+    assert spec["method"] != "bessel-legendre"      # would not fit in 2 GB
+    assert "fits the budget" in info["reason"]
+
+
+def test_auto_choice_reported_in_info_certificate_and_progress(ex1, capsys):
+    b = certify_max_delay(ex1, progress=True)
+    assert b.info["method_choice"]["chosen"] == "bessel-legendre N=2"
+    assert b.certificate.problem["info"]["method_choice"]["chosen"] == "bessel-legendre N=2"
+    err = capsys.readouterr().err
+    assert "method auto -> bessel-legendre N=2" in err
+    assert err.count("step h = ") == len(b.steps) and " s]" in err
+    quiet = certify_max_delay(ex1, method="jensen", h_max=5.0, progress=False)
+    assert quiet.info == {} and capsys.readouterr().err == ""

@@ -21,7 +21,11 @@ Modules: :mod:`~lmicoop.delay.systems` (delay systems; observer error (7.4), pre
 :mod:`~lmicoop.delay.closed_forms` (the thesis's closed-form bounds of ch. 6-7),
 :mod:`~lmicoop.delay.simulate` (delay-differential simulation), :mod:`~lmicoop.delay.cli`
 (``lmicoop delay-margin`` / ``certify-delay``), :mod:`~lmicoop.delay.thesis` (the ch. 6 and 7
-examples, ``lmicoop example ch6|ch7``).
+examples, ``lmicoop example ch6|ch7``), :mod:`~lmicoop.delay.network` (:class:`DelayNetwork`: a
+CORP with a delay per link -> (7.4) and the closed loop), :mod:`~lmicoop.delay.network_file`
+(the ``delay-network`` problem kind), :mod:`~lmicoop.delay.windows` (every stability window
+certified), :mod:`~lmicoop.delay.cost` (LMI cost estimates behind ``method="auto"``),
+:mod:`~lmicoop.delay.progress` (progress lines on stderr).
 """
 
 from .bound import DelayBound
@@ -48,7 +52,9 @@ from .closed_forms import (
     thesis_example_ch6,
     thesis_example_ch7,
 )
+from .cost import choose_spec, estimate_cost
 from .lk import METHODS, delay_lmi_program, evaluate_expr
+from .network import DelayNetwork, network_links
 from .search import certify_delay, certify_max_delay, certify_max_gain
 from .simulate import DelayTrajectory, simulate_delay
 from .spectrum import (
@@ -67,9 +73,12 @@ from .systems import (
     observer_error_system,
     predictor_error_system,
 )
+from .windows import DelayWindows, WindowBound, certify_windows
 
 __all__ = [
-    "Crossing", "D_bar_711", "DelayBound", "DelaySystem", "DelayTrajectory", "METHODS",
+    "Crossing", "D_bar_711", "DelayBound", "DelayNetwork", "DelaySystem", "DelayTrajectory",
+    "DelayWindows", "METHODS", "WindowBound", "certify_windows", "choose_spec", "estimate_cost",
+    "network_links",
     "ThesisDelayExample", "VARIATIONS", "alpha_lmi", "c0_711", "certify_delay",
     "certify_max_delay", "certify_max_gain", "check_variation", "delay_crossings",
     "delay_lmi_program", "eps_d",

@@ -10,6 +10,11 @@ gains ``G_i`` and ``mu`` of (7.3), and a delay bound per communication link ``(i
   x_1..x_N]`` of (7.2), (7.3), (7.24)-(7.27) (leader, observers, followers with
   ``u_i = K1_i x_i + K2_i eta_i``), for simulation.
 
+``observer="predictor"`` is the ch. 6 observer (6.3) instead: every coupling term carries
+the predictor factor ``e^{h_ij S}`` of its link's (known, constant) delay, error (6.4) /
+(6.34), generalised to a delay per link; the factors are built for the given delays, so
+that system is meaningful at ``h = h_ref`` only (certify the gain ``mu`` there).
+
 Delays and delay functions
 --------------------------
 A :class:`~lmicoop.delay.systems.DelaySystem` has one delay scale ``h``: here ``h`` is the
@@ -29,6 +34,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.linalg import expm
 
 from ..errors import DimensionError, InputValueError
 from ..model.problems import CORP
@@ -108,6 +114,9 @@ class DelayNetwork:
         equal delays).  Default: equal constant delays are shared; time-varying links are
         separate functions.
     name : str
+    observer : {"plain", "predictor"}
+        ``"plain"``: observer (7.3) (ch. 7); ``"predictor"``: observer (6.3) with the
+        factors ``e^{h_ij S}`` (ch. 6; constant delays only).
     """
 
     problem: CORP
@@ -118,6 +127,7 @@ class DelayNetwork:
     rate: float | None = None
     groups: dict = field(default_factory=dict)
     name: str = ""
+    observer: str = "plain"
 
     def __post_init__(self):
         if not isinstance(self.problem, CORP):
@@ -128,6 +138,12 @@ class DelayNetwork:
             raise InputValueError(f"variation must be constant, slow (or rate) or fast, got "
                                   f"{self.variation!r}")
         var, rate = check_variation(var, self.rate)
+        if self.observer not in ("plain", "predictor"):
+            raise InputValueError(f"observer must be plain (7.3) or predictor (6.3), got "
+                                  f"{self.observer!r}")
+        if self.observer == "predictor" and var != "constant":
+            raise InputValueError("the predictor observer (6.3) needs known constant delays "
+                                  "(variation constant)")
         try:
             G = list(self.gains)
         except TypeError:
@@ -198,10 +214,53 @@ class DelayNetwork:
         ``variation``, ``rate`` and ``delays`` (link -> delay).
         """
         order, key_of, ratios = self._terms()
+        if self.observer == "predictor":
+            return self._predictor_system(order, key_of, ratios)
         system = observer_error_system(self.problem, self.gains, self.mu, delays=key_of,
                                        ratios=ratios, name=f"{self.name}: observer error (7.4)")
         system.meta.update(self._meta(order, key_of))
         return system
+
+    def _coupling(self, n: int, blocks, order, key_of) -> dict:
+        """Delayed matrices: per link ``mu a_ij F (x_j - x_i)`` (``F = e^{h_ij S}`` for the
+        predictor, else ``I``; the leader's term ``mu a_i0 F G_i C_i (w - eta_i)``).
+
+        ``blocks(i)`` is the slice of ``eta_i`` (``i = 1..N``) and ``blocks(0)`` that of the
+        leader's state, or None (error coordinates: the leader term is ``-.. eta~_i``).
+        """
+        corp = self.problem
+        adj = corp.graph.adjacency
+        mats = {key: np.zeros((n, n)) for key in order}
+        for (i, j), key in key_of.items():
+            F = expm(self.delays[(i, j)] * corp.S) if self.observer == "predictor" \
+                else np.eye(corp.q)
+            Ak, bi = mats[key], blocks(i)
+            if j == 0:
+                T = self.mu * adj[i, 0] * (F @ self.gains[i - 1] @ corp.agents[i - 1].Cw)
+                if blocks(0) is not None:
+                    Ak[bi, blocks(0)] += T
+            else:
+                T = self.mu * adj[i, j] * F
+                Ak[bi, blocks(j)] += T
+            Ak[bi, bi] -= T
+        return mats
+
+    def _predictor_system(self, order, key_of, ratios) -> DelaySystem:
+        corp = self.problem
+        q, N = corp.q, corp.N
+        mats = self._coupling(N * q, lambda i: None if i == 0 else slice((i - 1) * q, i * q),
+                              order, key_of)
+        meta = {"equation": "(6.4), (6.34)", "h_nominal": self.h_ref, "mu": self.mu,
+                **self._meta(order, key_of)}
+        return DelaySystem(np.kron(np.eye(N), corp.S), [mats[k] for k in order],
+                           ratios=[ratios[k] for k in order], meta=meta,
+                           name=f"{self.name}: predictor observer error (6.4)")
+
+    def with_mu(self, mu: float) -> DelayNetwork:
+        """The same network with the coupling gain ``mu``."""
+        from dataclasses import replace
+
+        return replace(self, mu=mu)
 
     def _meta(self, order, key_of) -> dict:
         return {"h_ref": self.h_ref, "variation": self.variation, "rate": self.rate,
@@ -266,20 +325,10 @@ class DelayNetwork:
             A0[x[i], x[i]] = ag.A + ag.B @ K1s[i]
             A0[x[i], eta[i]] = ag.B @ K2s[i]
         order, key_of, ratios = self._terms()
-        adj = corp.graph.adjacency
-        Iq = np.eye(corp.q)
-        mats = {key: np.zeros((n, n)) for key in order}
-        for (i, j), key in key_of.items():
-            Ak = mats[key]
-            ei = eta[i - 1]
-            if j == 0:
-                GC = self.mu * adj[i, 0] * (self.gains[i - 1] @ corp.agents[i - 1].Cw)
-                Ak[ei, w] += GC
-                Ak[ei, ei] -= GC
-            else:
-                Ak[ei, eta[j - 1]] += self.mu * adj[i, j] * Iq
-                Ak[ei, ei] -= self.mu * adj[i, j] * Iq
-        meta = {"equation": "(7.2), (7.3), (7.24)-(7.27)", **self._meta(order, key_of)}
+        mats = self._coupling(n, lambda i: w if i == 0 else eta[i - 1], order, key_of)
+        eq = "(6.1), (6.3), (6.52)-(6.56)" if self.observer == "predictor" else \
+            "(7.2), (7.3), (7.24)-(7.27)"
+        meta = {"equation": eq, **self._meta(order, key_of)}
         return DelaySystem(A0, [mats[k] for k in order], ratios=[ratios[k] for k in order],
                            name=f"{self.name}: closed loop (7.3), (7.27)", meta=meta)
 

@@ -117,3 +117,31 @@ def test_random_network_closed_loop_matches_error_system_in_simulation():
     assert np.max(np.abs(from_loop - e)) <= 1e-6 * scale
     # inside the exact margin the observer error decays
     assert np.linalg.norm(e[-1]) < 0.5 * np.linalg.norm(e[0])
+
+
+@pytest.mark.parametrize("tau1, tau2", [(1.2, 1.2), (0.8, 1.2)])
+def test_predictor_observer_reproduces_chapter_6(thesis, tau1, tau2):
+    """observer="predictor": the ch. 6 error (6.17)/(6.34) and closed loop of thesis.py."""
+    from lmicoop.delay.thesis import closed_loop_ch6
+
+    corp = thesis.corp
+    delays = {lk: (tau2 if lk[1] == 0 else tau1) for lk in network_links(corp)}
+    net = DelayNetwork(corp, thesis.gains, 0.014, delays, observer="predictor")
+    ours, ref = net.observer_system(), thesis.predictor_error(0.014, tau1=tau1, tau2=tau2)
+    assert ours.meta["h_nominal"] == ref.meta["h_nominal"] == max(tau1, tau2)
+    assert np.array_equal(ours.A0, ref.A0) and ours.K == ref.K and ours.ratios == ref.ratios
+    for a, b in zip(ours.Ad, ref.Ad):
+        assert np.allclose(a, b, rtol=0, atol=1e-15)
+    _A, _B, K1, K2 = followers_ch6(thesis)
+    loop = net.closed_loop_system(K1)
+    ref_loop = closed_loop_ch6(thesis, 0.014, tau1=tau1, tau2=tau2, K1=K1, K2=K2)
+    assert np.array_equal(loop.A0, ref_loop.A0)
+    # thesis.py keeps tau1 and tau2 terms apart even when equal; the sums agree
+    by_ratio = {}
+    for a, r in zip(ref_loop.Ad, ref_loop.ratios):
+        by_ratio[r] = by_ratio.get(r, 0) + a
+    assert sorted(by_ratio) == sorted(loop.ratios)
+    for a, r in zip(loop.Ad, loop.ratios):
+        assert np.allclose(a, by_ratio[r], rtol=0, atol=1e-15)
+    with pytest.raises(InputValueError, match="constant"):
+        DelayNetwork(corp, thesis.gains, 0.014, delays, observer="predictor", variation="fast")

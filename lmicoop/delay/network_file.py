@@ -18,8 +18,11 @@ Implements the contract of :mod:`lmicoop.model.kinds` (``parse``, ``check``, ``d
       G: [[[1, 0], [0, 1], [0, 0], [0, 0]], ...]   # one q x p_i matrix per agent (or null)
       K1: [[-8, -4]]              # optional, for the closed-loop simulation only
     thesis_gains: {mu: ..., G: ...}          # optional (design option use_thesis_gains)
+    observer: plain               # plain: observer (7.3) (default); predictor: (6.3), ch. 6
     design:                       # optional: what `design` certifies
-      certify: max                # max (default): largest delay scale; given: the file's delays
+      certify: max                # max (default; predictor: gain): largest delay scale;
+                                  # given: the file's delays; gain: largest mu at them
+      mu_max: 1.0                 # certify gain: upper end of the gain search
       method: auto                # auto | jensen | wirtinger | bessel-legendre
       order: 2
       rtol: 1.0e-3
@@ -49,10 +52,11 @@ from .network import VARIATION_ALIASES, DelayNetwork, network_links
 __all__ = ["DelayNetworkFile", "parse", "check", "design", "simulate", "network_from_file"]
 
 _CORP_KEYS = {"name", "leader", "defaults", "agents", "graph", "description"}
-_TOP = _CORP_KEYS | {"kind", "delays", "gains", "thesis_gains", "design"}
+_TOP = _CORP_KEYS | {"kind", "delays", "gains", "thesis_gains", "design", "observer"}
 _DELAYS = {"h", "edges", "measurements", "variation", "rate"}
 _GAINS = {"mu", "G", "K1", "K2"}
-_DESIGN = {"certify", "method", "order", "rtol", "h_max", "h_lo", "mu"}
+_DESIGN = {"certify", "method", "order", "rtol", "h_max", "h_lo", "mu", "mu_max"}
+_CERTIFY = ("max", "given", "gain")
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,6 +73,7 @@ class DelayNetworkFile:
     design: dict
     source: str = "problem"
     raw: dict = field(default_factory=dict)
+    observer: str = "plain"
 
 
 def _bad(source, msg):
@@ -170,10 +175,17 @@ def parse(data: dict, *, source: str = "problem") -> DelayNetworkFile:
     design = data.get("design") or {}
     if not isinstance(design, dict) or set(design) - _DESIGN:
         raise _bad(source, f"'design' may only hold {sorted(_DESIGN)}")
-    if design.get("certify", "max") not in ("max", "given"):
-        raise _bad(source, "design: certify must be max or given")
+    if design.get("certify", "max") not in _CERTIFY:
+        raise _bad(source, f"design: certify must be one of {', '.join(_CERTIFY)}")
+    observer = data.get("observer", "plain")
+    if observer not in ("plain", "predictor"):
+        raise _bad(source, f"observer must be plain (7.3) or predictor (6.3), got {observer!r}")
+    if observer == "predictor" and VARIATION_ALIASES[variation] != "constant":
+        raise _bad(source, "observer: predictor needs known constant delays (variation: "
+                           "constant)")
     out = DelayNetworkFile(corp, delays, groups, VARIATION_ALIASES[variation], rate,
-                           gains["gains"], gains["thesis_gains"], dict(design), source, data)
+                           gains["gains"], gains["thesis_gains"], dict(design), source, data,
+                           observer)
     network_from_file(out, gains=out.gains or {"mu": 1.0, "G": None}, _validate_only=True)
     return out
 
@@ -207,10 +219,10 @@ def network_from_file(pf: DelayNetworkFile, *, gains: dict | None = None,
             G = observer_gains(corp, list(g["G"]))
         mu = float(g.get("mu") or 1.0) if g else 1.0
         return DelayNetwork(corp, G, mu, pf.delays, variation=pf.variation, rate=pf.rate,
-                            groups=pf.groups)
+                            groups=pf.groups, observer=pf.observer)
     G, mu, _how = _observer_gains(pf, g)
     return DelayNetwork(corp, G, mu, pf.delays, variation=pf.variation, rate=pf.rate,
-                        groups=pf.groups)
+                        groups=pf.groups, observer=pf.observer)
 
 
 # ---------------------------------------------------------------------------
@@ -233,6 +245,15 @@ def check(pf: DelayNetworkFile, **options):
     gains = pf.thesis_gains if options.get("use_thesis_gains") else pf.gains
     net = network_from_file(pf, gains=gains)
     sys = net.observer_system()
+    if net.observer == "predictor":
+        from .spectrum import spectral_abscissa
+
+        sa = spectral_abscissa(sys, net.h_ref)
+        items.append(CheckItem("predictor observer error at the file's delays",
+                               "(6.4), spectrum", sa < 0,
+                               f"rightmost characteristic root Re s = {sa:.4g} at mu = "
+                               f"{net.mu:g}"))
+        return CheckReport(tuple(items))
     M = sys.delay_free_matrix()
     a = float(np.max(np.linalg.eigvals(M).real))
     items.append(CheckItem("delay-free observer error", "(7.8), Theorem 7.2.1", a < 0,
@@ -259,7 +280,7 @@ def design(pf: DelayNetworkFile, **options):
     from .search import certify_delay, certify_max_delay
 
     check_options(options, {"use_thesis_gains", "method", "order", "rtol", "h_max", "h_lo",
-                            "certify", "progress", "feedback"}, where="design")
+                            "certify", "progress", "feedback", "mu_max"}, where="design")
     opts = {**pf.design, **{k: v for k, v in options.items() if v is not None}}
     use_thesis = bool(opts.pop("use_thesis_gains", False))
     opts.pop("feedback", None)
@@ -270,11 +291,21 @@ def design(pf: DelayNetworkFile, **options):
     if use_thesis:
         how = "thesis"
     net = DelayNetwork(pf.problem, G, mu, pf.delays, variation=pf.variation, rate=pf.rate,
-                       groups=pf.groups)
+                       groups=pf.groups, observer=pf.observer)
     system = net.observer_system()
-    what = opts.pop("certify", "max")
+    what = opts.pop("certify", "gain" if net.observer == "predictor" else "max")
     opts.pop("mu", None)
     kw = {k: opts[k] for k in ("method", "order", "progress") if k in opts}
+    if net.observer == "predictor" and what == "max":
+        raise _bad(pf.source, "the predictor observer is built for the file's delays: certify "
+                              "gain (largest mu) or given, not max")
+    if what == "gain":
+        bound = _certify_gain(net, opts, kw)
+        if bound.value is None:
+            raise InfeasibleError(f"{pf.source}: no gain mu certified for {net.name}")
+        bound.info["network"] = {"gains": how, "mu_file": mu, "h_ref": net.h_ref,
+                                 "G": [np.asarray(g).tolist() for g in G]}
+        return bound
     if what == "given":
         bound = certify_delay(system, net.h_ref, variation=net.variation, rate=net.rate, **kw)
     else:
@@ -286,6 +317,30 @@ def design(pf: DelayNetworkFile, **options):
     bound.info["network"] = {"gains": how, "mu": mu, "h_ref": net.h_ref,
                              "scale_of_file_delays": bound.value / net.h_ref,
                              "G": [np.asarray(g).tolist() for g in G]}
+    return bound
+
+
+def _certify_gain(net: DelayNetwork, opts: dict, kw: dict):
+    """Largest certified ``mu`` at the file's delays (``h = h_ref``), below the exact one."""
+    from .search import certify_max_gain
+    from .spectrum import exact_gain_margin
+
+    mu_max = float(opts.get("mu_max", 1.0))
+
+    def family(m):
+        return net.with_mu(m).observer_system()
+
+    h = net.h_ref
+    exact = exact_gain_margin(family, h, mu_min=0.01 * mu_max, mu_max=mu_max, grid=25,
+                              rtol=1e-5)
+    if exact <= 0:
+        raise InputValueError(f"{net.name}: unstable at the file's delays for every mu in "
+                              f"[{0.01 * mu_max:g}, {mu_max:g}]")
+    kw = {k: v for k, v in kw.items() if k != "progress"}
+    bound = certify_max_gain(family, h, mu_min=0.005 * mu_max, mu_max=exact,
+                             mu_max_is_limit=exact < mu_max,
+                             rtol=float(opts.get("rtol", 1e-3)), **kw)
+    bound.info["exact_gain_margin"] = exact
     return bound
 
 

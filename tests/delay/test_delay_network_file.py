@@ -113,12 +113,33 @@ def _cli_has_kind_dispatch() -> bool:
     return "kind_module" in src or "kinds" in src
 
 
+def test_ch6_predictor_file_certifies_the_gain(thesis):
+    """examples/ch6.yaml: the predictor observer (6.3); design = the largest certified mu."""
+    pf = nf.parse(yaml.safe_load((EXAMPLES / "ch6.yaml").read_text()), source="ch6.yaml")
+    net = nf.network_from_file(pf)
+    ref = thesis.predictor_error(0.014, tau1=1.2, tau2=1.2)
+    assert np.allclose(net.observer_system().Ad[0], ref.Ad[0], rtol=0, atol=1e-15)
+    assert nf.check(pf).ok
+    bound = nf.design(pf, rtol=1e-2)
+    exact = bound.info["exact_gain_margin"]
+    assert exact == pytest.approx(0.49225, abs=1e-4)        # docs/delay.md: exact 0.49225
+    assert 0.95 * exact < bound.mu < exact and bound.parameter == "gain"
+    assert bound.certificate.kind == "delay-max-gain" and bound.verify("fast").ok
+    with pytest.raises(InputValueError, match="predictor"):
+        nf.design(pf, certify="max")
+    bad = yaml.safe_load((EXAMPLES / "ch6.yaml").read_text())
+    bad["delays"]["variation"] = "fast"
+    with pytest.raises(InputValueError, match="constant"):
+        nf.parse(bad, source="bad.yaml")
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not _cli_has_kind_dispatch(), reason="lmicoop.cli has no kind dispatch yet "
                     "(the CLI helper's branch adds it); un-skip at merge")
-def test_cli_design_and_verify_ch7(tmp_path):
+@pytest.mark.parametrize("name", ["ch6.yaml", "ch7.yaml"])
+def test_cli_design_and_verify_examples(tmp_path, name):
     from lmicoop.cli import main
 
-    out = tmp_path / "ch7.json"
-    assert main(["design", str(EXAMPLES / "ch7.yaml"), "--out", str(out)]) == 0
+    out = tmp_path / "cert.json"
+    assert main(["design", str(EXAMPLES / name), "--out", str(out)]) == 0
     assert main(["verify", str(out)]) == 0

@@ -164,6 +164,7 @@ class DelayBound(ResultProtocol):
                 for k, v in self.matrices().items()
             },
             "steps": [dict(s) for s in self.steps],
+            "info": _jsonable(self.info),
         }
 
     def __repr__(self) -> str:

@@ -336,7 +336,6 @@ def _certify_gain(net: DelayNetwork, opts: dict, kw: dict):
     if exact <= 0:
         raise InputValueError(f"{net.name}: unstable at the file's delays for every mu in "
                               f"[{0.01 * mu_max:g}, {mu_max:g}]")
-    kw = {k: v for k, v in kw.items() if k != "progress"}
     bound = certify_max_gain(family, h, mu_min=0.005 * mu_max, mu_max=exact,
                              mu_max_is_limit=exact < mu_max,
                              rtol=float(opts.get("rtol", 1e-3)), **kw)

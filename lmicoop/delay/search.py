@@ -398,19 +398,37 @@ def certify_max_gain(
     :func:`lmicoop.delay.spectrum.exact_gain_margin`), so it is not
     tried.  Typical use: the low-gain parameter of the Chapter 6/7
     observers, e.g. ``builder = lambda mu: predictor_error_system(corp, G, mu,
-    tau1=1.2, tau2=1.2)`` at ``h = 1.2``.
+    tau1=1.2, tau2=1.2)`` at ``h = 1.2``.  ``method="auto"`` (no ``order``) is chosen by
+    estimated cost on ``builder(mu_max)`` as in :func:`certify_max_delay`; the keywords
+    ``progress`` and ``time_budget`` work as there.
 
     Returns
     -------
     DelayBound
         ``parameter="gain"``; ``value`` is the certified ``mu``.
     """
-    check_options(unknown, (), where="certify_max_gain")
+    check_options(unknown, ("progress", "time_budget"), where="certify_max_gain")
     if not callable(builder):
         raise InputValueError("builder must be a callable mu -> DelaySystem")
-    spec = _spec(variation, rate, method, order)
     h = check_scalar(h, name="h", low=0.0, strict_low=True)
     mu_max = check_scalar(mu_max, name="mu_max", low=0.0, strict_low=True)
+    prog = Progress("certify_max_gain", unknown.get("progress"))
+    info: dict = {}
+    if method == "auto" and order is None:  # the cost does not depend on mu: one sample
+        try:
+            sample = builder(mu_max)
+        except LmicoopError:
+            raise
+        except Exception as exc:
+            raise InputValueError(f"builder({mu_max:g}) failed: {type(exc).__name__}: "
+                                  f"{exc}") from None
+        if not isinstance(sample, DelaySystem):
+            raise InputValueError(
+                f"builder({mu_max:g}) returned {type(sample).__name__}, not a DelaySystem")
+        spec = _method_spec(sample, variation, rate, method, order,
+                            unknown.get("time_budget"), prog, info)
+    else:
+        spec = _spec(variation, rate, method, order)
     if mu_min is None:
         mu_min = 1e-3 * mu_max
     mu_min = check_scalar(mu_min, name="mu_min", low=0.0, strict_low=True)
@@ -435,8 +453,10 @@ def certify_max_gain(
             )
         margins[mu] = _margin_for(system, margin)
         systems[mu] = system
-        prog = _program_for(system, h, spec)
-        return _test_point(lambda: prog, margins[mu], log, mu, "gain")
+        program = _program_for(system, h, spec)
+        out = _test_point(lambda: program, margins[mu], log, mu, "gain")
+        _report(prog, log[-1], mu, "mu")
+        return out
 
     bis = _search(test, mu_min, mu_max, rtol=rtol, max_steps=max_steps,
                   test_hi=not mu_max_is_limit)
@@ -444,5 +464,7 @@ def certify_max_gain(
     system = systems.get(bis.best, next(iter(systems.values()), None))
     search = {"h": h, "mu_min": mu_min, "mu_max": mu_max, "rtol": rtol, "max_steps": max_steps,
               "mu_max_is_limit": bool(mu_max_is_limit)}
-    return _make_bound("gain", bis.best, bis, log, spec, m, t0, system, fixed_h=h,
-                       search=search)
+    out = _make_bound("gain", bis.best, bis, log, spec, m, t0, system, fixed_h=h,
+                      search=search, info=info)
+    prog(f"certified mu = {out.value} ({len(log)} points)")
+    return out

@@ -117,6 +117,10 @@ class DelayNetwork:
     observer : {"plain", "predictor"}
         ``"plain"``: observer (7.3) (ch. 7); ``"predictor"``: observer (6.3) with the
         factors ``e^{h_ij S}`` (ch. 6; constant delays only).
+    h_min : float
+        Time-varying delays only: the lower end of the delay range, on the scale of
+        ``h_ref``: link ``(i, j)`` has ``tau_ij(t) in [h_ij h_min / h_ref, h_ij]`` (one
+        common delay ``h``: ``[h_min, h]``); the ``DelaySystem``'s ``h_min``.
     """
 
     problem: CORP
@@ -128,6 +132,7 @@ class DelayNetwork:
     groups: dict = field(default_factory=dict)
     name: str = ""
     observer: str = "plain"
+    h_min: float = 0.0
 
     def __post_init__(self):
         if not isinstance(self.problem, CORP):
@@ -169,6 +174,14 @@ class DelayNetwork:
             if len(hs) > 1:
                 raise InputValueError(f"links of delay group {key!r} have different delays "
                                       f"{sorted(hs)}; one delay function needs one bound")
+        h_min = check_scalar(self.h_min, name="h_min", low=0.0)
+        if h_min > 0 and var == "constant":
+            raise InputValueError("h_min (a delay range) is for time-varying delays; a constant "
+                                  "delay certificate is for one delay value")
+        if h_min >= max(delays.values()):
+            raise InputValueError(f"h_min = {h_min:g} must be below the largest delay "
+                                  f"{max(delays.values()):g}")
+        object.__setattr__(self, "h_min", h_min)
         object.__setattr__(self, "gains", tuple(gains))
         object.__setattr__(self, "mu", mu)
         object.__setattr__(self, "delays", delays)
@@ -219,6 +232,10 @@ class DelayNetwork:
         system = observer_error_system(self.problem, self.gains, self.mu, delays=key_of,
                                        ratios=ratios, name=f"{self.name}: observer error (7.4)")
         system.meta.update(self._meta(order, key_of))
+        if self.h_min > 0:
+            from dataclasses import replace
+
+            system = replace(system, h_min=self.h_min)
         return system
 
     def _coupling(self, n: int, blocks, order, key_of) -> dict:
@@ -263,7 +280,8 @@ class DelayNetwork:
         return replace(self, mu=mu)
 
     def _meta(self, order, key_of) -> dict:
-        return {"h_ref": self.h_ref, "variation": self.variation, "rate": self.rate,
+        return {"h_ref": self.h_ref, "h_min": self.h_min, "variation": self.variation,
+                "rate": self.rate,
                 "delays": dict(self.delays),
                 "groups": {key: [lk for lk in key_of if key_of[lk] == key] for key in order}}
 
@@ -330,7 +348,8 @@ class DelayNetwork:
             "(7.2), (7.3), (7.24)-(7.27)"
         meta = {"equation": eq, **self._meta(order, key_of)}
         return DelaySystem(A0, [mats[k] for k in order], ratios=[ratios[k] for k in order],
-                           name=f"{self.name}: closed loop (7.3), (7.27)", meta=meta)
+                           name=f"{self.name}: closed loop (7.3), (7.27)", meta=meta,
+                           h_min=self.h_min)
 
     def __repr__(self) -> str:
         return (f"DelayNetwork(name={self.name!r}, N={self.problem.N}, mu={self.mu:g}, "

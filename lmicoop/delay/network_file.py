@@ -13,6 +13,7 @@ Implements the contract of :mod:`lmicoop.model.kinds` (``parse``, ``check``, ``d
       measurements: [[2, 0.006, tau10]]   # optional: [agent, h] or [agent, h, group]
       variation: fast             # constant | slow (with rate) | fast
       rate: 0.5                   # slow only: tau' <= rate < 1
+      h_min: 0.0                  # time-varying only: tau_ij(t) in [h_ij h_min / h_ref, h_ij]
     gains:                        # optional observer gains of (7.3); default: designed
       mu: 0.06
       G: [[[1, 0], [0, 1], [0, 0], [0, 0]], ...]   # one q x p_i matrix per agent (or null)
@@ -53,7 +54,7 @@ __all__ = ["DelayNetworkFile", "parse", "check", "design", "simulate", "network_
 
 _CORP_KEYS = {"name", "leader", "defaults", "agents", "graph", "description"}
 _TOP = _CORP_KEYS | {"kind", "delays", "gains", "thesis_gains", "design", "observer"}
-_DELAYS = {"h", "edges", "measurements", "variation", "rate"}
+_DELAYS = {"h", "edges", "measurements", "variation", "rate", "h_min"}
 _GAINS = {"mu", "G", "K1", "K2"}
 _DESIGN = {"certify", "method", "order", "rtol", "h_max", "h_lo", "mu", "mu_max"}
 _CERTIFY = ("max", "given", "gain")
@@ -74,6 +75,7 @@ class DelayNetworkFile:
     source: str = "problem"
     raw: dict = field(default_factory=dict)
     observer: str = "plain"
+    h_min: float = 0.0
 
 
 def _bad(source, msg):
@@ -183,9 +185,12 @@ def parse(data: dict, *, source: str = "problem") -> DelayNetworkFile:
     if observer == "predictor" and VARIATION_ALIASES[variation] != "constant":
         raise _bad(source, "observer: predictor needs known constant delays (variation: "
                            "constant)")
+    h_min = _number(spec.get("h_min", 0.0), source, "delays: h_min")
+    if h_min > 0 and VARIATION_ALIASES[variation] == "constant":
+        raise _bad(source, "delays: h_min (a delay range) is for variation slow or fast")
     out = DelayNetworkFile(corp, delays, groups, VARIATION_ALIASES[variation], rate,
                            gains["gains"], gains["thesis_gains"], dict(design), source, data,
-                           observer)
+                           observer, h_min)
     network_from_file(out, gains=out.gains or {"mu": 1.0, "G": None}, _validate_only=True)
     return out
 
@@ -219,10 +224,10 @@ def network_from_file(pf: DelayNetworkFile, *, gains: dict | None = None,
             G = observer_gains(corp, list(g["G"]))
         mu = float(g.get("mu") or 1.0) if g else 1.0
         return DelayNetwork(corp, G, mu, pf.delays, variation=pf.variation, rate=pf.rate,
-                            groups=pf.groups, observer=pf.observer)
+                            groups=pf.groups, observer=pf.observer, h_min=pf.h_min)
     G, mu, _how = _observer_gains(pf, g)
     return DelayNetwork(corp, G, mu, pf.delays, variation=pf.variation, rate=pf.rate,
-                        groups=pf.groups, observer=pf.observer)
+                        groups=pf.groups, observer=pf.observer, h_min=pf.h_min)
 
 
 # ---------------------------------------------------------------------------
@@ -291,7 +296,7 @@ def design(pf: DelayNetworkFile, **options):
     if use_thesis:
         how = "thesis"
     net = DelayNetwork(pf.problem, G, mu, pf.delays, variation=pf.variation, rate=pf.rate,
-                       groups=pf.groups, observer=pf.observer)
+                       groups=pf.groups, observer=pf.observer, h_min=pf.h_min)
     system = net.observer_system()
     what = opts.pop("certify", "gain" if net.observer == "predictor" else "max")
     opts.pop("mu", None)

@@ -145,3 +145,21 @@ def test_predictor_observer_reproduces_chapter_6(thesis, tau1, tau2):
         assert np.allclose(a, by_ratio[r], rtol=0, atol=1e-15)
     with pytest.raises(InputValueError, match="constant"):
         DelayNetwork(corp, thesis.gains, 0.014, delays, observer="predictor", variation="fast")
+
+
+def test_delay_range_h_min(thesis):
+    """h_min: time-varying delays in [h_ij h_min / h_ref, h_ij], certified on the range."""
+    from lmicoop.delay import certify_delay
+
+    corp = thesis.corp
+    one = {lk: "c" for lk in network_links(corp)}          # one common delay function
+    net = DelayNetwork(corp, thesis.gains, 0.06, 0.44, variation="fast", groups=one, h_min=0.3)
+    s = net.observer_system()
+    assert s.h_min == 0.3 and s.K == 1 and s.meta["h_min"] == 0.3
+    assert net.closed_loop_system([[-8.0, -4.0]]).h_min == 0.3
+    b = certify_delay(s, 0.44, variation="fast", method="jensen")   # (Jensen limit ~0.4516)
+    assert b.certified and "[0.3, 0.44]" in b.statement
+    with pytest.raises(InputValueError, match="time-varying"):
+        DelayNetwork(corp, thesis.gains, 0.06, 0.5, h_min=0.3)
+    with pytest.raises(InputValueError, match="below the largest"):
+        DelayNetwork(corp, thesis.gains, 0.06, 0.5, variation="fast", h_min=0.5)

@@ -61,6 +61,7 @@ def test_ch7_file_builds_the_thesis_observer_error(ch7_data, thesis):
     (lambda d: d["gains"].update(P=1), "'gains' may only hold"),
     (lambda d: d["design"].update(certify="all"), "certify must be"),
     (lambda d: d["agents"].pop(), "node 3"),
+    (lambda d: d["delays"].update(variation="constant", h_min=0.005), "h_min"),
 ])
 def test_bad_files_are_one_line_errors(ch7_data, edit, match):
     d = copy.deepcopy(ch7_data)

@@ -285,10 +285,12 @@ def design(pf: DelayNetworkFile, **options):
     from .search import certify_delay, certify_max_delay
 
     check_options(options, {"use_thesis_gains", "method", "order", "rtol", "h_max", "h_lo",
-                            "certify", "progress", "feedback", "mu_max"}, where="design")
+                            "certify", "progress", "feedback", "mu_max", "verify_mode"},
+                  where="design")
     opts = {**pf.design, **{k: v for k, v in options.items() if v is not None}}
     use_thesis = bool(opts.pop("use_thesis_gains", False))
     opts.pop("feedback", None)
+    opts.pop("verify_mode", None)  # the certificate is verified (mode auto) before it returns
     if use_thesis and not pf.thesis_gains:
         raise _bad(pf.source, "this problem file has no 'thesis_gains'")
     gains = pf.thesis_gains if use_thesis else pf.gains

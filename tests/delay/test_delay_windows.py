@@ -21,55 +21,27 @@ import numpy as np
 import pytest
 
 from lmicoop.delay import DelaySystem, certify_max_delay, stability_windows
+from lmicoop.delay.benchmarks import (
+    PUBLISHED,
+    example_A,
+    example_B,
+    example_D,
+    example_E,
+    page_192,
+    spring_network,
+)
 from lmicoop.delay.cost import choose_spec, estimate_cost
 from lmicoop.delay.windows import certify_windows
 from lmicoop.errors import AssumptionError
 
-
-def ex_B():
-    return DelaySystem([[0, 1], [-2, 0.1]], [[[0, 0], [1, 0]]], name="PIETOOLS B")
+ex_A, ex_B, ex_D, ex_E, spring = example_A, example_B, example_D, example_E, spring_network
 
 
-def ex_D():
-    return DelaySystem([[0, 1], [-1, 0.1]], [[[0, 0], [-1, 0]], [[0, 0], [1, 0]]],
-                       ratios=[0.5, 1.0], name="PIETOOLS D")
-
-
-def ex_E():
-    A = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [-10, 10, 0, 0], [5, -15, 0, -0.25]])
-    B = np.array([[0], [0], [1], [0]])
-    C = np.array([[1, 0, 0, 0]])
-    return DelaySystem(A - B @ C, [B @ C], name="PIETOOLS E")
-
-
-def spring(n=3, a=1.0, b=0.2):
-    """PIETOOLS spring-mass network: node 1 tied to the wall, delay i h between nodes."""
-    A0 = np.zeros((2 * n, 2 * n))
-    A0[:n, n:] = np.eye(n)
-    A0[n:, :n] = -2 * a * np.eye(n)
-    A0[n:, n:] = -b * np.eye(n)
-    A0[2 * n - 1, n - 1], A0[2 * n - 1, 2 * n - 1] = -a, -b
-    A0[n, 0], A0[n, n] = -a, -b
-    A1 = np.zeros((2 * n, 2 * n))
-    A1[n, 0], A1[n, n] = -a, -b
-    Ad = [A1]
-    for i in range(2, n + 1):
-        M = np.zeros((2 * n, 2 * n))
-        M[n + i - 1, i - 2] = a
-        M[n + i - 2, i - 1] = a
-        M[n + i - 1, n + i - 2] = b
-        M[n + i - 2, n + i - 1] = b
-        Ad.append(M)
-    return DelaySystem(A0, Ad, ratios=[float(i) for i in range(1, n + 1)], name=f"spring {n}")
-
-
-@pytest.mark.parametrize("system, published", [
-    (ex_B(), [(0.100174, 1.71785)]),
-    (ex_D(), [(0.2025, 1.3722)]),
-    (ex_E(), [(0.0, 1.4247), (2.6722, 3.9405)]),
-])
-def test_exact_windows_agree_with_the_published_ones(system, published):
-    wins = stability_windows(system, 5.0)
+@pytest.mark.parametrize("system", [ex_A(), ex_B(), ex_D(), ex_E(), page_192()],
+                         ids=lambda s: s.name)
+def test_exact_windows_agree_with_the_published_ones(system):
+    published = PUBLISHED[system.name]
+    wins = stability_windows(system, max(5.0, 1.01 * published[-1][1]))
     assert len(wins) >= len(published)
     for (a, b), (pa, pb) in zip(wins, published):
         assert a == pytest.approx(pa, abs=2e-4) and b == pytest.approx(pb, abs=2e-4)

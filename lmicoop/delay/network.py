@@ -191,6 +191,33 @@ class DelayNetwork:
         if not self.name:
             object.__setattr__(self, "name", corp.name)
 
+    @classmethod
+    def from_observer(cls, S, Cw, gains, mu: float, graph, delays, **kw) -> DelayNetwork:
+        """A network from the observer data alone: leader ``S``, ``Cw_i``, ``G_i``, ``mu``, digraph.
+
+        The agents' own dynamics are not needed for the observer error (7.4); placeholder
+        agents (``x' = -x + u``, no regulated output) stand in for them, so
+        :meth:`closed_loop_system` of such a network is not meaningful (``problem.meta``
+        says ``observer_only``).  ``graph`` is a :class:`~lmicoop.model.Digraph`;
+        ``kw`` as for the constructor (``variation``, ``rate``, ``groups``, ``h_min``, ...).
+        """
+        from ..model import Agent, Digraph, Exosystem
+
+        S = check_matrix(S, name="S", square=True, allow_empty=False)
+        q = S.shape[0]
+        if not isinstance(graph, Digraph):
+            raise InputValueError("graph must be an lmicoop.Digraph (e.g. Digraph.from_edges)")
+        try:
+            Cw = list(Cw)
+        except TypeError:
+            raise InputValueError("Cw must be a sequence Cw_1, ..., Cw_N") from None
+        agents = [Agent(A=[[-1.0]], B=[[1.0]], C=[[0.0]], D=0, E=np.zeros((1, q)),
+                        F=np.zeros((1, q)), Cw=c, name=f"observer {i}")
+                  for i, c in enumerate(Cw, start=1)]
+        corp = CORP(Exosystem(S), agents, graph, name=kw.pop("name", "observer network"),
+                    meta={"observer_only": True})
+        return cls(corp, gains, mu, delays, **kw)
+
     # ------------------------------------------------------------------ delay terms
     @property
     def h_ref(self) -> float:

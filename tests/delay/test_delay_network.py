@@ -163,3 +163,18 @@ def test_delay_range_h_min(thesis):
         DelayNetwork(corp, thesis.gains, 0.06, 0.5, h_min=0.3)
     with pytest.raises(InputValueError, match="below the largest"):
         DelayNetwork(corp, thesis.gains, 0.06, 0.5, variation="fast", h_min=0.5)
+
+
+def test_from_observer_data_alone(thesis):
+    """S, Cw_i, G_i, mu and the digraph suffice for the observer error (7.4)."""
+    corp = thesis.corp
+    net = DelayNetwork.from_observer(corp.S, [ag.Cw for ag in corp.agents], thesis.gains, 0.06,
+                                     corp.graph, 0.01, variation="fast",
+                                     groups=dict(thesis.delay_groups))
+    ours, ref = net.observer_system(), thesis.observer_error(0.06)
+    assert np.array_equal(ours.A0, ref.A0)
+    assert all(np.array_equal(a, b) for a, b in zip(ours.Ad, ref.Ad))
+    assert net.problem.meta["observer_only"] is True
+    with pytest.raises(InputValueError, match="Digraph"):
+        DelayNetwork.from_observer(corp.S, [ag.Cw for ag in corp.agents], thesis.gains, 0.06,
+                                   corp.graph.adjacency, 0.01)

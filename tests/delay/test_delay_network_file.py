@@ -104,6 +104,29 @@ def test_design_with_designed_gains_when_the_file_has_none(ch7_data):
     assert bound.info["network"]["gains"].startswith("designed")
 
 
+def test_the_kind_flow_of_the_cli_on_ch6(tmp_path):
+    """What `lmicoop design FILE` will do through lmicoop.model.kinds, then the real
+    `lmicoop verify` on the written certificate (exit 0) and on a tampered copy (exit != 0)."""
+    import json
+
+    from lmicoop.cli import main
+
+    data = yaml.safe_load((EXAMPLES / "ch6.yaml").read_text())
+    mod = kind_module(kind_of(data, source="ch6.yaml"))
+    pf = mod.parse(data, source="ch6.yaml")
+    assert mod.check(pf).ok
+    result = mod.design(pf, rtol=1e-2)
+    out = result.certificate.save(tmp_path / "ch6.json")
+    assert main(["verify", str(out)]) == 0
+    raw = json.loads(out.read_text())
+    raw["matrices"]["h"] = [["0x1.8p+0"]]               # claim the gain at h = 1.5, not 1.2
+    bad = tmp_path / "tampered.json"
+    bad.write_text(json.dumps(raw))
+    assert main(["verify", str(bad)]) == 1                 # a claim fails (named)
+    ok, msg = mod.simulate(out, t_final=60.0, dt=0.05, plot=str(tmp_path / "sim.png"))
+    assert (tmp_path / "sim.png").exists() and "h = 1.2" in msg
+
+
 def _cli_has_kind_dispatch() -> bool:
     """True once `lmicoop design FILE` dispatches on the file's kind (lmicoop.model.kinds)."""
     import inspect

@@ -118,8 +118,13 @@ def test_the_kind_flow_of_the_cli_on_ch6(tmp_path):
     result = mod.design(pf, rtol=1e-2)
     out = result.certificate.save(tmp_path / "ch6.json")
     assert main(["verify", str(out)]) == 0
+    from lmicoop.certificate import canonical_hash
+
     raw = json.loads(out.read_text())
-    raw["matrices"]["h"] = [["0x1.8p+0"]]               # claim the gain at h = 1.5, not 1.2
+    a1 = raw["matrices"]["A1"]["data"]                   # the coupling of mu = 0.484 ...
+    raw["matrices"]["A1"]["data"] = [(1.5 * float.fromhex(x)).hex() if "0x" in x else x
+                                     for x in a1]       # ... raised to 1.5 mu > exact 0.492
+    raw["sha256"] = canonical_hash(raw)
     bad = tmp_path / "tampered.json"
     bad.write_text(json.dumps(raw))
     assert main(["verify", str(bad)]) == 1                 # a claim fails (named)

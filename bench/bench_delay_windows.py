@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-os.environ.setdefault("LMICOOP_PROGRESS", "0")
+os.environ.setdefault("LMICOOP_QUIET", "1")
 
 import sys  # noqa: E402
 import time  # noqa: E402

@@ -1,6 +1,11 @@
+import os
+
 import pytest
 
 import lmicoop as lc
+
+# progress lines (lmicoop.progress) go to stderr; the CLI tests count stderr lines
+os.environ.setdefault("LMICOOP_QUIET", "1")
 
 
 @pytest.fixture
@@ -39,16 +44,3 @@ def pytest_collection_modifyitems(config, items):
         if "slow" in item.keywords:
             item.add_marker(skip)
 
-
-@pytest.fixture(autouse=True, scope="session")
-def _quiet_progress():
-    """Progress lines (stderr, lmicoop.delay.progress) are silenced in the tests."""
-    import os
-
-    old = os.environ.get("LMICOOP_PROGRESS")
-    os.environ["LMICOOP_PROGRESS"] = "0"
-    yield
-    if old is None:
-        os.environ.pop("LMICOOP_PROGRESS", None)
-    else:
-        os.environ["LMICOOP_PROGRESS"] = old

@@ -21,8 +21,9 @@ from ..errors import (
     InputValueError,
 )
 from ..model.problems import CORP
+from ..results import ResultProtocol
 from ..sdp import solver_versions
-from ..validation import check_matrix, check_options, check_scalar
+from ..validation import Option, check_matrix, check_options, parse_options
 from .checks import CheckReport, check
 from .claims import _safe_bounds, corp_claims
 from .closed_loop import closed_loop_blocks, closed_loop_matrix
@@ -36,51 +37,32 @@ from .gain_design import (
 )
 from .gains import observer_gains, per_agent
 from .given_gains import claim_failure, given_gains_failure
+from .numerics import round_bits, round_dyadic
 from .observer import averaged_matrix, design_observer, fit_lyapunov_for_observer
 from .regulator import feedforward_gain, solve_regulator
 from .stabilize import observer_gain, spectral_abscissa, state_feedback_gain
 
 __all__ = ["Design", "design_corp"]
 
-_OPTIONS = {
-    "mu", "gains", "decay_K", "decay_H", "observer_decay", "gain_bound", "decay_fraction",
-    "verify_mode", "check_assumptions", "round_gains", "method",
+#: options of :func:`design_corp` (name -> default and accepted values)
+OPTIONS = {
+    "mu": Option(None, low=0.0, strict_low=True),
+    "gains": Option(None),
+    "decay_K": Option(None, low=0.0),
+    "decay_H": Option(None, low=0.0),
+    "observer_decay": Option(1.0, low=0.0, strict_low=True),
+    "gain_bound": Option(20.0, low=0.0, strict_low=True),
+    "decay_fraction": Option(0.92, low=0.0, high=0.99, strict_low=True),
+    "verify_mode": Option("exact", choices=("exact", "fast", "auto")),
+    "check_assumptions": Option(True),
+    "round_gains": Option(True),
+    "method": Option("auto", choices=("auto", "lmi")),
+    "path": Option("auto", choices=("auto", "dense", "structured")),
 }
 
 
-def _round_bits(M: np.ndarray, bits: int = 30) -> np.ndarray:
-    """Round every entry to ``bits`` significant bits (relative to *its own* size).
-
-    Used for gains that carry no solver noise (Riccati, pole placement, the observer
-    families): short mantissas keep exact verification cheap, and unlike
-    :func:`_round_dyadic` an entry 1e-8 next to an entry 1 (badly scaled states) survives.
-    """
-    M = np.asarray(M, dtype=float)
-    m, e = np.frexp(M)
-    return np.ldexp(np.round(np.ldexp(m, bits)), e - bits)
-
-
-def _round_dyadic(M: np.ndarray, rel: float = 1e-7) -> np.ndarray:
-    """Round to a multiple of a power of two ~``rel`` times the largest entry.
-
-    Designed gains come out of an SDP with noise of the order of the solver tolerance
-    (entries like ``1e-12`` that should be 0).  Rounding to a dyadic grid is exact in
-    binary floating point, so structural zeros become exact zeros and non-strict
-    conditions such as Lemma 2.4.3's can hold *exactly*; strict claims keep their margins
-    (the certificate is re-verified after rounding).
-    """
-    M = np.asarray(M, dtype=float)
-    amax = float(np.max(np.abs(M))) if M.size else 0.0
-    if amax == 0.0:
-        return M.copy()
-    k = int(np.floor(np.log2(amax * rel)))
-    step = 2.0**k
-    return np.round(M / step) * step
-
-
-
 @dataclass(frozen=True)
-class Design:
+class Design(ResultProtocol):
     """A CORP design with its verified certificate.
 
     Attributes
@@ -118,6 +100,14 @@ class Design:
     verification: object
     report: CheckReport
     info: dict = field(default_factory=dict)
+
+    _SUMMARY = (("feedback", "feedback"), ("mu", "mu"), ("certified decay rate", "decay_rate"),
+                ("kappa", "kappa"), ("verified", "verified"))
+
+    @property
+    def verified(self) -> bool:
+        """Whether the certificate passed its solver-free re-check when it was built."""
+        return bool(self.verification is not None and self.verification.ok)
 
     def __repr__(self) -> str:
         return (f"Design(feedback={self.feedback!r}, N={self.problem.N}, mu={self.mu:g}, "
@@ -200,7 +190,7 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
     verify_mode : {"exact", "fast", "auto"}, default "exact"
     round_gains : bool, default True
         Round designed gains and ``P`` to a dyadic grid (relative 1e-7), which removes
-        solver noise so structural zeros are exact (see :func:`_round_dyadic`); the
+        solver noise so structural zeros are exact (see :func:`round_dyadic`); the
         certificate is verified after rounding, so no claim rests on the unrounded values.
     check_assumptions : bool, default True
         Raise :class:`AssumptionError` when an assumption fails.
@@ -221,43 +211,24 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
     >>> design.verification.ok  # doctest: +SKIP
     True
     """
-    check_options(options, _OPTIONS | {"path"}, where="design_corp")
-    path = options.pop("path", "auto")
-    if path not in ("auto", "dense", "structured"):
-        raise InputValueError(f"path must be 'auto', 'dense' or 'structured', got {path!r}")
-    structured = _wants_structured(problem, path)
+    o = parse_options(options, OPTIONS, where="design_corp")
+    structured = _wants_structured(problem, o["path"])
     if structured:
+        options.pop("path", None)
         return _design_structured(problem, feedback, options, reason=structured)
     if not isinstance(problem, CORP):
         raise InputValueError("design_corp needs an lmicoop.CORP problem")
     if feedback not in ("state", "output"):
         raise InputValueError(f"feedback must be 'state' or 'output', got {feedback!r}")
-    method = options.get("method", "auto")
-    if method not in ("auto", "lmi"):
-        raise InputValueError(f"method must be 'auto' or 'lmi', got {method!r}")
-    mu_given = "mu" in options and options["mu"] is not None
-    mu = check_scalar(options["mu"] if mu_given else 1.0, name="mu", low=0.0, strict_low=True)
-    decay_K = options.get("decay_K")
-    decay_H = options.get("decay_H")
-    if decay_K is not None:
-        decay_K = check_scalar(decay_K, name="decay_K", low=0.0)
-    if decay_H is not None:
-        decay_H = check_scalar(decay_H, name="decay_H", low=0.0)
-    obs_decay = check_scalar(options.get("observer_decay", 1.0), name="observer_decay",
-                             low=0.0, strict_low=True)
-    gain_bound = check_scalar(options.get("gain_bound", 20.0), name="gain_bound", low=0.0,
-                              strict_low=True)
-    frac = check_scalar(options.get("decay_fraction", 0.92), name="decay_fraction", low=0.0,
-                        high=0.99, strict_low=True)
-    vmode = options.get("verify_mode", "exact")
-    if vmode not in ("exact", "fast", "auto"):
-        raise InputValueError(f"verify_mode must be 'exact', 'fast' or 'auto', got {vmode!r}")
-
-    rounding = bool(options.get("round_gains", True))
+    method, decay_K, decay_H = o["method"], o["decay_K"], o["decay_H"]
+    mu_given = o["mu"] is not None
+    mu = o["mu"] if mu_given else 1.0
+    obs_decay, gain_bound, frac = o["observer_decay"], o["gain_bound"], o["decay_fraction"]
+    vmode, rounding = o["verify_mode"], bool(o["round_gains"])
     report = check(problem, feedback=feedback)
-    if options.get("check_assumptions", True) and not report.ok:
+    if o["check_assumptions"] and not report.ok:
         raise AssumptionError(report.first_failure(), report)
-    given = _given_gains(problem, options.get("gains") or {}, feedback)
+    given = _given_gains(problem, o["gains"] or {}, feedback)
 
     reg = tuple(solve_regulator(ag, problem.S, who=f"agent {i}")
                 for i, ag in enumerate(problem.agents, start=1))
@@ -277,10 +248,10 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
         G, mu, P0 = oc.G, oc.mu, oc.P0
         info["observer"] = {"family": oc.family, "parameter": oc.parameter,
                             "decay": oc.decay, "mu": oc.mu}
-    rnd = _round_dyadic if method == "lmi" else _round_bits
+    rnd = round_dyadic if method == "lmi" else round_bits
     # G and P of the LMI and skew designs carry solver / SVD noise: round it off relative
     # to the largest entry (structural zeros become exact, Lemma 2.4.3 can hold exactly)
-    rnd_obs = _round_dyadic if (method == "lmi" or P0 is not None) else _round_bits
+    rnd_obs = round_dyadic if (method == "lmi" or P0 is not None) else round_bits
     if rounding and "G" not in given:
         G = tuple(rnd_obs(Gi) for Gi in G)
     a_obs = observer_decay(problem, G, mu)

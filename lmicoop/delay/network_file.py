@@ -50,7 +50,11 @@ from ..model.io import problem_from_dict
 from ..validation import check_options
 from .network import VARIATION_ALIASES, DelayNetwork, network_links
 
-__all__ = ["DelayNetworkFile", "parse", "check", "design", "simulate", "network_from_file"]
+__all__ = ["DelayNetworkFile", "parse", "check", "design", "simulate", "network_from_file",
+           "CERTIFICATE_KINDS"]
+
+#: certificate kinds :func:`simulate` reads (``lmicoop simulate CERT`` dispatches on them)
+CERTIFICATE_KINDS = ("delay-max-h", "delay-max-gain", "delay-at-h")
 
 _CORP_KEYS = {"name", "leader", "defaults", "agents", "graph", "description"}
 _TOP = _CORP_KEYS | {"kind", "delays", "gains", "thesis_gains", "design", "observer"}
@@ -76,6 +80,8 @@ class DelayNetworkFile:
     raw: dict = field(default_factory=dict)
     observer: str = "plain"
     h_min: float = 0.0
+    #: the problem kind (``lmicoop.model.kinds``)
+    kind: str = "delay-network"
 
 
 def _bad(source, msg):
@@ -235,7 +241,8 @@ def network_from_file(pf: DelayNetworkFile, *, gains: dict | None = None,
 # ---------------------------------------------------------------------------
 
 
-def check(pf: DelayNetworkFile, **options):
+def check(pf: DelayNetworkFile, *, feedback: str | None = None,
+          use_thesis_gains: bool = False, **options):
     """The ch. 2 assumptions of the CORP, the delay-free observer error and its delay margin.
 
     Returns a :class:`lmicoop.corp.checks.CheckReport` (``.ok``, ``str``, ``.to_dict()``).
@@ -244,10 +251,10 @@ def check(pf: DelayNetworkFile, **options):
     from ..corp.checks import check as corp_check
     from .spectrum import exact_delay_margin
 
-    check_options(options, {"feedback", "use_thesis_gains"}, where="check")
-    rep = corp_check(pf.problem, feedback=options.get("feedback") or "state")
+    check_options(options, (), where="check")
+    rep = corp_check(pf.problem, feedback=feedback or "state")
     items = list(rep.items)
-    gains = pf.thesis_gains if options.get("use_thesis_gains") else pf.gains
+    gains = pf.thesis_gains if use_thesis_gains else pf.gains
     net = network_from_file(pf, gains=gains)
     sys = net.observer_system()
     if net.observer == "predictor":
@@ -273,23 +280,27 @@ def check(pf: DelayNetworkFile, **options):
     return CheckReport(tuple(items))
 
 
-def design(pf: DelayNetworkFile, **options):
+def design(pf: DelayNetworkFile, *, use_thesis_gains: bool = False,
+           feedback: str | None = None, progress=None, **options):
     """Certify the largest delay scale (or the file's delays) of the observer error (7.4).
 
     Options: ``use_thesis_gains`` (bool), ``method``, ``order``, ``rtol``, ``h_max``,
-    ``h_lo``, ``certify`` (``"max"`` / ``"given"``), ``progress``.  Returns the
+    ``h_lo``, ``certify`` (``"max"`` / ``"given"`` / ``"gain"``), ``mu_max``, ``progress``
+    (bool or a :class:`lmicoop.progress.Progress`); ``feedback`` is ignored (the observer
+    error does not depend on it).  Returns the
     :class:`~lmicoop.delay.bound.DelayBound`; ``info["network"]`` records the gains
     (given / thesis / designed), ``mu`` and the file's delay scale ``h_ref``.
     """
     from ..errors import InfeasibleError
     from .search import certify_delay, certify_max_delay
 
-    check_options(options, {"use_thesis_gains", "method", "order", "rtol", "h_max", "h_lo",
-                            "certify", "progress", "feedback", "mu_max", "verify_mode"},
-                  where="design")
+    check_options(options, {"method", "order", "rtol", "h_max", "h_lo", "certify", "mu_max",
+                            "verify_mode"}, where="design")
     opts = {**pf.design, **{k: v for k, v in options.items() if v is not None}}
-    use_thesis = bool(opts.pop("use_thesis_gains", False))
-    opts.pop("feedback", None)
+    if progress is not None:
+        opts["progress"] = progress
+    use_thesis = bool(use_thesis_gains)
+    del feedback
     opts.pop("verify_mode", None)  # the certificate is verified (mode auto) before it returns
     if use_thesis and not pf.thesis_gains:
         raise _bad(pf.source, "this problem file has no 'thesis_gains'")

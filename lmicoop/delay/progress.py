@@ -1,43 +1,48 @@
-"""Progress lines for long delay computations: one line per step, with the elapsed time.
+"""Progress lines of the delay searches, printed through the kernel's :mod:`lmicoop.progress`.
 
-Lines go to stderr (never stdout, which carries results) as ``lmicoop: <label>: <message>
-[<elapsed> s]``.  They are on by default; ``LMICOOP_PROGRESS=0`` in the environment, or
-``progress=False`` where a function takes it, silences them (the test suite does).
+One line per step with the elapsed time on stderr (never stdout, which carries results):
+``lmicoop <label> [elapsed s] <message>``.  A delay function's ``progress=`` is ``None``
+(default: on, unless silenced), ``True`` / ``False``, or a caller's
+:class:`lmicoop.progress.Progress` (the CLI passes one; its lines carry this label).
+``lmicoop --quiet`` / ``LMICOOP_QUIET=1`` (the test suite sets it) silence every line.
+Unlike the kernel's design functions, the delay searches speak by default: they are the ones
+that run for minutes (issue 13: "a default must ... show progress").
 """
 
 from __future__ import annotations
 
-import os
-import sys
-import time
+from ..progress import Progress as KernelProgress
+from ..progress import quiet
 
 __all__ = ["Progress", "progress_enabled"]
 
-#: environment variable: ``0`` / ``false`` / ``no`` / ``off`` silences progress lines
-ENV = "LMICOOP_PROGRESS"
 
-
-def progress_enabled(flag: bool | None = None) -> bool:
-    """``flag`` when given, else the environment default (on unless ``LMICOOP_PROGRESS=0``)."""
+def progress_enabled(flag=None) -> bool:
+    """Whether lines are printed: ``flag`` when a bool, on for a kernel Progress, else the
+    kernel's default (on unless ``--quiet`` / ``LMICOOP_QUIET``)."""
+    if isinstance(flag, KernelProgress):
+        return not quiet()
     if flag is not None:
-        return bool(flag)
-    return os.environ.get(ENV, "1").strip().lower() not in ("0", "false", "no", "off", "")
+        return bool(flag) and not quiet()
+    return not quiet()
 
 
 class Progress:
-    """Prints ``lmicoop: label: message [elapsed s]`` to stderr when enabled."""
+    """``progress(message)`` prints one kernel progress line (when enabled)."""
 
-    def __init__(self, label: str, enabled: bool | None = None):
+    def __init__(self, label: str, enabled=None):
         self.label = label
         self.enabled = progress_enabled(enabled)
-        self.t0 = time.perf_counter()
+        if isinstance(enabled, KernelProgress):
+            self._out, self._prefix = enabled, f"{label}: "
+        else:
+            self._out, self._prefix = KernelProgress(label), ""
 
     @property
     def elapsed(self) -> float:
-        """Seconds since this object was made."""
-        return time.perf_counter() - self.t0
+        """Seconds since the task started."""
+        return self._out.elapsed
 
     def __call__(self, message: str) -> None:
         if self.enabled:
-            print(f"lmicoop: {self.label}: {message} [{self.elapsed:.1f} s]", file=sys.stderr,
-                  flush=True)
+            self._out.step(self._prefix + message)

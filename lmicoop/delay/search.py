@@ -271,8 +271,9 @@ def certify_max_delay(
         Seconds the automatic method choice aims at (default
         :data:`lmicoop.delay.cost.TIME_BUDGET`).
     progress : bool, optional
-        A line per step with the elapsed time on stderr (default on; ``LMICOOP_PROGRESS=0``
-        silences it).
+        A line per step with the elapsed time on stderr (default on; ``False``,
+        ``lmicoop --quiet`` or ``LMICOOP_QUIET=1`` silence it; a
+        :class:`lmicoop.progress.Progress` prints through the caller's).
 
     Returns
     -------

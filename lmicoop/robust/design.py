@@ -55,20 +55,33 @@ from ..corp.stabilize import observer_gain, spectral_abscissa
 from ..errors import AssumptionError, CertificateError, DimensionError, InputValueError
 from ..model.problems import CORP
 from ..results import ResultProtocol
-from ..validation import check_matrix, check_options, check_scalar
+from ..validation import Option, check_matrix, check_options, check_scalar, parse_options
 from .claims import robust_claims
 from .internal_model import InternalModel, internal_model
 from .radius import AgentRobustness, certify_common_lyapunov, check_robust, stability_limit_along
 from .residual import internal_model_gain, residual_error, robust_closed_loop, stability_keys
+from .segment import segment_margin
 from .uncertainty import Uncertainty
 
 __all__ = ["RobustDesign", "design_robust_corp"]
 
 
-_OPTIONS = {
-    "mu", "gains", "decay", "decay_J", "observer_decay", "gain_bound", "observer_gain_bound",
-    "decay_fraction", "verify_mode", "check_assumptions", "eps_range", "eps_rtol",
-    "limit_grid", "margin_solvers",
+#: options of :func:`design_robust_corp` (name -> default and accepted values)
+OPTIONS = {
+    "mu": Option(1.0, low=0.0, strict_low=True),
+    "gains": Option(None),
+    "decay": Option(0.5, low=0.0),
+    "decay_J": Option(2.0, low=0.0),
+    "observer_decay": Option(1.0, low=0.0, strict_low=True),
+    "gain_bound": Option(None, low=0.0, strict_low=True),
+    "observer_gain_bound": Option(20.0, low=0.0, strict_low=True),
+    "decay_fraction": Option(0.5, low=0.0, high=0.99, strict_low=True),
+    "verify_mode": Option("exact", choices=("exact", "fast", "auto")),
+    "check_assumptions": Option(True),
+    "eps_range": Option((0.0, 10.0)),
+    "eps_rtol": Option(1e-3, low=0.0, strict_low=True),
+    "limit_grid": Option(1200),
+    "margin_solvers": Option(("CLARABEL",)),
 }
 
 
@@ -112,7 +125,24 @@ class RobustDesign(ResultProtocol):
     """
 
     _SUMMARY = (("mu", "mu"), ("certified eps (all agents)", "eps_certified"),
+                ("certified eps, exact decision", "eps_lower"),
+                ("refuted eps (proved unstable)", "eps_refuted"),
                 ("exact eps limit", "eps_exact"))
+
+    @property
+    def eps_lower(self) -> float | None:
+        """Smallest over the agents of the best certified ``eps`` (the exact segment decision
+        where one parameter acts, else the common-Lyapunov value); None if an agent has none."""
+        if not self.robustness:
+            return None
+        vals = [r.eps_lower for r in self.robustness]
+        return None if any(v is None for v in vals) else min(vals)
+
+    @property
+    def eps_refuted(self) -> float | None:
+        """Smallest ``eps`` proved to destabilize some agent's loop (None: none found)."""
+        vals = [r.eps_refuted for r in self.robustness if r.eps_refuted is not None]
+        return min(vals) if vals else None
 
     problem: CORP
     feedback: str
@@ -210,8 +240,15 @@ def _robustness(problem, feedback, ims, gains, unc: Uncertainty, *, eps_lo, eps_
             steps = b.steps
             if b.best is not None:
                 eps_c, Y = float(b.best), b.best_payload
+        seg = None
+        if len(rel) == 1:  # one parameter: exact decision along the segment (issue 15)
+            gen = unc.generators[rel[0]]
+            pert = {k: G for k, G in gen.for_agent(i).items() if k in keys}
+            D = robust_closed_loop(ag, g, im, feedback, pert) - A0
+            if np.any(D != 0):
+                seg = segment_margin(A0, D, low=gen.low, high=gen.high, eps_max=eps_hi)
         out.append(AgentRobustness(i, gabs, glim, tuple(vlims), float(eps_exact), len(rel) <= 1,
-                                   eps_c, Y, tuple(vkeep), tuple(rays), steps))
+                                   eps_c, Y, tuple(vkeep), tuple(rays), steps, seg))
     return tuple(out)
 
 
@@ -277,7 +314,7 @@ def design_robust_corp(problem: CORP, feedback: str = "state",
     >>> d.verification.ok, d.eps_certified <= d.eps_exact  # doctest: +SKIP
     (True, True)
     """
-    check_options(options, _OPTIONS, where="design_robust_corp")
+    o = parse_options(options, OPTIONS, where="design_robust_corp")
     if not isinstance(problem, CORP):
         raise InputValueError("design_robust_corp needs an lmicoop.CORP problem")
     if feedback not in ("state", "output"):
@@ -287,19 +324,10 @@ def design_robust_corp(problem: CORP, feedback: str = "state",
             raise InputValueError("uncertainty must be an lmicoop Uncertainty (see "
                                   "Uncertainty.along / Uncertainty.boxes)")
         uncertainty.check_problem(problem)
-    mu = check_scalar(options.get("mu", 1.0), name="mu", low=0.0, strict_low=True)
-    decay = check_scalar(options.get("decay", 0.5), name="decay", low=0.0)
-    decay_J = check_scalar(options.get("decay_J", 2.0), name="decay_J", low=0.0)
-    obs_decay = check_scalar(options.get("observer_decay", 1.0), name="observer_decay",
-                             low=0.0, strict_low=True)
-    obs_bound = check_scalar(options.get("observer_gain_bound", 20.0),
-                             name="observer_gain_bound", low=0.0, strict_low=True)
-    gain_bound = options.get("gain_bound")
-    if gain_bound is not None:
-        gain_bound = check_scalar(gain_bound, name="gain_bound", low=0.0, strict_low=True)
-    frac = check_scalar(options.get("decay_fraction", 0.5), name="decay_fraction", low=0.0,
-                        high=0.99, strict_low=True)
-    er = options.get("eps_range", (0.0, 10.0))
+    mu, decay, decay_J = o["mu"], o["decay"], o["decay_J"]
+    obs_decay, obs_bound = o["observer_decay"], o["observer_gain_bound"]
+    gain_bound, frac = o["gain_bound"], o["decay_fraction"]
+    er = o["eps_range"]
     if not isinstance(er, list | tuple) or len(er) != 2:
         raise InputValueError(f"eps_range must be a pair (lo, hi), got {er!r}")
     eps_lo = check_scalar(er[0], name="eps_range lo")
@@ -309,15 +337,10 @@ def design_robust_corp(problem: CORP, feedback: str = "state",
                               "the uncertainty set and must be >= 0")
     if not eps_lo < eps_hi:
         raise InputValueError(f"eps_range needs lo < hi, got ({eps_lo:g}, {eps_hi:g})")
-    rtol = check_scalar(options.get("eps_rtol", 1e-3), name="eps_rtol", low=0.0,
-                        strict_low=True)
-    grid = options.get("limit_grid", 1200)
+    rtol, grid = o["eps_rtol"], o["limit_grid"]
     if isinstance(grid, bool) or not isinstance(grid, int) or grid < 10:
         raise InputValueError(f"limit_grid must be an integer >= 10, got {grid!r}")
-    solvers = tuple(options.get("margin_solvers", ("CLARABEL",)))
-    vmode = options.get("verify_mode", "exact")
-    if vmode not in ("exact", "fast", "auto"):
-        raise InputValueError(f"verify_mode must be 'exact', 'fast' or 'auto', got {vmode!r}")
+    solvers, vmode = tuple(o["margin_solvers"]), o["verify_mode"]
 
     by_p: dict = {}
     ims = []
@@ -326,11 +349,11 @@ def design_robust_corp(problem: CORP, feedback: str = "state",
             by_p[ag.p] = internal_model(problem.S, ag.p)
         ims.append(by_p[ag.p])
     report = check_robust(problem, feedback=feedback, ims=ims)
-    if options.get("check_assumptions", True) and not report.ok:
+    if o["check_assumptions"] and not report.ok:
         fails = report.failures
         more = "" if len(fails) == 1 else "; also failing: " + ", ".join(f.name for f in fails[1:])
         raise AssumptionError(report.first_failure() + more, report)
-    given = _given(problem, options.get("gains") or {}, feedback, ims)
+    given = _given(problem, o["gains"] or {}, feedback, ims)
 
     gains = []
     for i, (ag, im) in enumerate(zip(problem.agents, ims), start=1):
@@ -421,7 +444,9 @@ def design_robust_corp(problem: CORP, feedback: str = "state",
             {"agent": r.agent, "eps_certified": _num(r.eps_certified),
              "eps_exact_along_vertex_rays": _num(r.eps_exact), "exact": r.exact,
              "given_abscissa": r.given_abscissa,
-             "given_destabilizes": r.given_hurwitz is False}
+             "given_destabilizes": r.given_hurwitz is False,
+             "eps_segment": None if r.segment is None else _num(r.segment.certified),
+             "eps_refuted": _num(r.eps_refuted)}
             for r in robustness]
         prob_meta["eps_certified"] = _num(eps_c)
     cert = Certificate.build(

@@ -162,13 +162,17 @@ def test_ch6_predictor_file_certifies_the_gain(thesis):
         nf.parse(bad, source="bad.yaml")
 
 
-@pytest.mark.slow
 @pytest.mark.skipif(not _cli_has_kind_dispatch(), reason="lmicoop.cli has no kind dispatch yet "
                     "(the CLI helper's branch adds it); un-skip at merge")
-@pytest.mark.parametrize("name", ["ch6.yaml", "ch7.yaml"])
-def test_cli_design_and_verify_examples(tmp_path, name):
+@pytest.mark.parametrize("name", ["ch6.yaml", pytest.param("ch7.yaml", marks=pytest.mark.slow)])
+def test_cli_design_verify_simulate_examples(tmp_path, name, capsys):
+    """`lmicoop design | verify | simulate | check` on the examples (ch7: ~30 s, slow)."""
     from lmicoop.cli import main
 
     out = tmp_path / "cert.json"
+    assert main(["check", str(EXAMPLES / name)]) == 0
     assert main(["design", str(EXAMPLES / name), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "DelayBound" in text and "certificate written to" in text
     assert main(["verify", str(out)]) == 0
+    assert main(["simulate", str(out), "--dt", "0.05"]) == 0

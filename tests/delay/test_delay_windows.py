@@ -112,11 +112,17 @@ def test_auto_respects_the_memory_budget():
 
 
 def test_auto_choice_reported_in_info_certificate_and_progress(ex1, capsys):
-    b = certify_max_delay(ex1, progress=True)
+    from lmicoop import progress
+
+    progress.set_quiet(False)          # the suite runs with LMICOOP_QUIET=1
+    try:
+        b = certify_max_delay(ex1, progress=True)
+    finally:
+        progress.set_quiet(None)
     assert b.info["method_choice"]["chosen"] == "bessel-legendre N=2"
     assert b.certificate.problem["info"]["method_choice"]["chosen"] == "bessel-legendre N=2"
     err = capsys.readouterr().err
     assert "method auto -> bessel-legendre N=2" in err
     assert err.count("step h = ") == len(b.steps) and " s]" in err
-    quiet = certify_max_delay(ex1, method="jensen", h_max=5.0, progress=False)
+    quiet = certify_max_delay(ex1, method="jensen", h_max=5.0)   # LMICOOP_QUIET=1
     assert quiet.info == {} and capsys.readouterr().err == ""

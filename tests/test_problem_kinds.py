@@ -360,7 +360,8 @@ def _doc_blocks():
 
 def test_docs_minimal_examples_parse_and_check(tmp_path, capsys):
     blocks = _doc_blocks()
-    assert sorted(b["kind"] for b in blocks) == ["microgrid", "robust", "switching"]
+    assert sorted(b["kind"] for b in blocks) == ["delay-network", "microgrid", "robust",
+                                                 "switching"]
     for b in blocks:
         code, out, err = run(capsys, "check", _write(tmp_path, b, f"{b['kind']}.yaml"))
         assert code == 0, (b["kind"], out, err)

@@ -50,8 +50,8 @@ from ..model.io import problem_from_dict
 from ..validation import check_options
 from .network import VARIATION_ALIASES, DelayNetwork, network_links
 
-__all__ = ["DelayNetworkFile", "parse", "check", "design", "simulate", "network_from_file",
-           "CERTIFICATE_KINDS"]
+__all__ = ["DelayNetworkFile", "parse", "check", "design", "simulate", "describe",
+           "network_from_file", "CERTIFICATE_KINDS"]
 
 #: certificate kinds :func:`simulate` reads (``lmicoop simulate CERT`` dispatches on them)
 CERTIFICATE_KINDS = ("delay-max-h", "delay-max-gain", "delay-at-h")
@@ -336,6 +336,23 @@ def design(pf: DelayNetworkFile, *, use_thesis_gains: bool = False,
                              "scale_of_file_delays": bound.value / net.h_ref,
                              "G": [np.asarray(g).tolist() for g in G]}
     return bound
+
+
+def describe(pf: DelayNetworkFile, result) -> str:
+    """What ``lmicoop design`` prints: the bound's table and what it means for the file."""
+    net = result.info.get("network", {})
+    lines = [result.summary()]
+    if result.parameter == "gain":
+        exact = result.info.get("exact_gain_margin")
+        lines.append(f"largest certified gain mu = {result.value:.6g} at the file's delays "
+                     f"(exact gain margin {exact:.6g}; the file's mu = {net.get('mu_file')}); "
+                     f"observer gains: {net.get('gains')}")
+    elif net:
+        var = {"rate": "slow"}.get(pf.variation, pf.variation)
+        lines.append(f"every link's delay may be up to {net['scale_of_file_delays']:.4g} x the "
+                     f"file's ({var} delays, largest file delay h_ref = {net['h_ref']:g}); "
+                     f"observer gains: {net['gains']}, mu = {net['mu']:g}")
+    return "\n".join(lines)
 
 
 def _certify_gain(net: DelayNetwork, opts: dict, kw: dict):

@@ -53,6 +53,9 @@ from .network import VARIATION_ALIASES, DelayNetwork, network_links
 __all__ = ["DelayNetworkFile", "parse", "check", "design", "simulate", "describe",
            "network_from_file", "CERTIFICATE_KINDS"]
 
+#: the problem class of this module (``lmicoop.model.kinds``; not a certificate kind)
+PROBLEM = "delay-network"
+
 #: certificate kinds :func:`simulate` reads (``lmicoop simulate CERT`` dispatches on them)
 CERTIFICATE_KINDS = ("delay-max-h", "delay-max-gain", "delay-at-h")
 
@@ -81,7 +84,7 @@ class DelayNetworkFile:
     observer: str = "plain"
     h_min: float = 0.0
     #: the problem kind (``lmicoop.model.kinds``)
-    kind: str = "delay-network"
+    kind: str = PROBLEM
 
 
 def _bad(source, msg):
@@ -136,8 +139,8 @@ def parse(data: dict, *, source: str = "problem") -> DelayNetworkFile:
     unknown = sorted(set(data) - _TOP)
     if unknown:
         raise _bad(source, f"unknown top-level key(s) {unknown}; known: {sorted(_TOP)}")
-    if data.get("kind", "delay-network") != "delay-network":
-        raise _bad(source, f"kind {data.get('kind')!r} is not delay-network")
+    if data.get("kind", PROBLEM) != PROBLEM:
+        raise _bad(source, f"kind {data.get('kind')!r} is not {PROBLEM}")
     pf = problem_from_dict({k: v for k, v in data.items() if k in _CORP_KEYS}, source=source)
     corp = pf.problem
     spec = data.get("delays")

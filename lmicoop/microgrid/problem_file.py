@@ -45,7 +45,7 @@ __all__ = ["CERTIFICATE_KINDS", "MicrogridProblemFile", "MicrogridCertificate", 
            "check", "design", "simulate", "describe"]
 
 #: certificate kinds (prefixes) whose error system :func:`simulate` rebuilds
-CERTIFICATE_KINDS = ("microgrid-",)
+CERTIFICATE_KINDS = ("microgrid-lk-delay", "microgrid-positive-delay")
 
 _TOP = {"kind", "name", "description", "graph", "protocol", "mu", "tau_bar", "delays",
         "network", "design"}

@@ -89,33 +89,47 @@ def observer_data(p: LargeCORP):
     return act0, zeta, meas, relay
 
 
+def _lemma_variables(p: LargeCORP, meas: dict, relay: bool, mu: float, gain_bound: float,
+                     p_max: float):
+    """Variables ``P``, ``Y_t = P G_t`` and the per-type conditions of Lemma 2.4.3 shared by
+    both observer SDPs: ``I <= P <= p_max I``, ``sym(P S - mu a Y_t Cw_t) <= 0`` at both ends
+    of each type's leader weights, ``||Y_t|| <= gain_bound``, and ``sym(P S) <= 0`` when a
+    relay agent (``Cw = 0``) is active."""
+    import cvxpy as cp
+
+    from .. import sdp
+
+    q, S = p.q, p.S
+    P = cp.Variable((q, q), symmetric=True)
+    Y = {t: cp.Variable((q, p.types[t].Cw.shape[0])) for t in meas}
+    cons = [P >> np.eye(q), P << p_max * np.eye(q)]
+    for t, d in meas.items():
+        Cw = p.types[t].Cw
+        for a in sorted({d["lo"], d["hi"]}):
+            cons.append(sdp.sym(P @ S - mu * a * (Y[t] @ Cw)) << 0)
+        cons.append(cp.bmat([[gain_bound * np.eye(q), Y[t]],
+                             [Y[t].T, gain_bound * np.eye(Cw.shape[0])]]) >> 0)
+    if relay:
+        cons.append(sdp.sym(P @ S) << 0)
+    return P, Y, cons
+
+
 def design_observer_types(p: LargeCORP, mu, gain_bound, max_decay, p_max, rtol=2e-2):
     """Lemma 2.4.3 LMIs per measuring *type* (endpoints of its leader weights) + R."""
     import cvxpy as cp
 
     from .. import sdp
 
-    q = p.q
     S = p.S
     _, _, meas, relay = observer_data(p)
     eps = 1e-7
     attempts = []
 
     def attempt(beta):
-        P = cp.Variable((q, q), symmetric=True)
-        Y = {t: cp.Variable((q, p.types[t].Cw.shape[0])) for t in meas}
-        cons = [P >> np.eye(q), P << p_max * np.eye(q)]
+        P, Y, cons = _lemma_variables(p, meas, relay, mu, gain_bound, p_max)
         avg = P @ S
         for t, d in meas.items():
-            Cw = p.types[t].Cw
-            for a in sorted({d["lo"], d["hi"]}):
-                cons.append(sdp.sym(P @ S - mu * a * (Y[t] @ Cw)) << 0)
-            avg = avg - mu * d["c"] * (Y[t] @ Cw)
-            pi = Cw.shape[0]
-            cons.append(cp.bmat([[gain_bound * np.eye(q), Y[t]],
-                                 [Y[t].T, gain_bound * np.eye(pi)]]) >> 0)
-        if relay:
-            cons.append(sdp.sym(P @ S) << 0)
+            avg = avg - mu * d["c"] * (Y[t] @ p.types[t].Cw)
         cons.append(sdp.lmi_lt(2 * avg + 2 * beta * P, eps))
         res = sdp.solve(cp.Minimize(cp.trace(P)), cons,
                         variables={"P": P, **{f"Y{t}": Y[t] for t in meas}})
@@ -163,22 +177,11 @@ def design_observer_monolithic(p: LargeCORP, mu, gain_bound, max_decay, p_max, r
     attempts = []
 
     def attempt(alpha):
-        P = cp.Variable((q, q), symmetric=True)
-        Y = {t: cp.Variable((q, p.types[t].Cw.shape[0])) for t in meas}
-        cons = [P >> np.eye(q), P << p_max * np.eye(q)]
+        P, Y, cons = _lemma_variables(p, meas, relay, mu, gain_bound, p_max)
         WM = cp.kron(Sig, P @ S) - mu * cp.kron(Sig @ La, P)
         for t in meas:
-            Cw = p.types[t].Cw
             dvec = np.where(types_a == t, zeta * a0, 0.0)
-            WM = WM - mu * cp.kron(np.diag(dvec), Y[t] @ Cw)
-            d = meas[t]
-            for a in sorted({d["lo"], d["hi"]}):
-                cons.append(sdp.sym(P @ S - mu * a * (Y[t] @ Cw)) << 0)
-            pi = Cw.shape[0]
-            cons.append(cp.bmat([[gain_bound * np.eye(q), Y[t]],
-                                 [Y[t].T, gain_bound * np.eye(pi)]]) >> 0)
-        if relay:
-            cons.append(sdp.sym(P @ S) << 0)
+            WM = WM - mu * cp.kron(np.diag(dvec), Y[t] @ p.types[t].Cw)
         F = WM + WM.T + 2 * alpha * cp.kron(Sig, P)
         cons.append((F + F.T) / 2 << -eps * np.eye(la * q))
         res = sdp.solve(cp.Minimize(cp.trace(P)), cons,

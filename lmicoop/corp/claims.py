@@ -74,6 +74,19 @@ def hurwitz_claim(name: str, ref: str, statement: str, Xname: str, tree, A: np.n
                                          number_str(margin_lt(F)))))
 
 
+def decay_claim(name: str, ref: str, statement: str, Xname: str, aname: str, tree,
+                A: np.ndarray, fraction: float, mats: dict) -> tuple[Claim, float]:
+    """:func:`hurwitz_claim` at ``fraction`` of ``A``'s true decay rate; stores the Lyapunov
+    matrix ``Xname`` and the rate ``aname`` in ``mats``; returns the claim and the rate."""
+    from .stabilize import spectral_abscissa
+
+    alpha = fraction * -spectral_abscissa(A)
+    X = lyapunov_evidence(A, alpha)
+    mats[Xname], mats[aname] = X, np.array([[alpha]])
+    return hurwitz_claim(name, ref, statement, Xname, tree, A, X, alpha=(aname, alpha),
+                         values={"decay_rate": alpha}), alpha
+
+
 def _safe_bounds(X: np.ndarray) -> tuple[float, float]:
     """``gamma < lambda_min(X)``, ``beta > lambda_max(X)``, tight but robust to rounding.
 

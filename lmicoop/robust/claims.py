@@ -12,9 +12,8 @@ import math
 import numpy as np
 
 from ..claims import Claim, Constraint, number_str
-from ..corp.claims import hurwitz_claim
+from ..corp.claims import decay_claim, hurwitz_claim
 from ..corp.evidence import lyapunov_evidence, margin_gt, margin_lt, sel
-from ..corp.stabilize import spectral_abscissa
 from ..model.problems import CORP
 from ..verification import expr as E
 from .residual import robust_closed_loop, stability_keys
@@ -139,29 +138,17 @@ def robust_claims(problem: CORP, feedback: str, ims, gains, mu: float, P, observ
         if feedback == "output":
             mats[f"J_{i}"] = g["J"]
         # (3.8) A_nc Hurwitz with decay
-        Anc = robust_closed_loop(ag, g, im, "state")
-        a = spectral_abscissa(Anc)
-        alpha = decay_fraction * -a
-        Xn = lyapunov_evidence(Anc, alpha)
-        mats[f"XN_{i}"] = Xn
-        mats[f"alphaN_{i}"] = np.array([[alpha]])
-        claims.append(hurwitz_claim(
+        claims.append(decay_claim(
             f"Anc_{i}_hurwitz", "Remark 3.4.1, eq. (3.8)",
             f"A_nc_{i} = [[A+BK1, BK2], [T2(C+DK1), T1+T2DK2]] is Hurwitz with decay rate "
-            f"alphaN_{i}", f"XN_{i}", _loop_tree(i, "state", p, {}), Anc, Xn,
-            alpha=(f"alphaN_{i}", alpha), values={"decay_rate": alpha}))
+            f"alphaN_{i}", f"XN_{i}", f"alphaN_{i}", _loop_tree(i, "state", p, {}),
+            robust_closed_loop(ag, g, im, "state"), decay_fraction, mats)[0])
         if feedback == "output":
-            A0 = robust_closed_loop(ag, g, im, "output")
-            a0 = spectral_abscissa(A0)
-            al0 = decay_fraction * -a0
-            X0 = lyapunov_evidence(A0, al0)
-            mats[f"X0_{i}"] = X0
-            mats[f"alpha0_{i}"] = np.array([[al0]])
-            claims.append(hurwitz_claim(
+            claims.append(decay_claim(
                 f"nominal_loop_{i}_hurwitz", "eqs. (3.20), (3.22) with d_w = 0",
                 f"the nominal output-feedback loop (3.20) of agent {i} is Hurwitz with decay "
-                f"rate alpha0_{i}", f"X0_{i}", _loop_tree(i, "output", p, {}), A0, X0,
-                alpha=(f"alpha0_{i}", al0), values={"decay_rate": al0}))
+                f"rate alpha0_{i}", f"X0_{i}", f"alpha0_{i}", _loop_tree(i, "output", p, {}),
+                robust_closed_loop(ag, g, im, "output"), decay_fraction, mats)[0])
         if uncertainty is None:
             continue
         rob = robustness[i - 1]

@@ -114,9 +114,23 @@ def _lemma_variables(p: LargeCORP, meas: dict, relay: bool, mu: float, gain_boun
     return P, Y, cons
 
 
+def _solve_lemma(P, Y: dict, cons: list, attempts: list):
+    """Solve ``min trace(P)`` subject to ``cons``; ``(G_t = P^-1 Y_t, P)`` or ``None``."""
+    import cvxpy as cp
+
+    from .. import sdp
+
+    res = sdp.solve(cp.Minimize(cp.trace(P)), cons,
+                    variables={"P": P, **{f"Y{t}": v for t, v in Y.items()}})
+    attempts.extend(res.attempts)
+    if not res.ok:
+        return None
+    Pv = (res.values["P"] + res.values["P"].T) / 2
+    return {t: np.linalg.solve(Pv, res.values[f"Y{t}"]) for t in Y}, Pv
+
+
 def design_observer_types(p: LargeCORP, mu, gain_bound, max_decay, p_max, rtol=2e-2):
     """Lemma 2.4.3 LMIs per measuring *type* (endpoints of its leader weights) + R."""
-    import cvxpy as cp
 
     from .. import sdp
 
@@ -131,13 +145,10 @@ def design_observer_types(p: LargeCORP, mu, gain_bound, max_decay, p_max, rtol=2
         for t, d in meas.items():
             avg = avg - mu * d["c"] * (Y[t] @ p.types[t].Cw)
         cons.append(sdp.lmi_lt(2 * avg + 2 * beta * P, eps))
-        res = sdp.solve(cp.Minimize(cp.trace(P)), cons,
-                        variables={"P": P, **{f"Y{t}": Y[t] for t in meas}})
-        attempts.extend(res.attempts)
-        if not res.ok:
+        out = _solve_lemma(P, Y, cons, attempts)
+        if out is None:
             return None
-        Pv = (res.values["P"] + res.values["P"].T) / 2
-        G = {t: np.linalg.solve(Pv, res.values[f"Y{t}"]) for t in meas}
+        G, Pv = out
         R = S - mu * sum(d["c"] * G[t] @ p.types[t].Cw for t, d in meas.items())
         if np.max(np.linalg.eigvalsh(Pv @ R + R.T @ Pv + 2 * beta * Pv)) >= 0:
             return None
@@ -184,13 +195,7 @@ def design_observer_monolithic(p: LargeCORP, mu, gain_bound, max_decay, p_max, r
             WM = WM - mu * cp.kron(np.diag(dvec), Y[t] @ p.types[t].Cw)
         F = WM + WM.T + 2 * alpha * cp.kron(Sig, P)
         cons.append((F + F.T) / 2 << -eps * np.eye(la * q))
-        res = sdp.solve(cp.Minimize(cp.trace(P)), cons,
-                        variables={"P": P, **{f"Y{t}": Y[t] for t in meas}})
-        attempts.extend(res.attempts)
-        if not res.ok:
-            return None
-        Pv = (res.values["P"] + res.values["P"].T) / 2
-        return {t: np.linalg.solve(Pv, res.values[f"Y{t}"]) for t in meas}, Pv
+        return _solve_lemma(P, Y, cons, attempts)
 
     def test(alpha):
         out = attempt(alpha)

@@ -14,10 +14,11 @@ its headline numbers in ``_SUMMARY`` as ``(label, attribute)`` pairs; thesis val
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ResultProtocol", "plain"]
+__all__ = ["ResultProtocol", "SummaryTable", "plain"]
 
 
 def plain(x):
@@ -94,3 +95,78 @@ class ResultProtocol:
         d["certificate"] = None if cert is None else {"kind": cert.kind,
                                                       "sha256": cert.to_dict()["sha256"]}
         return d
+
+
+@dataclass(frozen=True)
+class SummaryTable:
+    """A table of headline numbers, our certified value beside the thesis's and the exact one.
+
+    Built from result objects (:meth:`from_results`) or from rows a runner computed; shows as
+    text (``str``), as Markdown (:meth:`to_markdown`) and as HTML in notebooks and in the
+    documentation gallery (``_repr_html_``).  Cells are formatted with :func:`_cell`; a string
+    cell (``"> 10 (searched up to 10)"``) is shown as it is.
+
+    Parameters
+    ----------
+    title : str
+    rows : tuple of tuple
+        One row per quantity, one cell per column.
+    columns : tuple of str
+        Default: quantity, thesis, certified (ours), exact, refuted.
+
+    Examples
+    --------
+    >>> t = SummaryTable.from_results([design])                    # doctest: +SKIP
+    >>> t = SummaryTable("ch. 7", (("h, constant delay", 0.0106, 0.5623, 0.5625, "-"),))
+    """
+
+    title: str
+    rows: tuple
+    columns: tuple = ("quantity", "thesis", "certified (ours)", "exact", "refuted")
+
+    @classmethod
+    def from_results(cls, results, *, title: str | None = None, labels=None) -> SummaryTable:
+        """One row per headline number of each result (its ``_SUMMARY``), thesis beside ours.
+
+        ``labels``: optional prefix per result (e.g. ``"state feedback"``).  The exact and
+        refuted columns stay empty: results do not know them; add rows for those.
+        """
+        rows = []
+        results = list(results)
+        for k, r in enumerate(results):
+            thesis = r.thesis_values()
+            pre = f"{labels[k]}: " if labels else ""
+            for label, attr in r._SUMMARY:
+                rows.append((pre + label, thesis.get(attr), getattr(r, attr, None), None, None))
+            cert = getattr(r, "certificate", None)
+            rows.append((pre + "certificate", None, "-" if cert is None else cert.kind,
+                         None, None))
+        return cls(title or ", ".join(type(r).__name__ for r in results), tuple(rows))
+
+    def _text_rows(self) -> list:
+        return [[_cell(c) if not isinstance(c, str) else c for c in row] for row in self.rows]
+
+    def to_markdown(self) -> str:
+        """A Markdown (pipe) table."""
+        out = [f"**{self.title}**", "", "| " + " | ".join(self.columns) + " |",
+               "|" + "---|" * len(self.columns)]
+        out += ["| " + " | ".join(r) + " |" for r in self._text_rows()]
+        return "\n".join(out)
+
+    def __str__(self) -> str:
+        rows = [list(self.columns)] + self._text_rows()
+        w = [max(len(r[j]) for r in rows) for j in range(len(self.columns))]
+        lines = [self.title] + ["  ".join(c.ljust(k) for c, k in zip(r, w)).rstrip()
+                                for r in rows]
+        lines.insert(2, "  ".join("-" * k for k in w))
+        return "\n".join(lines)
+
+    def _repr_html_(self) -> str:
+        import html
+
+        head = "".join(f"<th>{html.escape(c)}</th>" for c in self.columns)
+        body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>"
+                       for r in self._text_rows())
+        return (f"<table class=\"lmicoop-summary docutils\"><caption>"
+                f"{html.escape(self.title)}</caption><thead><tr>{head}</tr></thead>"
+                f"<tbody>{body}</tbody></table>")

@@ -20,8 +20,9 @@ sys.path.insert(0, str(HERE / "_ext"))
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import lmicoop  # noqa: E402
 import lmicoop_api  # noqa: E402
+
+import lmicoop  # noqa: E402
 
 project = "lmicoop"
 author = "lmicoop developers"

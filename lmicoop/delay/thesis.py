@@ -203,15 +203,22 @@ def _window_peak(t, y, lo, hi):
     return float(np.max(np.abs(y[sel]))) if np.any(sel) else float("nan")
 
 
+_DELTA_LABEL = "delta_i(t) = sum_q |eta~_iq(t)| (problem units)"
+_E_LABEL = "e_i(t) = x1_i - (w1 + w3) (problem units)"
+
+
 def _plot(path, t, curves, labels, ylabel, title, extra=None):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..plots import agent_style
+
     fig, ax = plt.subplots(figsize=(7.0, 3.6))
-    for y, lab in zip(curves, labels):
-        ax.plot(t, y, lw=1.0, label=lab)
+    curves = list(curves)
+    for i, (y, lab) in enumerate(zip(curves, labels)):
+        ax.plot(t, y, label=lab, **agent_style(i, len(curves)))
     if extra is not None:
         for y, lab, style in extra:
             ax.plot(t, y, style, lw=1.2, label=lab)
@@ -342,12 +349,12 @@ def run_ch6_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
               f"[0, 10] = {_window_peak(t, delta, 0, 10):.3g}, on the last 10 s = "
               f"{_window_peak(t, delta, t_final - 10, t_final):.3g}")
         p = _plot(out / f"{fig}_observation_errors.png", t, delta.T,
-                  [f"delta_{i + 1}" for i in range(ex.corp.N)], "sum_q |eta~_iq|",
+                  [f"delta_{i + 1}" for i in range(ex.corp.N)], _DELTA_LABEL,
                   f"Observation errors, tau1 = {tau1}, tau2 = {tau2}, mu = {mu_th}")
         print(f"  plot {p.name}")
         if tau1 != tau2:
             p = _plot(out / "fig6_4_tracking_errors.png", t, e.T,
-                      [f"e_{i + 1}" for i in range(ex.corp.N)], "x1_i - (w1 + w3)",
+                      [f"e_{i + 1}" for i in range(ex.corp.N)], _E_LABEL,
                       f"Tracking errors (6.56), tau1 = {tau1}, tau2 = {tau2}, mu = {mu_th}")
             print(f"  plot {p.name}")
             ok &= _noisy_case(ex, out, mu_th, tau1, tau2, K1, K2, t_final, family, sa)
@@ -401,11 +408,11 @@ def _noisy_case(ex, out, mu, tau1, tau2, K1, K2, t_final, family, sa) -> bool:
           f"{float(np.max(nf[tail])):.4g}); ISS level alpha_1 ||B_xi|| sup||xi|| / sigma_1 = "
           f"{alpha1 * nb * NOISE_AMPLITUDE * math.sqrt(p_tot) / sigma1:.4g}")
     p = _plot(out / "fig6_noisy_observation_error.png", t, [nn, nf],
-              ["||eta~|| with noise (6.47)", "||eta~|| noise-free"], "||eta~(t)||",
+              ["||eta~|| with noise (6.47)", "||eta~|| noise-free"], "||eta~(t)|| (problem units)",
               f"Noisy measurements xi_i = {NOISE_AMPLITUDE} sin^2 t and the bound (6.51)",
               extra=[(bound, "(6.51) estimate", "k--")])
     p2 = _plot(out / "fig6_noisy_tracking_errors.png", t, e_n.T,
-               [f"e_{i + 1}" for i in range(ex.corp.N)], "x1_i - (w1 + w3)",
+               [f"e_{i + 1}" for i in range(ex.corp.N)], _E_LABEL,
                "Tracking errors with noisy measurements (6.47)")
     print(f"  plots {p.name}, {p2.name}")
     return bool(np.all(np.isfinite(zn)))
@@ -487,11 +494,11 @@ def run_ch7_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
               f"{_window_peak(t, dn, t_final - 10, t_final):.3g}; max |e_i| on the last 10 s = "
               f"{_window_peak(t, e, t_final - 10, t_final):.3g}")
         p = _plot(out / f"{stem}_observation_errors.png", t, dn.T,
-                  [f"||eta~_{i + 1}||" for i in range(ex.corp.N)], "||eta~_i(t)||",
+                  [f"||eta~_{i + 1}||" for i in range(ex.corp.N)], "||eta~_i(t)|| (problem units)",
                   f"Observation errors (7.3), mu = {mu}, {what}")
         fig2 = "fig7_2" if stem == "fig7_1" else f"{stem}"
         p2 = _plot(out / f"{fig2}_tracking_errors.png", t, e.T,
-                   [f"e_{i + 1}" for i in range(ex.corp.N)], "x1_i - (w1 + w3)",
+                   [f"e_{i + 1}" for i in range(ex.corp.N)], _E_LABEL,
                    f"Tracking errors (7.27), {what}")
         print(f"  plots {p.name}, {p2.name}")
     return ok

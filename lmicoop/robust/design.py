@@ -227,6 +227,22 @@ def _robustness(problem, feedback, ims, gains, unc: Uncertainty, *, eps_lo, eps_
     return tuple(out)
 
 
+def _exact_limit_entry(r) -> dict:
+    """The exact limit of one agent as the certificate's problem record states it.
+
+    A limit found on the searched range is a number (``exact`` as computed); when no vertex
+    ray loses stability up to the search bound the limit is not known, only that it lies
+    beyond the bound: ``"> 10 (searched up to 10)"`` with ``exact: false`` and the bound in
+    ``eps_exact_searched_up_to`` (an unperturbed loop keeps ``inf``, which is exact).
+    """
+    if math.isfinite(r.eps_exact) or not r.vertex_limits:
+        return {"eps_exact_along_vertex_rays": r.eps_exact if math.isfinite(r.eps_exact)
+                else "inf", "exact": r.exact}
+    bound = min(lim.t_max for lim in r.vertex_limits)
+    return {"eps_exact_along_vertex_rays": f"> {bound:g} (searched up to {bound:g})",
+            "eps_exact_searched_up_to": bound, "exact": False}
+
+
 def design_robust_corp(problem: CORP, feedback: str = "state",
                        uncertainty: Uncertainty | None = None, **options) -> RobustDesign:
     """Design (or check given) internal-model gains for the robust CORP (Chapter 3).
@@ -417,8 +433,7 @@ def design_robust_corp(problem: CORP, feedback: str = "state",
         }
         prob_meta["robustness"] = [
             {"agent": r.agent, "eps_certified": _num(r.eps_certified),
-             "eps_exact_along_vertex_rays": _num(r.eps_exact), "exact": r.exact,
-             "given_abscissa": r.given_abscissa,
+             **_exact_limit_entry(r), "given_abscissa": r.given_abscissa,
              "given_destabilizes": r.given_hurwitz is False}
             for r in robustness]
         prob_meta["eps_certified"] = _num(eps_c)

@@ -123,10 +123,13 @@ def plot_errors(traj, path, *, title: str):
     """``e_i(t)`` of every agent (cf. Figs. 3.1-3.2)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 3.8))
-    for i in range(traj.e.shape[1]):
-        ax.plot(traj.t, traj.e[:, i, 0], label=f"e_{i + 1}")
+    from ..plots import agent_style
+
+    n = traj.e.shape[1]
+    for i in range(n):
+        ax.plot(traj.t, traj.e[:, i, 0], label=f"e_{i + 1}", **agent_style(i, n))
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("e_i")
+    ax.set_ylabel("e_i(t) (problem units)")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(ncol=4, fontsize=8)
@@ -142,12 +145,16 @@ def plot_residual(match, design, path):
     tr = match.trajectory
     T = design.residuals[0].period
     m = tr.t >= tr.t[-1] - 2 * T
+    from ..plots import agent_color
+
     fig, ax = plt.subplots(figsize=(7, 3.8))
     for k, res in enumerate(design.residuals):
-        line, = ax.plot(tr.t[m], tr.e[m, k, 0], lw=2.0, alpha=0.6, label=f"e_{k + 1} simulated")
-        ax.plot(tr.t[m], tr.w[m] @ res.R[0], "--", color=line.get_color(), lw=1.0,
+        ax.plot(tr.t[m], tr.e[m, k, 0], lw=2.6, alpha=0.45, color=agent_color(k),
+                label=f"e_{k + 1} simulated")
+        ax.plot(tr.t[m], tr.w[m] @ res.R[0], "--", color=agent_color(k), lw=1.1,
                 label=f"R_{k + 1} w(t)")
     ax.set_xlabel("t [s]")
+    ax.set_ylabel("residual e_i(t) (problem units)")
     ax.set_title("Residual error (3.26) with uncertain C, D, F: simulation vs R_i w(t)")
     ax.grid(True, alpha=0.3)
     ax.legend(ncol=4, fontsize=7)
@@ -160,17 +167,21 @@ def plot_residual(match, design, path):
 def plot_margins(design, path, *, title: str):
     """Spectral abscissa along the vertex rays, certified eps and exact limit per agent."""
     plt = _plt()
+    from ..plots import agent_color
+
     fig, ax = plt.subplots(figsize=(7, 3.8))
     for r in design.robustness:
-        for lim in r.vertex_limits:
-            line, = ax.plot(lim.t, lim.abscissa, lw=1.2, label=f"agent {r.agent}")
+        c = agent_color(r.agent - 1)
+        for v, lim in enumerate(r.vertex_limits):
+            ax.plot(lim.t, lim.abscissa, lw=1.2, color=c,
+                    label=f"agent {r.agent}" if v == 0 else None)
             if r.eps_certified is not None and np.isfinite(r.eps_certified):
-                ax.axvline(r.eps_certified, color=line.get_color(), ls="--", lw=0.8)
+                ax.axvline(r.eps_certified, color=c, ls="--", lw=0.8)
             if lim.found:
-                ax.plot([lim.t_star], [0.0], "o", color=line.get_color())
+                ax.plot([lim.t_star], [0.0], "o", color=c)
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("eps (scale of the perturbation direction)")
-    ax.set_ylabel("max Re lambda(A_c)")
+    ax.set_ylabel("max Re lambda(A_c) [1/s]")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
@@ -198,7 +209,7 @@ def _margin_table(design) -> str:
             ex_s = f"{_f(ex, 6)} at w={_f(lim.omega, 4)}{note}"
         else:
             bound = lim.t_max if lim is not None else float("nan")
-            ex_s = f"> {_f(bound)} (no crossing)"
+            ex_s = f"> {_f(bound)} (searched up to {_f(bound)})"
         ratio = (r.eps_certified / ex) if (r.eps_certified is not None and np.isfinite(ex)
                                            and ex > 0) else None
         lines.append(f"  {r.agent:5d} | {_f(r.given_abscissa, 5):>14} | "

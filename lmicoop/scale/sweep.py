@@ -462,11 +462,21 @@ def _cell(x):
     return x
 
 
+#: axis labels with units for the swept parameters of the plots
+_AXIS_LABELS = {"mu": "mu (observer coupling gain) [-]", "N": "N (number of agents)",
+                "seed": "seed (random problem)", "t_final": "t_final [s]",
+                "passive_fraction": "passive fraction [-]", "decay_fraction": "decay fraction [-]"}
+
+
 def _plots(out: Path, rows: list, axes: list) -> list:
+    """One scatter plot per numeric swept parameter: certified decay rate [1/s] against it,
+    the points of one seed (random problem) joined and coloured alike, with a seed legend."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from ..plots import agent_color
 
     pdir = out / "plots"
     pdir.mkdir(exist_ok=True)
@@ -476,15 +486,24 @@ def _plots(out: Path, rows: list, axes: list) -> list:
         xs = [r.get(ax_name) for r in ok]
         if not xs or not all(isinstance(x, int | float) for x in xs):
             continue
-        fig, ax = plt.subplots(figsize=(5, 3.5))
-        ax.scatter(xs, [r["decay_rate"] for r in ok], s=12)
-        ax.set_xlabel(ax_name)
-        ax.set_ylabel("certified decay rate")
+        fig, ax = plt.subplots(figsize=(5.5, 3.6))
+        group = "seed" if ax_name != "seed" and all("seed" in r for r in ok) else None
+        keys = sorted({r[group] for r in ok}) if group else [None]
+        for k, key in enumerate(keys):
+            pts = sorted((r[ax_name], r["decay_rate"]) for r in ok
+                         if group is None or r[group] == key)
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=4, lw=0.9,
+                    color=agent_color(k), label=None if group is None else f"seed {key}")
+        ax.set_xlabel(_AXIS_LABELS.get(ax_name, ax_name))
+        ax.set_ylabel("certified decay rate [1/s]")
         ax.set_yscale("log")
-        ax.set_title(f"{len(ok)} certified points")
+        ax.set_title(f"{len(ok)} certified points", fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+        if group is not None:
+            ax.legend(fontsize=7, ncol=2)
         fig.tight_layout()
         path = pdir / f"decay_vs_{ax_name}.png"
-        fig.savefig(path, dpi=80)
+        fig.savefig(path, dpi=100)
         plt.close(fig)
         made.append(path)
     return made

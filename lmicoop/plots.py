@@ -61,8 +61,12 @@ def plot_regulated_errors(traj, path, *, title: str = "Regulated errors e_i (cf.
 
 def plot_estimates(traj, path, *, components=(0, 2),
                    title: str = "Leader state and observer estimates (cf. Fig. 2.3)"):
-    """Estimates ``eta_ij`` of leader components ``w_j`` by every agent."""
+    """Estimates ``eta_ij`` of leader components ``w_j`` by every agent.
+
+    ``components`` beyond the leader's dimension are dropped (a 2-state leader shows ``w_1``).
+    """
     plt = _plt()
+    components = tuple(j for j in components if j < traj.w.shape[1]) or (0,)
     fig, axes = plt.subplots(len(components), 1, figsize=(7, 2.6 * len(components)), sharex=True)
     axes = np.atleast_1d(axes)
     for ax, j in zip(axes, components):

@@ -143,6 +143,21 @@ class SummaryTable:
                          None, None))
         return cls(title or ", ".join(type(r).__name__ for r in results), tuple(rows))
 
+    @classmethod
+    def from_certificates(cls, paths, *, mode: str = "fast",
+                          title: str = "Certificates written by this run") -> SummaryTable:
+        """One row per certificate file: its kind, what it states (its title, which carries the
+        certified number) and the verdict of re-checking *the file* in ``mode`` (no solver)."""
+        from .certificate import Certificate
+
+        rows = []
+        for p in paths:
+            cert = Certificate.load(p)
+            rep = cert.verify(mode=mode)
+            rows.append((getattr(p, "name", str(p)), cert.kind, cert.to_dict().get("title", ""),
+                         f"{rep.verdict} ({len(cert.claims)} claims)"))
+        return cls(title, tuple(rows), ("file", "kind", "states", f"re-checked ({mode})"))
+
     def _text_rows(self) -> list:
         return [[_cell(c) if not isinstance(c, str) else c for c in row] for row in self.rows]
 

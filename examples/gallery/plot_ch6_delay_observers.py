@@ -18,6 +18,7 @@ The tables below are printed by the run: bound, certified value, time, exact val
 # -------
 from pathlib import Path
 
+import lmicoop as lc
 from lmicoop.delay.thesis import run_ch6_example
 from lmicoop.results import SummaryTable
 
@@ -29,3 +30,31 @@ print("overall:", "OK" if ok else "FAILED")
 # Certificates of the run, re-checked from their files
 # ----------------------------------------------------
 SummaryTable.from_certificates(sorted(OUT.glob("*.json")), mode="fast")
+
+# %%
+# Thesis, certified and exact, from the certificates
+# --------------------------------------------------
+# The certified gain is read from each certificate's claim (a binary float); the thesis's
+# value is the bound it prints for the case; the exact largest stable ``mu`` comes from the
+# characteristic roots (:func:`lmicoop.delay.exact_gain_margin`).
+ex = lc.delay.thesis_example_ch6()
+rows = []
+for case in ("ch6_case1", "ch6_case2"):
+    c = ex.printed[case]
+    tau1, tau2 = c["tau1"], c["tau2"]
+
+    def family(m, tau1=tau1, tau2=tau2):
+        return ex.predictor_error(m, tau1=tau1, tau2=tau2)
+
+    exact = lc.delay.exact_gain_margin(family, max(tau1, tau2), mu_min=0.01, mu_max=1.0,
+                                       grid=25, rtol=1e-5)
+    rows.append((f"mu, tau1 = {tau1}, tau2 = {tau2}: thesis bound", c["mu_bar"], None, exact,
+                 "-"))
+    for path in sorted(OUT.glob(f"ch6_tau1_{tau1:g}_tau2_{tau2:g}_*.json")):
+        cert = lc.Certificate.load(path).to_dict()
+        prob = cert["problem"]
+        gain = float.fromhex(cert["claims"][0]["values"]["gain"])
+        bl = prob["method"] == "bessel-legendre"
+        method = prob["method"] + (f" N={prob['order']}" if bl else "")
+        rows.append((f"mu, tau1 = {tau1}, tau2 = {tau2}: LK {method}", None, gain, exact, "-"))
+SummaryTable("Example 6.5: largest low gain mu (computed at build)", tuple(rows))

@@ -18,6 +18,7 @@ the simulated horizon here is 60 s instead of 300 s.
 # -------
 from pathlib import Path
 
+import lmicoop as lc
 from lmicoop.delay.thesis import run_ch7_example
 from lmicoop.results import SummaryTable
 
@@ -29,3 +30,26 @@ print("overall:", "OK" if ok else "FAILED")
 # Certificates of the run, re-checked from their files
 # ----------------------------------------------------
 SummaryTable.from_certificates(sorted(OUT.glob("*.json")), mode="fast")
+
+# %%
+# Thesis, certified and exact, from the certificates
+# --------------------------------------------------
+# The certified ``h`` is read from each certificate's claim (a binary float), the thesis's
+# value is the one it prints, (7.11) ``D_bar = 0.0106`` (fast-varying heterogeneous delays),
+# and the exact column is the constant-delay margin from the characteristic roots (for
+# time-varying delays the true limit is at most that).
+ex = lc.delay.thesis_example_ch6()
+mu = ex.printed["ch7"]["mu"]
+exact = lc.delay.exact_delay_margin(ex.observer_error(mu))
+rows = []
+for path in sorted(OUT.glob("ch7_*.json")):
+    cert = lc.Certificate.load(path).to_dict()
+    prob = cert["problem"]
+    h = float.fromhex(cert["claims"][0]["values"]["h"])
+    method = prob["method"] + (f" N={prob['order']}" if prob["method"] == "bessel-legendre" else "")
+    hetero = "4_delay_functions" in path.stem
+    thesis = ex.printed["ch7"]["D_bar"] if hetero and prob["variation"] == "fast" else None
+    rows.append((f"h, {prob['variation']} delay{'s (4 functions)' if hetero else ''}, LK {method}",
+                 thesis, h, exact if prob["variation"] == "constant" else f"<= {exact:.6g}",
+                 "-"))
+SummaryTable(f"Example 7.4, mu = {mu}: largest delay (computed at build)", tuple(rows))

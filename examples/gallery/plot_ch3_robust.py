@@ -57,7 +57,7 @@ SummaryTable("Example 3.6: certified eps vs exact limit (computed at build)", tu
 
 # %%
 # Residual error (3.26): the thesis's printed norms beside the computed residual map
-# ---------------------------------------------------------------------------------
+# ----------------------------------------------------------------------------------
 prob = ch3_problem()
 dcdf = lc.robust.design_robust_corp(prob, "output", ch3_cdf_uncertainty(prob),
                                     gains=ch3_thesis_gains("output"))

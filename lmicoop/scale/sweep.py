@@ -469,8 +469,9 @@ _AXIS_LABELS = {"mu": "mu (observer coupling gain) [-]", "N": "N (number of agen
 
 
 def _plots(out: Path, rows: list, axes: list) -> list:
-    """One scatter plot per numeric swept parameter: certified decay rate [1/s] against it,
-    the points of one seed (random problem) joined and coloured alike, with a seed legend."""
+    """One plot per numeric swept parameter: certified decay rate [1/s] against it, the points
+    of one seed (random problem) joined and coloured alike, with a seed legend (on the seed
+    axis itself: grouped by the other swept parameter, when there is one)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -487,13 +488,14 @@ def _plots(out: Path, rows: list, axes: list) -> list:
         if not xs or not all(isinstance(x, int | float) for x in xs):
             continue
         fig, ax = plt.subplots(figsize=(5.5, 3.6))
-        group = "seed" if ax_name != "seed" and all("seed" in r for r in ok) else None
+        others = [a for a in axes if a != ax_name and all(a in r for r in ok)]
+        group = "seed" if "seed" in others else (others[0] if len(others) == 1 else None)
         keys = sorted({r[group] for r in ok}) if group else [None]
         for k, key in enumerate(keys):
             pts = sorted((r[ax_name], r["decay_rate"]) for r in ok
                          if group is None or r[group] == key)
             ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=4, lw=0.9,
-                    color=agent_color(k), label=None if group is None else f"seed {key}")
+                    color=agent_color(k), label=None if group is None else f"{group} = {key}")
         ax.set_xlabel(_AXIS_LABELS.get(ax_name, ax_name))
         ax.set_ylabel("certified decay rate [1/s]")
         ax.set_yscale("log")

@@ -64,7 +64,6 @@ numpydoc_show_class_members = False  # one page per public name; members stay on
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 myst_heading_anchors = 3
-suppress_warnings = ["myst.xref_missing"]
 
 lmicoop_api.write_api_pages(HERE / "api")
 

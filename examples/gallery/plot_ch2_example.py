@@ -59,6 +59,27 @@ table = SummaryTable.from_results([thesis, *designs.values()],
 table
 
 # %%
+# The thesis's printed numbers, recomputed
+# ----------------------------------------
+# ``K2 = U - K1 X`` from the regulator equations (2.3), and the averaged observer matrix
+# ``R`` of Lemma 2.4.3 as printed and as corrected (see the thesis corrections page).
+import numpy as np  # noqa: E402
+
+from lmicoop.corp.thesis import ch2_reproduction  # noqa: E402
+
+rep = ch2_reproduction()
+printed = float(np.max(rep["eig_R_printed"].real))
+corrected = float(np.max(rep["eig_R_corrected"].real))
+SummaryTable("Section 2.6 recomputed", (
+    ("K2 for K1 = [-8, -4]", "[-5, -7, -9, -4]", str(np.round(rep["K2"][0], 10).ravel().tolist()),
+     None, "-"),
+    ("max Re eig R, R as printed", None, printed, None,
+     "not Hurwitz" if printed >= 0 else "-"),
+    ("max Re eig R, R corrected", None, corrected, None,
+     "not Hurwitz" if corrected >= 0 else "-"),
+), ("quantity", "thesis", "recomputed", "exact", "refuted"))
+
+# %%
 # Simulations
 # -----------
 # Regulated errors ``e_i`` (cf. Fig. 2.2), the observers' estimates of the leader

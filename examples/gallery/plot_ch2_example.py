@@ -46,6 +46,7 @@ for fb in ("state", "output"):
     fast = lc.Certificate.load(path).verify(mode="fast")
     print(f"{fb}: exact {'VERIFIED' if exact.ok else 'FAILED'}, "
           f"fast {'VERIFIED' if fast.ok else 'FAILED'}")
+    assert exact.ok and fast.ok, f"the {fb} certificate does not verify"
     designs[fb] = d
 
 # %%

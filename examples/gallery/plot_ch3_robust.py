@@ -31,6 +31,7 @@ from lmicoop.robust.thesis import (
 OUT = Path("out", "gallery", "ch3")
 ok = lc.robust.run_ch3_example(OUT, t_final=40.0)
 print("overall:", "OK" if ok else "FAILED")
+assert ok, "the example's own checks failed (see the report above)"
 
 # %%
 # Robustness margins, from the certificates written above

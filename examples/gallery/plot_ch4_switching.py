@@ -23,6 +23,7 @@ from lmicoop.results import SummaryTable
 OUT = Path("out", "gallery", "ch4")
 ok = lc.switching.run_ch4_example(OUT, t_final=60.0)
 print("overall:", "OK" if ok else "FAILED")
+assert ok, "the example's own checks failed (see the report above)"
 
 # %%
 # The thesis's gains, certified: the result objects

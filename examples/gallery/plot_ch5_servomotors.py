@@ -23,6 +23,7 @@ from lmicoop.results import SummaryTable
 OUT = Path("out", "gallery", "ch5")
 ok = lc.switching.run_ch5_example(OUT, t_final=10.0)
 print("overall:", "OK" if ok else "FAILED")
+assert ok, "the example's own checks failed (see the report above)"
 
 # %%
 # Certificates of the run, re-checked from their files

@@ -24,6 +24,7 @@ from lmicoop.results import SummaryTable
 OUT = Path("out", "gallery", "ch8")
 ok = run_ch8_example(OUT, t_final=60.0)
 print("overall:", "OK" if ok else "FAILED")
+assert ok, "the example's own checks failed (see the report above)"
 
 # %%
 # Certificates of the run, re-checked from their files

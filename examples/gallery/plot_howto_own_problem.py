@@ -56,6 +56,7 @@ design = lc.design_corp(pf.problem, feedback="output")
 path = design.certificate.save(OUT / "cert.json")
 exact = lc.Certificate.load(path).verify(mode="exact")
 print(exact.summary())
+assert exact.ok, "the certificate does not verify"
 print(design.summary())
 
 # %%

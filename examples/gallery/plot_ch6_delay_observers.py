@@ -54,6 +54,8 @@ for case in ("ch6_case1", "ch6_case2"):
     for path in sorted(OUT.glob(f"ch6_tau1_{tau1:g}_tau2_{tau2:g}_*.json")):
         cert = lc.Certificate.load(path).to_dict()
         prob = cert["problem"]
+        if cert["kind"] == "delay-instability":  # the refuted side: in the table above
+            continue
         gain = float.fromhex(cert["claims"][0]["values"]["gain"])
         bl = prob["method"] == "bessel-legendre"
         method = prob["method"] + (f" N={prob['order']}" if bl else "")

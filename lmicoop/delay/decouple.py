@@ -1,0 +1,489 @@
+"""Exact decoupling of delay networks of identical agents, certified on the network's LMI.
+
+For a network of ``N`` agents with ``q`` states each, ``x = col(x_1, ..., x_N)``, whose data
+are Kronecker combinations ``A_k = sum_m C_km (x) B_km`` with *commuting, diagonalisable*
+agent-level matrices ``C_km`` (identical agents, one delay function shared by every link of a
+group, e.g. the observer error (7.4) of identical agents that all measure the leader alike:
+``A0 = I (x) S``, ``A1 = -mu (calL (x) I + I (x) G C)``), a real basis ``T`` of the joint
+invariant subspaces (the Laplacian's eigenbasis; complex eigenvalues give real 2x2 blocks)
+turns the system into a direct sum of small systems: with ``x = (T (x) I_q) z``,
+
+.. math::
+
+    \\hat A_k = (W \\otimes I_q) A_k (T \\otimes I_q), \\qquad W = T^{-1},
+
+is block-diagonal with blocks of ``q`` or ``2q`` states.  :func:`agent_decoupling` finds
+``T`` (a generic combination of the ``C_km``, its eigenvectors, orthonormalised per block)
+and refuses when the transformed data are not block-diagonal (different agents, different
+delay functions on different links, a non-diagonalisable coupling).
+
+:func:`certify_max_delay_decoupled` certifies each small block with the ordinary
+Lyapunov-Krasovskii programs of :mod:`lmicoop.delay.lk` (the blocks with the smallest exact
+margin first) and then **proves the network's own LMI**: the network's decision matrices are
+``X = (I (x) W (x) I_q)^T X_z (I (x) W (x) I_q)``, ``X_z`` the block-diagonal matrices of the
+blocks, and the certificate (kind ``delay-decoupled-max-h``, a structured certificate) stores
+the network data ``A0, A1, ...`` (sparse), ``W`` (``N x N``), ``h`` and the ``X_z`` (sparse),
+with every LMI written over them.  The verifier evaluates the network LMI at the original
+matrices; nothing about ``T`` has to be trusted: an edited ``A0``, ``W`` or block fails the
+check.  (The congruence ``Phi(A, X) = (I (x) V)^T Phi(A_hat, X_z) (I (x) V)``, ``V = W (x)
+I_q``, is what makes the network LMI hold; the verifier checks its left-hand side directly.)
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from fractions import Fraction
+
+import numpy as np
+import scipy.sparse as sp
+
+from .. import sdp
+from ..claims import Claim, Constraint
+from ..errors import AssumptionError, CertificateError, DimensionError, InputValueError
+from ..validation import check_scalar
+from ..verification import expr as E
+from .bound import DelayBound, _jsonable, _system_dict
+from .lk import _program_for, _spec
+from .search import _check_rtol, _require_delay_free_stable, _search
+from .solve import CHECK_MODE, SAFETY, SOLVER_SETTINGS, _margin_for, _SolverCache, _test_point
+from .systems import DelaySystem
+
+__all__ = ["AgentDecoupling", "agent_decoupling", "certify_max_delay_decoupled",
+           "decoupled_delay_margin"]
+
+#: Largest off-block entry of the transformed data (relative to the data norm) accepted as
+#: rounding; above it the system is refused as not exactly decoupled.
+DECOUPLING_TOL = 1e-9
+
+#: Kind of the certificate written by :func:`certify_max_delay_decoupled`.
+KIND = "delay-decoupled-max-h"
+
+
+@dataclass(frozen=True, eq=False)
+class AgentDecoupling:
+    """A real agent-level basis that block-diagonalises a network delay system.
+
+    Attributes
+    ----------
+    N, q : int
+        Agents and states per agent (``n = N q``).
+    T : ndarray, shape (N, N)
+        ``x = (T (x) I_q) z``; the columns of each group are orthonormal.
+    W : ndarray, shape (N, N)
+        ``T^{-1}`` in floating point (``z = (W (x) I_q) x``); the certificate stores ``W``.
+    groups : tuple of tuple of int
+        Agent-level columns of ``T`` per invariant block: ``(c,)`` for a real eigenvalue,
+        ``(c, c + 1)`` for a complex pair (a real 2x2 block).
+    eigenvalues : tuple of complex
+        The generic combination's eigenvalue of each group (for reports).
+    residual : float
+        Largest off-block entry of the transformed data relative to the data norm.
+    """
+
+    N: int
+    q: int
+    T: np.ndarray
+    W: np.ndarray
+    groups: tuple
+    eigenvalues: tuple
+    residual: float
+
+    @property
+    def n(self) -> int:
+        return self.N * self.q
+
+    def z_blocks(self) -> list[list[int]]:
+        """The ``z`` coordinates of each group (``z`` index ``c q + r``)."""
+        q = self.q
+        return [sorted(c * q + r for c in g for r in range(q)) for g in self.groups]
+
+    def mask(self) -> np.ndarray:
+        """Boolean ``n x n`` pattern of the block-diagonal part in ``z`` coordinates."""
+        m = np.zeros((self.n, self.n), dtype=bool)
+        for b in self.z_blocks():
+            m[np.ix_(b, b)] = True
+        return m
+
+    def transformed(self, system: DelaySystem) -> DelaySystem:
+        """The system in ``z = (W (x) I_q) x`` with the off-block rounding set to zero.
+
+        Its :meth:`~DelaySystem.components` are the small blocks; the certificate never
+        relies on this matrix (it checks the network's own LMI).
+        """
+        Wk = np.kron(self.W, np.eye(self.q))
+        Tk = np.kron(self.T, np.eye(self.q))
+        mask = self.mask()
+        mats = [np.where(mask, Wk @ M @ Tk, 0.0) for M in (system.A0, *system.Ad)]
+        return DelaySystem(mats[0], mats[1:], ratios=system.ratios, h_min=system.h_min,
+                           name=f"{system.name} [decoupled]", meta=dict(system.meta))
+
+
+def _agent_slices(M: np.ndarray, q: int) -> list[np.ndarray]:
+    return [M[r::q, c::q] for r in range(q) for c in range(q)]
+
+
+def agent_decoupling(system: DelaySystem, q: int, *, tol: float = DECOUPLING_TOL,
+                     seed: int = 0) -> AgentDecoupling:
+    """Find the agent-level basis that block-diagonalises ``system`` exactly.
+
+    The ``N x N`` slices ``M[r::q, c::q]`` of every matrix span the agent-level algebra; a
+    random combination ``G`` of them is diagonalised (``numpy.linalg.eig``), its
+    eigenvectors give real blocks (``[Re v, Im v]`` for a complex pair, orthonormalised), and
+    the transformed data must be block-diagonal up to ``tol`` (relative).
+
+    Raises
+    ------
+    DimensionError
+        ``n`` is not a multiple of ``q``.
+    AssumptionError
+        The system does not decouple (agents or delay groups differ, or the coupling is
+        defective).
+    """
+    if not isinstance(system, DelaySystem):
+        raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
+    if isinstance(q, bool) or not isinstance(q, int | np.integer) or q < 1:
+        raise InputValueError(f"q (states per agent) must be a positive integer, got {q!r}")
+    q = int(q)
+    if system.n % q:
+        raise DimensionError(f"{system.n} states are not N agents of q = {q} states")
+    N = system.n // q
+    tol = check_scalar(tol, name="tol", low=0.0, strict_low=True)
+    mats = [system.A0, *system.Ad]
+    slices = [C for M in mats for C in _agent_slices(M, q) if np.any(C)]
+    rng = np.random.default_rng(seed)
+    G = sum(rng.standard_normal() * C for C in slices) if slices else np.zeros((N, N))
+    lam, V = np.linalg.eig(G)
+    scale = max(1.0, float(np.abs(lam).max()))
+    cols, groups, eigs = [], [], []
+    for i, (li, v) in enumerate(zip(lam, V.T)):
+        if abs(li.imag) <= 1e-10 * scale:
+            u = v.real if np.linalg.norm(v.real) >= np.linalg.norm(v.imag) else v.imag
+            groups.append((len(cols),))
+            cols.append(u / np.linalg.norm(u))
+            eigs.append(complex(li.real))
+        elif li.imag > 0:
+            Q, _ = np.linalg.qr(np.column_stack([v.real, v.imag]))
+            groups.append((len(cols), len(cols) + 1))
+            cols.extend([Q[:, 0], Q[:, 1]])
+            eigs.append(complex(li))
+    if len(cols) != N:
+        raise AssumptionError(f"{system.name}: the agent-level coupling has unpaired complex "
+                              "eigenvalues; no real block decoupling found")
+    T = np.column_stack(cols)
+    cond = np.linalg.cond(T)
+    if not np.isfinite(cond) or cond > 1e8:
+        raise AssumptionError(
+            f"{system.name}: the agent-level coupling is not diagonalisable (eigenvector "
+            f"condition number {cond:.3g}); no exact decoupling")
+    W = np.linalg.inv(T)
+    dec = AgentDecoupling(N, q, T, W, tuple(groups), tuple(eigs), 0.0)
+    Wk, Tk, mask = np.kron(W, np.eye(q)), np.kron(T, np.eye(q)), dec.mask()
+    worst = 0.0
+    for M in mats:
+        B = Wk @ M @ Tk
+        off = np.abs(np.where(mask, 0.0, B)).max() if N > 1 else 0.0
+        worst = max(worst, float(off) / max(1.0, float(np.linalg.norm(M, 2))))
+    if worst > tol:
+        raise AssumptionError(
+            f"{system.name}: the network does not decouple exactly (off-block residual "
+            f"{worst:.3g} > {tol:g}): the agents, or the delay functions of different links, "
+            "differ; use certify_max_delay")
+    return replace(dec, residual=worst)
+
+
+def decoupled_delay_margin(system: DelaySystem, q: int, *,
+                           decoupling: AgentDecoupling | None = None) -> tuple[float, list]:
+    """Exact constant-delay margin of a decoupled network: the smallest margin of its blocks.
+
+    Returns ``(h_star, [(z coordinates, margin) per block])``.  A floating-point
+    measurement (:func:`lmicoop.delay.spectrum.exact_delay_margin` on each block), used to
+    rate certificates; the blocks have ``q`` or ``2 q`` states, so this scales to any ``N``.
+    """
+    from .spectrum import exact_delay_margin
+
+    dec = decoupling or agent_decoupling(system, q)
+    sz = dec.transformed(system)
+    per = [(c, float(exact_delay_margin(sz.subsystem(c)))) for c in sz.components()]
+    return min(m for _c, m in per), per
+
+
+# ---------------------------------------------------------------------------
+# the network certificate: trees over the original data, decision matrices through W
+# ---------------------------------------------------------------------------
+
+
+def _substitute(tree, repl: dict):
+    """Copy of ``tree`` with every ``mat(name)`` in ``repl`` replaced by ``repl[name]``."""
+    if isinstance(tree, dict):
+        if tree.get("op") == "mat" and tree.get("name") in repl:
+            return repl[tree["name"]]
+        return {k: _substitute(v, repl) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [_substitute(v, repl) for v in tree]
+    return tree
+
+
+def _network_variable(name: str, rows: int, cols: int, n: int, q: int) -> dict:
+    """``V_r^T X_z V_c`` with ``V_b = I_b (x) W (x) I_q`` (the network's matrix ``name``)."""
+    Wq = E.kron(E.mat("W"), E.eye(q))
+
+    def V(b):
+        return Wq if b == 1 else E.kron(E.eye(b), Wq)
+
+    return E.matmul(E.T(V(rows // n)), E.mat(f"{name}_z"), V(cols // n))
+
+
+def _assemble_z(n: int, variables: dict, part_values: list) -> dict:
+    """Full ``z``-coordinate decision matrices (sparse) from the blocks' matrices."""
+    out = {}
+    for name, (r, c, _s) in variables.items():
+        rows_i, cols_i, vals = [], [], []
+        for idx, nb, values in part_values:
+            V = np.asarray(values[name])
+            br, bc = V.shape[0] // nb, V.shape[1] // nb
+            ri = np.array([b * n + i for b in range(br) for i in idx])
+            ci = np.array([b * n + i for b in range(bc) for i in idx])
+            R, C = np.meshgrid(ri, ci, indexing="ij")
+            keep = V != 0
+            rows_i.append(R[keep])
+            cols_i.append(C[keep])
+            vals.append(V[keep])
+        out[name] = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows_i),
+                                                            np.concatenate(cols_i))),
+                                  shape=(r, c))
+    return out
+
+
+def _network_program(system: DelaySystem, h: float, spec: dict):
+    """The network's LK program at ``h`` (its trees and variable shapes; not solved)."""
+    return _program_for(DelaySystem(system.A0, system.Ad, ratios=system.ratios,
+                                    h_min=system.h_min, name=system.name), h, spec)
+
+
+def _network_check(cons, env, mode):
+    """Decide every network constraint (rigorous; the structured verifier's decider)."""
+    from ..verification.sparse_decide import decide_constraint_sparse
+
+    ok, slack = True, {}
+    for con in cons:
+        d, _used = decide_constraint_sparse(con, env, mode)
+        slack[con.name] = None if d.certified_margin is None else float(d.certified_margin)
+        ok = ok and d.status == "proved"
+    return ok, slack
+
+
+def _env(data: dict, sparse_data: dict) -> dict:
+    from ..verification.exact_matrix import ExactMatrix
+    from ..verification.sparse import SparseExact
+
+    env = {k: ExactMatrix.from_floats(np.atleast_2d(np.asarray(v, dtype=float)))
+           for k, v in data.items()}
+    env.update({k: SparseExact.from_scipy(v) for k, v in sparse_data.items()})
+    return env
+
+
+def certify_max_delay_decoupled(
+    system: DelaySystem,
+    q: int,
+    *,
+    variation: str = "constant",
+    rate: float | None = None,
+    method: str = "auto",
+    order: int | None = None,
+    h_max: float | None = None,
+    h_lo: float | None = None,
+    rtol: float = 1e-3,
+    max_steps: int = 40,
+    margin: float | None = None,
+    decoupling: AgentDecoupling | None = None,
+    critical: int = 2,
+    verify_mode: str = "auto",
+) -> DelayBound:
+    """Largest verified delay scale ``h`` of a network that decouples exactly.
+
+    The blocks of :func:`agent_decoupling` are certified with the programs of
+    :func:`lmicoop.delay.certify_max_delay` (same methods, same solver-free check of every
+    block at every point); the search runs first on the ``critical`` blocks of smallest
+    exact margin, then every block is solved at the bound found (and the search goes on
+    over all blocks if one fails there).  The result is then proved on the **network's**
+    LMI (rigorous fast mode, :mod:`lmicoop.verification.sparse_decide`) with the network
+    decision matrices ``(I (x) W (x) I_q)^T X_z (I (x) W (x) I_q)``, and the structured
+    certificate (kind ``delay-decoupled-max-h``) is verified with ``verify_mode`` before it
+    is returned.
+
+    Parameters
+    ----------
+    system : DelaySystem
+        A network of identical agents (``n = N q``), e.g. the observer error (7.4) with a
+        common delay.
+    q : int
+        States per agent.
+    variation, rate, method, order, h_max, h_lo, rtol, max_steps, margin
+        As in :func:`lmicoop.delay.certify_max_delay`; the default ``h_max`` is the
+        exact margin :func:`decoupled_delay_margin`.
+    decoupling : AgentDecoupling, optional
+        A precomputed :func:`agent_decoupling`.
+    critical : int
+        Blocks searched first (smallest exact margin).
+    verify_mode : {"auto", "fast", "exact"}
+        Mode of the final certificate check (``"auto"``: exact up to 300 rows).
+
+    Returns
+    -------
+    DelayBound
+        ``certificate`` is a :class:`lmicoop.scale.StructuredCertificate`.
+
+    Raises
+    ------
+    AssumptionError
+        The system does not decouple, or is not stable without delay.
+    """
+    from ..scale.certificate import StructuredCertificate
+
+    if not isinstance(system, DelaySystem):
+        raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
+    spec = _spec(variation, rate, method, order)
+    rtol = _check_rtol(rtol)
+    if verify_mode not in ("auto", "fast", "exact"):
+        raise InputValueError(f"verify_mode must be auto, fast or exact, got {verify_mode!r}")
+    t0 = time.perf_counter()
+    dec = decoupling or agent_decoupling(system, q)
+    m = _margin_for(system, margin)
+    floor = system.h_min if spec["variation"] != "constant" else 0.0
+    if h_lo is None and floor == 0.0:
+        _require_delay_free_stable(system)
+    hstar, per = decoupled_delay_margin(system, dec.q, decoupling=dec)
+    exact_top = h_max is None and np.isfinite(hstar) and hstar > 0
+    if h_max is None:
+        h_max = float(hstar) if exact_top else 100.0
+    h_max = check_scalar(h_max, name="h_max", low=0.0, strict_low=True)
+    if h_max <= floor:
+        raise InputValueError(f"h_max = {h_max} must exceed h_min = {floor}")
+    explicit_lo = h_lo is not None
+    if h_lo is None:
+        h_lo = max(1e-3 * h_max, floor + 1e-3 * (h_max - floor))
+    h_lo = check_scalar(h_lo, name="h_lo", low=0.0, strict_low=True)
+    if not floor < h_lo < h_max:
+        raise InputValueError(f"need h_min < h_lo < h_max, got h_lo = {h_lo}, h_max = {h_max}")
+    sz = dec.transformed(system)
+    order_ = sorted(range(len(per)), key=lambda i: per[i][1])
+    parts = [(per[i][0], sz.subsystem(per[i][0]), per[i][1]) for i in order_]
+    caches = [_SolverCache(parametrized=True) for _ in parts]
+    log: list = []
+
+    def test_parts(h, which):
+        points = {}
+        for i in which:
+            idx, psys, _hm = parts[i]
+            verdict, point = _test_point(lambda psys=psys: _program_for(psys, h, spec), m,
+                                         log, h, "h", caches[i])
+            log[-1]["block"] = i
+            if verdict is not True:
+                return verdict, None
+            points[i] = point
+        return True, points
+
+    everything = list(range(len(parts)))
+    first = everything[:max(1, int(critical))]
+    bis = _search(lambda h: test_parts(h, first), h_lo, h_max, rtol=rtol,
+                  max_steps=max_steps, test_hi=not exact_top)
+    best, points = bis.best, None
+    if best is not None:
+        ok, points = test_parts(best, everything)
+        if ok is not True:
+            bis = _search(lambda h: test_parts(h, everything), h_lo, best, rtol=rtol,
+                          max_steps=max_steps, test_hi=False)
+            best, points = bis.best, bis.best_payload
+    net = None
+    if best is not None:
+        net = _prove_network(system, dec, best, spec, m, parts, points)
+    if net is None:
+        return DelayBound(parameter="h", value=None, h=None, gain=None,
+                          variation=spec["variation"], rate=spec["rate"],
+                          method=spec["method"], order=spec["order"], delays={},
+                          bracket=tuple(bis.bracket), steps=tuple(log), margin=m,
+                          time_s=time.perf_counter() - t0, system_name=system.name)
+    prog, cons, data, zdata, check_s, slack = net
+    statement = (
+        prog.statement.split(". (The system decouples")[0]
+        + f". The network's decision matrices are X = (I (x) W (x) I_{dec.q})^T X_z "
+        f"(I (x) W (x) I_{dec.q}) with the stored agent-level matrix W ({dec.N} x {dec.N}, "
+        f"W ~ T^-1, T a real eigenbasis of the agent coupling) and block-diagonal X_z "
+        f"({len(parts)} blocks of the decoupled system)")
+    claim = Claim(name="delay_stability", reference=prog.reference + "; exact decoupling by "
+                  "the agent-level eigenbasis (congruence), lmicoop.delay.decouple",
+                  statement=statement, constraints=tuple(cons), kind="lmi",
+                  values={**dict(prog.delays), "h": best, "margin": m})
+    bound = DelayBound(
+        parameter="h", value=float(best), h=float(best), gain=None,
+        variation=spec["variation"], rate=spec["rate"], method=spec["method"],
+        order=spec["order"], delays={k: float(v) for k, v in prog.delays.items()},
+        exact_delays=dict(prog.delays), bracket=tuple(float(b) for b in bis.bracket),
+        steps=tuple(log), margin=m, constraints=tuple(cons),
+        decision={f"{k}_z": v.toarray() for k, v in zdata.items()},
+        data={**{k: np.array(v) for k, v in data.items()}},
+        statement=statement, reference=claim.reference, time_s=time.perf_counter() - t0,
+        system_name=system.name)
+    search = {"h_lo": h_lo, "h_max": h_max, "h_lo_given": explicit_lo, "rtol": rtol,
+              "max_steps": max_steps, "h_max_is_exact_margin": bool(exact_top)}
+    problem = {
+        "system": {k: v for k, v in _system_dict(system).items() if k not in ("A0", "Ad")},
+        "agents": dec.N, "states_per_agent": dec.q, "variation": bound.variation,
+        "rate": None if bound.rate is None else float(bound.rate).hex(),
+        "method": bound.method, "order": bound.order, "parameter": "h",
+        "search": _jsonable(search), "bracket": [float(b).hex() for b in bound.bracket],
+        "blocks": [{"z": list(map(int, idx)), "exact_margin": _jsonable(hm)}
+                   for idx, _s, hm in parts],
+        "steps": _jsonable(list(log)),
+        "note": ("the LMIs are the network's own (data A0, A1, ...); the decision matrices "
+                 "enter as (I (x) W (x) I_q)^T X_z (I (x) W (x) I_q); W is not trusted: any "
+                 "W, X_z for which the network LMIs hold certify the claim"),
+    }
+    provenance = {
+        "generator": "lmicoop.delay.decouple",
+        "solver_versions": sdp.solver_versions(),
+        "solver_settings": _jsonable(SOLVER_SETTINGS),
+        "decoupling_residual": float(dec.residual),
+        "check": {"mode": CHECK_MODE, "margin": float(m).hex(), "safety": SAFETY,
+                  "network_check_s": round(check_s, 3),
+                  "network_slack": _jsonable(slack)},
+        "time_s": round(time.perf_counter() - t0, 3),
+    }
+    order_s = f" N={bound.order}" if bound.method == "bessel-legendre" else ""
+    cert = StructuredCertificate.build(
+        kind=KIND,
+        title=(f"{system.name}: largest certified delay scale {best:.10g} ({bound.method}"
+               f"{order_s}, {bound.variation} delays; {dec.N} agents decoupled)"),
+        matrices={"h": np.array([[best]]), "W": dec.W},
+        sparse_matrices={**{k: sp.csr_matrix(v) for k, v in data.items()
+                            if k not in ("h", "W")},
+                         **{f"{k}_z": v for k, v in zdata.items()}},
+        claims=[claim], problem=problem, provenance=provenance)
+    rep = cert.verify(mode=verify_mode)
+    if not rep.ok:
+        raise CertificateError(
+            f"the {KIND} certificate of {system.name!r} does not verify "
+            f"({', '.join(rep.failed) or 'hash mismatch'}); please report this")
+    return replace(bound, certificate=cert, time_s=time.perf_counter() - t0)
+
+
+def _prove_network(system, dec, h, spec, m, parts, points):
+    """Network constraints at ``h`` from the blocks' points, proved (fast mode) or None."""
+    t0 = time.perf_counter()
+    prog = _network_program(system, h, spec)
+    n, q = system.n, dec.q
+    part_values = [(parts[i][0], len(parts[i][0]), points[i].values) for i in points]
+    zdata = _assemble_z(n, prog.variables, part_values)
+    repl = {name: _network_variable(name, r, c, n, q)
+            for name, (r, c, _s) in prog.variables.items()}
+    cons = [Constraint(lmi.name, _substitute(lmi.tree(), repl), lmi.sense,
+                       Fraction(m) * prog.g**lmi.shift) for lmi in prog.lmis]
+    data = {**{k: v for k, v in prog.data.items()}, "W": dec.W}
+    dense = {"h": data["h"], "W": dec.W}
+    sparse = {**{k: sp.csr_matrix(v) for k, v in data.items() if k not in dense},
+              **{f"{k}_z": v for k, v in zdata.items()}}
+    ok, slack = _network_check(cons, _env(dense, sparse), "fast")
+    if not ok:
+        return None
+    return prog, cons, data, zdata, time.perf_counter() - t0, slack

@@ -40,7 +40,7 @@ import scipy.sparse as sp
 
 from .. import sdp
 from ..claims import Claim, Constraint
-from ..errors import AssumptionError, CertificateError, DimensionError, InputValueError
+from ..errors import AssumptionError, DimensionError, InputValueError
 from ..validation import check_scalar
 from ..verification import expr as E
 from .bound import DelayBound, _jsonable, _system_dict
@@ -156,7 +156,7 @@ def agent_decoupling(system: DelaySystem, q: int, *, tol: float = DECOUPLING_TOL
     lam, V = np.linalg.eig(G)
     scale = max(1.0, float(np.abs(lam).max()))
     cols, groups, eigs = [], [], []
-    for i, (li, v) in enumerate(zip(lam, V.T)):
+    for li, v in zip(lam, V.T):
         if abs(li.imag) <= 1e-10 * scale:
             u = v.real if np.linalg.norm(v.real) >= np.linalg.norm(v.imag) else v.imag
             groups.append((len(cols),))
@@ -259,28 +259,6 @@ def _network_program(system: DelaySystem, h: float, spec: dict):
     """The network's LK program at ``h`` (its trees and variable shapes; not solved)."""
     return _program_for(DelaySystem(system.A0, system.Ad, ratios=system.ratios,
                                     h_min=system.h_min, name=system.name), h, spec)
-
-
-def _network_check(cons, env, mode):
-    """Decide every network constraint (rigorous; the structured verifier's decider)."""
-    from ..verification.sparse_decide import decide_constraint_sparse
-
-    ok, slack = True, {}
-    for con in cons:
-        d, _used = decide_constraint_sparse(con, env, mode)
-        slack[con.name] = None if d.certified_margin is None else float(d.certified_margin)
-        ok = ok and d.status == "proved"
-    return ok, slack
-
-
-def _env(data: dict, sparse_data: dict) -> dict:
-    from ..verification.exact_matrix import ExactMatrix
-    from ..verification.sparse import SparseExact
-
-    env = {k: ExactMatrix.from_floats(np.atleast_2d(np.asarray(v, dtype=float)))
-           for k, v in data.items()}
-    env.update({k: SparseExact.from_scipy(v) for k, v in sparse_data.items()})
-    return env
 
 
 def certify_max_delay_decoupled(
@@ -395,16 +373,11 @@ def certify_max_delay_decoupled(
             bis = _search(lambda h: test_parts(h, everything), h_lo, best, rtol=rtol,
                           max_steps=max_steps, test_hi=False)
             best, points = bis.best, bis.best_payload
-    net = None
-    if best is not None:
-        net = _prove_network(system, dec, best, spec, m, parts, points)
+    net = None if best is None else _network_constraints(system, dec, best, spec, m, parts,
+                                                           points)
     if net is None:
-        return DelayBound(parameter="h", value=None, h=None, gain=None,
-                          variation=spec["variation"], rate=spec["rate"],
-                          method=spec["method"], order=spec["order"], delays={},
-                          bracket=tuple(bis.bracket), steps=tuple(log), margin=m,
-                          time_s=time.perf_counter() - t0, system_name=system.name)
-    prog, cons, data, zdata, check_s, slack = net
+        return _uncertified(system, spec, bis, log, m, t0)
+    prog, cons, data, zdata = net
     statement = (
         prog.statement.split(". (The system decouples")[0]
         + f". The network's decision matrices are X = (I (x) W (x) I_{dec.q})^T X_z "
@@ -446,8 +419,7 @@ def certify_max_delay_decoupled(
         "solver_settings": _jsonable(SOLVER_SETTINGS),
         "decoupling_residual": float(dec.residual),
         "check": {"mode": CHECK_MODE, "margin": float(m).hex(), "safety": SAFETY,
-                  "network_check_s": round(check_s, 3),
-                  "network_slack": _jsonable(slack)},
+                  "network_check": f"the certificate itself, mode {verify_mode!r}"},
         "time_s": round(time.perf_counter() - t0, 3),
     }
     order_s = f" N={bound.order}" if bound.method == "bessel-legendre" else ""
@@ -460,17 +432,25 @@ def certify_max_delay_decoupled(
                             if k not in ("h", "W")},
                          **{f"{k}_z": v for k, v in zdata.items()}},
         claims=[claim], problem=problem, provenance=provenance)
+    tc = time.perf_counter()
     rep = cert.verify(mode=verify_mode)
-    if not rep.ok:
-        raise CertificateError(
-            f"the {KIND} certificate of {system.name!r} does not verify "
-            f"({', '.join(rep.failed) or 'hash mismatch'}); please report this")
-    return replace(bound, certificate=cert, time_s=time.perf_counter() - t0)
+    log.append({"h": best, "network_check": "proved" if rep.ok else "failed",
+                "check_s": round(time.perf_counter() - tc, 3), "mode": verify_mode})
+    if not rep.ok:  # the blocks held but the network LMI (through W) is not proved
+        return _uncertified(system, spec, bis, log, m, t0)
+    return replace(bound, certificate=cert, steps=tuple(log), time_s=time.perf_counter() - t0)
 
 
-def _prove_network(system, dec, h, spec, m, parts, points):
-    """Network constraints at ``h`` from the blocks' points, proved (fast mode) or None."""
-    t0 = time.perf_counter()
+def _uncertified(system, spec, bis, log, m, t0) -> DelayBound:
+    return DelayBound(parameter="h", value=None, h=None, gain=None,
+                      variation=spec["variation"], rate=spec["rate"], method=spec["method"],
+                      order=spec["order"], delays={}, bracket=tuple(bis.bracket),
+                      steps=tuple(log), margin=m, time_s=time.perf_counter() - t0,
+                      system_name=system.name)
+
+
+def _network_constraints(system, dec, h, spec, m, parts, points):
+    """The network's constraints at ``h`` over the stored matrices (proved by the caller)."""
     prog = _network_program(system, h, spec)
     n, q = system.n, dec.q
     part_values = [(parts[i][0], len(parts[i][0]), points[i].values) for i in points]
@@ -480,10 +460,4 @@ def _prove_network(system, dec, h, spec, m, parts, points):
     cons = [Constraint(lmi.name, _substitute(lmi.tree(), repl), lmi.sense,
                        Fraction(m) * prog.g**lmi.shift) for lmi in prog.lmis]
     data = {**{k: v for k, v in prog.data.items()}, "W": dec.W}
-    dense = {"h": data["h"], "W": dec.W}
-    sparse = {**{k: sp.csr_matrix(v) for k, v in data.items() if k not in dense},
-              **{f"{k}_z": v for k, v in zdata.items()}}
-    ok, slack = _network_check(cons, _env(dense, sparse), "fast")
-    if not ok:
-        return None
-    return prog, cons, data, zdata, time.perf_counter() - t0, slack
+    return prog, cons, data, zdata

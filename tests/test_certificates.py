@@ -158,6 +158,20 @@ def _delay_at_h():
                          method="jensen").certificate
 
 
+def _delay_decoupled():
+    """Three identical observers on a directed ring, common delay (kind delay-decoupled-max-h:
+    blocks certified separately, the network's own LMI proved through W)."""
+    from lmicoop.delay import DelaySystem
+    from lmicoop.delay.decouple import certify_max_delay_decoupled
+
+    S = np.array([[0, -1, 0, 0], [1, 0, 0, 0], [0, 0, 0, -2], [0, 0, 2, 0]], dtype=float)
+    GC = np.outer([1.0, 0.5, 1.0, 0.5], [1.0, 0.0, 1.0, 0.0])
+    L = np.array([[1, 0, -1], [-1, 1, 0], [0, -1, 1]], dtype=float)
+    net = DelaySystem(np.kron(np.eye(3), S), [-0.5 * (np.kron(L, np.eye(4))
+                                                      + np.kron(np.eye(3), GC))])
+    return certify_max_delay_decoupled(net, 4, method="jensen", rtol=5e-2).certificate
+
+
 def _ch8_lk():
     from lmicoop import microgrid as mg
 
@@ -201,6 +215,7 @@ SUITE = {
     "delay-ex1-wirtinger": (_delay_ex1, "delay-max-h", ALL_MODES, 10),
     "delay-ex1-gain": (_delay_gain, "delay-max-gain", ALL_MODES, 10),
     "delay-ex1-at-h": (_delay_at_h, "delay-at-h", ALL_MODES, 10),
+    "delay-decoupled": (_delay_decoupled, "delay-decoupled-max-h", ALL_MODES, 6),
     "ch8-positive": (_ch8_positive, "microgrid-positive-delay", ALL_MODES, 10),
     "ch8-lk": (_ch8_lk, "microgrid-lk-delay", ALL_MODES, 6),
 }

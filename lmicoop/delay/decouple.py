@@ -46,7 +46,15 @@ from ..verification import expr as E
 from .bound import DelayBound, _jsonable, _system_dict
 from .lk import _program_for, _spec
 from .search import _check_rtol, _require_delay_free_stable, _search
-from .solve import CHECK_MODE, SAFETY, SOLVER_SETTINGS, _margin_for, _SolverCache, _test_point
+from .solve import (
+    CHECK_MODE,
+    SAFETY,
+    SOLVER_SETTINGS,
+    _margin_for,
+    _Point,
+    _SolverCache,
+    _test_point,
+)
 from .systems import DelaySystem
 
 __all__ = ["AgentDecoupling", "agent_decoupling", "certify_max_delay_decoupled",
@@ -362,16 +370,43 @@ def certify_max_delay_decoupled(
             points[i] = point
         return True, points
 
+    chain = _neighbour_chain(parts, dec)
+
+    def all_blocks(h, known=None):
+        """Every block at ``h``: first the neighbour's LK matrices (fast proof), else a solve."""
+        points = dict(known or {})
+        last: dict = {}
+        for i in chain:
+            size = len(parts[i][0])
+            if i in points:
+                last[size] = points[i].values
+                continue
+            prog = _program_for(parts[i][1], h, spec)
+            if size in last:
+                tc = time.perf_counter()
+                if _fast_proof(prog, last[size], m):
+                    points[i] = _Point(prog, last[size], None, {}, "reused")
+                    log.append({"h": h, "block": i, "verdict": True, "reused": True,
+                                "check_s": round(time.perf_counter() - tc, 4)})
+                    continue
+            verdict, point = _test_point(lambda prog=prog: prog, m, log, h, "h")
+            log[-1]["block"] = i
+            if verdict is not True:
+                return verdict, None
+            points[i] = point
+            last[size] = point.values
+        return True, points
+
     everything = list(range(len(parts)))
     first = everything[:max(1, int(critical))]
     bis = _search(lambda h: test_parts(h, first), h_lo, h_max, rtol=rtol,
                   max_steps=max_steps, test_hi=not exact_top)
     best, points = bis.best, None
     if best is not None:
-        ok, points = test_parts(best, everything)
+        ok, points = all_blocks(best, bis.best_payload)
         if ok is not True:
-            bis = _search(lambda h: test_parts(h, everything), h_lo, best, rtol=rtol,
-                          max_steps=max_steps, test_hi=False)
+            bis = _search(all_blocks, h_lo, best, rtol=rtol, max_steps=max_steps,
+                          test_hi=False)
             best, points = bis.best, bis.best_payload
     net = None if best is None else _network_constraints(system, dec, best, spec, m, parts,
                                                            points)
@@ -439,6 +474,37 @@ def certify_max_delay_decoupled(
     if not rep.ok:  # the blocks held but the network LMI (through W) is not proved
         return _uncertified(system, spec, bis, log, m, t0)
     return replace(bound, certificate=cert, steps=tuple(log), time_s=time.perf_counter() - t0)
+
+
+def _neighbour_chain(parts, dec) -> list[int]:
+    """Block order for the final pass: the critical blocks, then nearest eigenvalue first
+    (neighbouring blocks often accept each other's LK matrices)."""
+    q = dec.q
+    group_of = {c: g for g, cols in enumerate(dec.groups) for c in cols}
+    lam = [dec.eigenvalues[group_of[idx[0] // q]] for idx, _s, _h in parts]
+    order, rest = [0], set(range(1, len(parts)))
+    while rest:
+        j = min(rest, key=lambda k: (abs(lam[k] - lam[order[-1]]), k))
+        order.append(j)
+        rest.remove(j)
+    return order
+
+
+def _fast_proof(prog, values, m) -> bool:
+    """Rigorous fast-mode proof of every LMI of ``prog`` at ``values`` (no exact fallback)."""
+    from ..verification.definiteness import decide_constraint
+    from .solve import _exact_env
+
+    env = _exact_env(prog, values)
+    if env is None or any(k not in values for k in prog.variables):
+        return False
+    for lmi in prog.lmis:
+        scale = prog.g**lmi.shift
+        d = decide_constraint(lmi.tree(), env, lmi.sense, Fraction(m) * scale, mode="fast",
+                              context=f"LMI '{lmi.name}'")
+        if d.status != "proved":
+            return False
+    return True
 
 
 def _uncertified(system, spec, bis, log, m, t0) -> DelayBound:

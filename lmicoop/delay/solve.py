@@ -9,6 +9,7 @@ structure once per search (cvxpy Parameters for the powers of the delay scale), 
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -18,6 +19,7 @@ import cvxpy as cp
 import numpy as np
 
 from .. import sdp
+from ..errors import SolverError
 from ..validation import check_scalar
 from ..verification.definiteness import decide_constraint
 from ..verification.exact_matrix import ExactMatrix
@@ -68,13 +70,17 @@ class _PartSolver:
     homogeneous), and ``t <= 1``.
     """
 
+    #: solvers tried in order (:func:`lmicoop.sdp.solve_problem`)
+    solvers: tuple = sdp.DEFAULT_SOLVERS
+
     def __init__(self, prog: _Program, parametrized: bool = True):
         self.signature = _signature(prog)
         self.parametrized = parametrized
         self.variables = dict(prog.variables)
+        _memory_guard(prog, self.solvers)
         X = {}
         for name, (r, c, symm) in prog.variables.items():
-            X[name] = cp.Variable((r, c), symmetric=True) if symm else cp.Variable((r, c))
+            X[name] = self._variable(name, r, c, symm)
         t = cp.Variable()
         self.X, self.t = X, t
         self.params: dict = {}
@@ -86,7 +92,7 @@ class _PartSolver:
                 Xv = X[term.var]
                 for p, pairs in term.parts().items():
                     for c, La, Rb in pairs:
-                        e = La.T @ Xv @ Rb
+                        e = self._const(La.T) @ Xv @ self._const(Rb)
                         if term.he:
                             e = e + e.T
                         by_q.setdefault(p - lmi.shift, []).append(c * e)
@@ -110,12 +116,20 @@ class _PartSolver:
         cons.append(t <= 1)
         self.prob = cp.Problem(cp.Maximize(t), cons)
 
+    def _variable(self, name, r, c, symm):
+        """The decision matrix ``name`` (hook: :mod:`lmicoop.delay.structured` restricts it)."""
+        return cp.Variable((r, c), symmetric=True) if symm else cp.Variable((r, c))
+
+    def _const(self, M):
+        """A constant factor of an LMI term (hook: sparse for structured programs)."""
+        return M
+
     def solve(self, g: Fraction):
         gf = float(g)
         for q, par in self.params.items():
             par.value = gf**q
         res = sdp.solve_problem(self.prob, variables={**self.X, "t": self.t},
-                                settings=SOLVER_SETTINGS)
+                                solvers=self.solvers, settings=SOLVER_SETTINGS)
         values = {}
         for name, (_r, _c, symm) in self.variables.items():
             if name in res.values:
@@ -123,6 +137,36 @@ class _PartSolver:
                 values[name] = (v + v.T) / 2 if symm else v
         tval = float(res.values["t"]) if "t" in res.values else None
         return res, values, tval
+
+
+#: Memory an interior-point solve may use (bytes); above it the LMI is refused with a clear
+#: message instead of exhausting the machine (``LMICOOP_MEMORY_LIMIT_GB`` overrides).
+MEMORY_LIMIT = float(os.environ.get("LMICOOP_MEMORY_LIMIT_GB", "4")) * 2**30
+
+
+def ipm_memory_estimate(prog: _Program) -> float:
+    """Bytes of the dense Nesterov-Todd scaling blocks of an interior-point solve.
+
+    Clarabel (and every primal-dual IPM with dense PSD scaling) puts a dense block of order
+    ``d(d+1)/2`` in its KKT system for each PSD cone of order ``d``, plus its factor:
+    about ``2 * 8 * (d(d+1)/2)^2`` bytes per LMI.
+    """
+    return float(sum(16.0 * (lmi.size * (lmi.size + 1) / 2) ** 2 for lmi in prog.lmis))
+
+
+def _memory_guard(prog: _Program, solvers) -> None:
+    ipm = [s for s in solvers if s in ("CLARABEL", "CVXOPT", "SDPA", "MOSEK")]
+    if not ipm or solvers[0] not in ipm:
+        return
+    need = ipm_memory_estimate(prog)
+    if need > MEMORY_LIMIT:
+        big = max(lmi.size for lmi in prog.lmis)
+        raise SolverError(
+            f"the LK program has a {big}-row LMI: an interior-point solve would need about "
+            f"{need / 2**30:.1f} GB (limit {MEMORY_LIMIT / 2**30:.1f} GB); refused. Use a "
+            "lower Bessel-Legendre order or method='jensen', the decoupled path "
+            "(lmicoop.delay.decouple) or the structured first-order path "
+            "(lmicoop.delay.structured)")
 
 
 def _signature(prog: _Program):

@@ -1,0 +1,137 @@
+"""Rightmost characteristic roots and delay margins of large delay systems (sparse, Krylov).
+
+The spectral collocation of :func:`lmicoop.delay.spectrum.rightmost_roots` (Breda, Maset &
+Vermiglio 2005) gives a matrix of order ``(M + 1) n``; for networks (``n`` in the hundreds)
+its dense eigenvalues are out of reach, but the matrix is sparse (``kron(D, I_n)`` plus one
+block row holding the data).  :func:`rightmost_roots_sparse` finds its eigenvalues near the
+imaginary axis by shift-and-invert Arnoldi (:func:`scipy.sparse.linalg.eigs` with shifts
+``j omega``, ``0 <= omega <= ||A0|| + sum ||A_k||``: every root with ``Re s >= 0`` has ``|s|``
+below that bound) and refines each by Newton's method on ``det Delta(s)``.
+:func:`exact_delay_margin_sparse` scans ``h`` and bisects the first sign change of the
+spectral abscissa.
+
+Floating-point measurements, not proofs (like :mod:`lmicoop.delay.spectrum`): they rate the
+certificates at network size.  Validated against the dense analysis on small networks
+(``tests/delay/test_delay_spectrum_sparse.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ..errors import InputValueError
+from ..validation import check_scalar
+from .spectrum import _canonical, _cheb, _lagrange_row, _newton_root
+from .systems import DelaySystem
+
+__all__ = ["exact_delay_margin_sparse", "rightmost_roots_sparse", "spectral_abscissa_sparse"]
+
+
+def _generator_sparse(B0, Bs, taus, M) -> sp.csc_matrix:
+    n = B0.shape[0]
+    tmax = max(taus)
+    x, D = _cheb(M)
+    Dth = (2.0 / tmax) * D
+    low = sp.kron(sp.csr_matrix(Dth[1:, :]), sp.identity(n), format="csr")
+    top = sp.hstack([sp.csr_matrix(B0), sp.csr_matrix((n, M * n))], format="csr")
+    for B, t in zip(Bs, taus):
+        ell = _lagrange_row(x, 2.0 * (-t) / tmax + 1.0)
+        top = top + sp.kron(sp.csr_matrix(ell[None, :]), sp.csr_matrix(B), format="csr")
+    return sp.vstack([top, low], format="csc")
+
+
+def _bound(B0, Bs) -> float:
+    return float(np.linalg.norm(B0, 2) + sum(np.linalg.norm(B, 2) for B in Bs))
+
+
+def rightmost_roots_sparse(system: DelaySystem, h: float, *, count: int = 6,
+                           nodes: int | None = None, shifts: int | None = None,
+                           per_shift: int = 12) -> np.ndarray:
+    """Characteristic roots near and right of the imaginary axis at ``tau_k = r_k h``.
+
+    Parameters
+    ----------
+    system : DelaySystem
+    h : float
+        Delay scale (``> 0``).
+    count : int
+        Roots returned (largest real part first).
+    nodes : int, optional
+        Chebyshev intervals ``M`` (default as in the dense method).
+    shifts : int, optional
+        Number of shifts ``j omega`` on ``[0, omega_max]`` (default from ``omega_max h``).
+    per_shift : int
+        Eigenvalues computed per shift.
+
+    Returns
+    -------
+    ndarray of complex, sorted by decreasing real part.
+    """
+    if not isinstance(system, DelaySystem):
+        raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
+    h = check_scalar(h, name="h", low=0.0, strict_low=True)
+    B0, Bs, rhos = _canonical(system)
+    taus = [r * h for r in rhos]
+    n = B0.shape[0]
+    wmax = _bound(B0, Bs)
+    if nodes is None:
+        nodes = int(min(160, max(24, math.ceil(0.5 * max(taus) * wmax) + 24)))
+    A = _generator_sparse(B0, Bs, taus, int(nodes))
+    if shifts is None:
+        shifts = int(min(64, max(4, math.ceil(wmax * max(taus) / 2.0) + 4)))
+    k = int(min(per_shift, A.shape[0] - 2))
+    found = []
+    for om in np.linspace(0.0, wmax, int(shifts)):
+        try:
+            vals = spla.eigs(A, k=k, sigma=1j * om, which="LM", return_eigenvectors=False,
+                             tol=1e-10, maxiter=2000)
+        except (spla.ArpackNoConvergence, RuntimeError, ValueError) as exc:
+            vals = getattr(exc, "eigenvalues", np.array([]))
+        found.extend(vals.tolist())
+    out = []
+    for lam in found:
+        s, ok = _newton_root(B0, Bs, taus, lam)
+        if ok and abs(s - lam) <= 1e-2 * (1.0 + abs(lam)):
+            lam = s
+        if not any(abs(lam - o) <= 1e-8 * (1 + abs(lam)) for o in out):
+            out.append(lam)
+    out = np.array(out if out else [complex(-np.inf)])
+    del n
+    return out[np.argsort(-out.real, kind="stable")][:count]
+
+
+def spectral_abscissa_sparse(system: DelaySystem, h: float, **kw) -> float:
+    """Largest real part of the roots found by :func:`rightmost_roots_sparse`."""
+    return float(rightmost_roots_sparse(system, h, count=1, **kw)[0].real)
+
+
+def exact_delay_margin_sparse(system: DelaySystem, *, h_max: float = 100.0, grid: int = 24,
+                              rtol: float = 1e-7) -> float:
+    """First constant delay scale at which the spectral abscissa becomes non-negative.
+
+    ``A0 + sum A_k`` must be Hurwitz (else ``0.0``).  A geometric grid of ``grid`` points
+    per decade from ``1e-3 h_max`` brackets the first unstable ``h``; bisection refines it
+    to ``rtol``.  Returns ``inf`` when no loss of stability is seen up to ``h_max``.
+    """
+    if not isinstance(system, DelaySystem):
+        raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
+    h_max = check_scalar(h_max, name="h_max", low=0.0, strict_low=True)
+    if np.max(np.linalg.eigvals(system.delay_free_matrix()).real) >= 0:
+        return 0.0
+    hs = np.geomspace(1e-3 * h_max, h_max, 3 * int(grid) + 1)
+    a = 0.0
+    for b in hs:
+        if spectral_abscissa_sparse(system, b) >= 0:
+            while b - a > rtol * b:
+                mid = 0.5 * (a + b)
+                if spectral_abscissa_sparse(system, mid) >= 0:
+                    b = mid
+                else:
+                    a = mid
+            return float(0.5 * (a + b))
+        a = b
+    return float("inf")

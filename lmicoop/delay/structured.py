@@ -1,0 +1,179 @@
+"""Agent-block-diagonal Lyapunov-Krasovskii certificates for heterogeneous networks.
+
+For a network of ``N`` agents with ``q`` states each (``n = N q``), every LK decision matrix
+is restricted to the agents' pattern: a matrix made of ``b x b`` blocks of order ``n``
+(``P`` of the augmented state, ``S_j``, ``R_j``, ``Q``, ...) only couples coordinates of the
+same agent, ``X = sum_i E_i^T Y_i E_i`` with ``Y_i`` of order ``b q``.  The LMIs then inherit
+the graph's sparsity (the data ``A_k`` are sparse), the number of unknowns drops from
+``O(n^2)`` to ``O(N q^2)``, and the program is handed to a first-order solver (SCS by
+default; the solver only proposes, every point is re-checked without it as in
+:func:`lmicoop.delay.certify_max_delay`).  The restriction is conservative in general
+(exact for networks that decouple), the check is the usual one: the certificate is an
+ordinary ``delay-max-h`` certificate of the network's LMI with the (block-diagonal) decision
+matrices stored in full.
+"""
+
+from __future__ import annotations
+
+import time
+
+import cvxpy as cp
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import DimensionError, InputValueError
+from ..validation import check_scalar
+from .bound import DelayBound, _make_bound
+from .lk import _program_for, _spec
+from .search import _check_rtol, _default_h_max, _require_delay_free_stable, _search
+from .solve import _margin_for, _PartSolver, _SolverCache, _test_point
+from .systems import DelaySystem
+
+__all__ = ["certify_max_delay_structured", "SOLVERS"]
+
+#: Solvers that may propose points here.
+SOLVERS = ("SCS", "CLARABEL")
+
+
+class _AgentBlockSolver(_PartSolver):
+    """:class:`_PartSolver` with agent-block-diagonal decision matrices and sparse data."""
+
+    q = 4
+
+    def _variable(self, name, r, c, symm):
+        n = self.n
+        if r % n or c % n or n % self.q:
+            return super()._variable(name, r, c, symm)
+        br, bc = r // n, c // n
+        N, q = n // self.q, self.q
+        rows_all, cols_all, idx_all = [], [], []
+        count = 0
+        for i in range(N):
+            ri = np.array([b * n + i * q + a for b in range(br) for a in range(q)])
+            ci = np.array([b * n + i * q + a for b in range(bc) for a in range(q)])
+            R, C = np.meshgrid(ri, ci, indexing="ij")
+            if symm:
+                iu = np.triu_indices(len(ri))
+                k = np.zeros((len(ri), len(ri)), dtype=int)
+                k[iu] = count + np.arange(len(iu[0]))
+                k = np.triu(k) + np.triu(k, 1).T
+                count += len(iu[0])
+            else:
+                k = count + np.arange(R.size).reshape(R.shape)
+                count += R.size
+            rows_all.append(R.ravel())
+            cols_all.append(C.ravel())
+            idx_all.append(k.ravel())
+        rows_all = np.concatenate(rows_all)
+        cols_all = np.concatenate(cols_all)
+        idx_all = np.concatenate(idx_all)
+        y = cp.Variable(count, name=f"{name}_agents")
+        # vec(X) in column-major order: entry (i, j) -> j * r + i
+        M = sp.csr_matrix((np.ones(len(idx_all)), (cols_all * r + rows_all, idx_all)),
+                          shape=(r * c, count))
+        X = cp.reshape(M @ y, (r, c), order="F")
+        return X
+
+    def _const(self, M):
+        return sp.csr_matrix(M)
+
+
+def _solver_class(n: int, q: int, solver: str):
+    if solver not in SOLVERS:
+        raise InputValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+    order = (solver,) + tuple(s for s in SOLVERS if s != solver)
+
+    class Solver(_AgentBlockSolver):
+        solvers = order
+
+    Solver.q = q
+    Solver.n = n
+    return Solver
+
+
+class _StructuredCache(_SolverCache):
+    def __init__(self, n, q, solver):
+        super().__init__(parametrized=True)
+        self.cls = _solver_class(n, q, solver)
+
+    def get(self, i, prog):
+        from .solve import _signature
+
+        s = self.solvers.get(i)
+        if s is None or s.signature != _signature(prog):
+            cls = _solver_class(prog.n, self.cls.q, self.cls.solvers[0])
+            s = cls(prog, self.parametrized)
+            self.solvers[i] = s
+        return s
+
+
+def certify_max_delay_structured(
+    system: DelaySystem,
+    q: int,
+    *,
+    solver: str = "SCS",
+    variation: str = "constant",
+    rate: float | None = None,
+    method: str = "jensen",
+    order: int | None = None,
+    h_max: float | None = None,
+    h_lo: float | None = None,
+    rtol: float = 1e-2,
+    max_steps: int = 40,
+    margin: float | None = None,
+) -> DelayBound:
+    """Largest verified ``h`` with agent-block-diagonal LK matrices (heterogeneous networks).
+
+    Same search, verification rules and certificate (kind ``delay-max-h``) as
+    :func:`lmicoop.delay.certify_max_delay`; the decision matrices only couple coordinates
+    of the same agent (``q`` states each), and ``solver`` (``"SCS"``, first order, or
+    ``"CLARABEL"``) proposes the points.  Exactly decoupled parts (disconnected agents)
+    are still solved separately.
+
+    Parameters
+    ----------
+    system : DelaySystem
+        ``n = N q`` states, agent ``i`` on coordinates ``i q .. i q + q - 1``.
+    q : int
+        States per agent.
+    solver : {"SCS", "CLARABEL"}
+    variation, rate, method, order, h_max, h_lo, rtol, max_steps, margin
+        As in :func:`lmicoop.delay.certify_max_delay` (``method`` defaults to Jensen).
+    """
+    if not isinstance(system, DelaySystem):
+        raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
+    if isinstance(q, bool) or not isinstance(q, int | np.integer) or q < 1:
+        raise InputValueError(f"q (states per agent) must be a positive integer, got {q!r}")
+    if system.n % q:
+        raise DimensionError(f"{system.n} states are not N agents of q = {q} states")
+    spec = _spec(variation, rate, method, order)
+    rtol = _check_rtol(rtol)
+    m = _margin_for(system, margin)
+    t0 = time.perf_counter()
+    floor = system.h_min if spec["variation"] != "constant" else 0.0
+    if h_lo is None and floor == 0.0:
+        _require_delay_free_stable(system)
+    exact_top = h_max is None
+    if h_max is None:
+        h_max, exact_top = _default_h_max(system)
+    h_max = check_scalar(h_max, name="h_max", low=0.0, strict_low=True)
+    if h_max <= floor:
+        raise InputValueError(f"h_max = {h_max} must exceed h_min = {floor}")
+    explicit_lo = h_lo is not None
+    if h_lo is None:
+        h_lo = max(1e-3 * h_max, floor + 1e-3 * (h_max - floor))
+    h_lo = check_scalar(h_lo, name="h_lo", low=0.0, strict_low=True)
+    if not floor < h_lo < h_max:
+        raise InputValueError(f"need h_min < h_lo < h_max, got h_lo = {h_lo}, h_max = {h_max}")
+    log: list = []
+    cache = _StructuredCache(system.n, int(q), solver)
+
+    def test(h):
+        return _test_point(lambda: _program_for(system, h, spec), m, log, h, "h", cache)
+
+    bis = _search(test, h_lo, h_max, rtol=rtol, max_steps=max_steps, test_hi=not exact_top)
+    search = {"h_lo": h_lo, "h_max": h_max, "h_lo_given": explicit_lo, "rtol": rtol,
+              "max_steps": max_steps, "h_max_is_exact_margin": exact_top,
+              "structure": f"agent-block-diagonal LK matrices (q = {int(q)})",
+              "solver": solver}
+    return _make_bound("h", bis.best, bis, log, spec, m, t0, system, search=search)

@@ -1,6 +1,7 @@
 """Delay certificates at network size (issue 13): certified bound vs exact margin, time, memory.
 
 Run:  .venv/bin/python bench/bench_delay_scale.py [--quick] [--only SUBSTRING] [--json OUT]
+      [--timeout SECONDS_PER_CASE]
 
 Networks: ``N`` observers of the leader ``S = blkdiag([[0,-1],[1,0]], [[0,-2],[2,0]])``
 (``q = 4``) on a directed ring plus chords (agent ``i`` hears ``i - 1`` and, for ``N > 3``,
@@ -193,9 +194,13 @@ def cases(quick: bool) -> list[dict]:
     Ns = (3, 5, 10) if quick else (3, 5, 10, 20, 50, 100)
     out = []
     for N in Ns:
-        for var in ("constant", "fast"):
-            out.append({"name": f"identical N={N} {var} decoupled", "N": N,
-                        "kind": "identical", "path": "decoupled", "variation": var})
+        out.append({"name": f"identical N={N} constant decoupled", "N": N,
+                    "kind": "identical", "path": "decoupled", "variation": "constant"})
+        # fast-varying: Wirtinger + RCC up to N = 20, Jensen + RCC beyond (time)
+        meth = "auto" if N <= 20 else "jensen"
+        out.append({"name": f"identical N={N} fast decoupled {meth}", "N": N,
+                    "kind": "identical", "path": "decoupled", "variation": "fast",
+                    "method": meth})
     for N in (3, 5):
         out.append({"name": f"identical N={N} constant monolithic", "N": N,
                     "kind": "identical", "path": "monolithic", "variation": "constant"})
@@ -205,13 +210,16 @@ def cases(quick: bool) -> list[dict]:
     hNs = (3, 5, 10) if quick else (3, 5, 10, 20, 50)
     for N in hNs:
         exact = "dense" if N <= 5 else "sparse"
-        out.append({"name": f"hetero N={N} classes constant structured", "N": N,
-                    "kind": "hetero", "delays": "classes", "path": "structured",
-                    "variation": "constant", "method": "jensen", "exact": exact,
-                    "rtol": 1e-2})
+        for solver in (("CLARABEL", "SCS") if N == 10 else ("CLARABEL",) if N < 10
+                       else ("SCS",)):
+            out.append({"name": f"hetero N={N} classes constant structured {solver}", "N": N,
+                        "kind": "hetero", "delays": "classes", "path": "structured",
+                        "variation": "constant", "method": "jensen", "exact": exact,
+                        "rtol": 1e-2, "solver": solver})
         out.append({"name": f"hetero N={N} classes fast structured", "N": N,
                     "kind": "hetero", "delays": "classes", "path": "structured",
-                    "variation": "fast", "method": "jensen", "exact": exact, "rtol": 1e-2})
+                    "variation": "fast", "method": "jensen", "exact": exact, "rtol": 1e-2,
+                    "solver": "CLARABEL" if N < 10 else "SCS"})
     for N in (3, 5):
         out.append({"name": f"hetero N={N} classes constant monolithic", "N": N,
                     "kind": "hetero", "delays": "classes", "path": "monolithic",
@@ -242,6 +250,7 @@ def main(argv=None) -> int:
     quick = "--quick" in argv
     only = argv[argv.index("--only") + 1] if "--only" in argv else None
     out_json = argv[argv.index("--json") + 1] if "--json" in argv else None
+    timeout = float(argv[argv.index("--timeout") + 1]) if "--timeout" in argv else 1800.0
     rows = []
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     hdr = ("case", "states", "method", "certified", "exact", "ratio", "certify s", "exact s",
@@ -250,10 +259,12 @@ def main(argv=None) -> int:
     for spec in cases(quick):
         if only and only not in spec["name"]:
             continue
-        p = subprocess.run([sys.executable, __file__, "--case", json.dumps(spec)],
-                           capture_output=True, text=True, timeout=3600)
         try:
+            p = subprocess.run([sys.executable, __file__, "--case", json.dumps(spec)],
+                               capture_output=True, text=True, timeout=timeout)
             r = json.loads(p.stdout.strip().splitlines()[-1])
+        except subprocess.TimeoutExpired:
+            r = {**spec, "error": f"timeout after {timeout:g} s"}
         except (IndexError, json.JSONDecodeError):
             r = {**spec, "error": (p.stderr.strip().splitlines() or ["?"])[-1][:300]}
         rows.append(r)

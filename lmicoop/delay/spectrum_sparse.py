@@ -84,11 +84,12 @@ def rightmost_roots_sparse(system: DelaySystem, h: float, *, count: int = 6,
     if shifts is None:
         shifts = int(min(64, max(4, math.ceil(wmax * max(taus) / 2.0) + 4)))
     k = int(min(per_shift, A.shape[0] - 2))
+    Ac = A.astype(complex)
     found = []
     for om in np.linspace(0.0, wmax, int(shifts)):
         try:
-            vals = spla.eigs(A, k=k, sigma=1j * om, which="LM", return_eigenvectors=False,
-                             tol=1e-10, maxiter=2000)
+            vals = spla.eigs(A if om == 0 else Ac, k=k, sigma=1j * om if om else 0.0,
+                             which="LM", return_eigenvectors=False, tol=1e-10, maxiter=2000)
         except (spla.ArpackNoConvergence, RuntimeError, ValueError) as exc:
             vals = getattr(exc, "eigenvalues", np.array([]))
         found.extend(vals.tolist())
@@ -109,29 +110,64 @@ def spectral_abscissa_sparse(system: DelaySystem, h: float, **kw) -> float:
     return float(rightmost_roots_sparse(system, h, count=1, **kw)[0].real)
 
 
-def exact_delay_margin_sparse(system: DelaySystem, *, h_max: float = 100.0, grid: int = 24,
+def _track(B0, Bs, rhos, s0, h):
+    s, ok = _newton_root(B0, Bs, [r * h for r in rhos], s0)
+    return s if ok else None
+
+
+def exact_delay_margin_sparse(system: DelaySystem, *, h_start: float | None = None,
+                              h_max: float = 100.0, step: float = 0.05,
                               rtol: float = 1e-7) -> float:
     """First constant delay scale at which the spectral abscissa becomes non-negative.
 
-    ``A0 + sum A_k`` must be Hurwitz (else ``0.0``).  A geometric grid of ``grid`` points
-    per decade from ``1e-3 h_max`` brackets the first unstable ``h``; bisection refines it
-    to ``rtol``.  Returns ``inf`` when no loss of stability is seen up to ``h_max``.
+    ``A0 + sum A_k`` must be Hurwitz (else ``0.0``).  From ``h_start`` (a delay known to be
+    stable, e.g. a certified bound; default ``1e-2 / (||A0|| + sum ||A_k||)``) the spectral
+    abscissa (:func:`spectral_abscissa_sparse`) is evaluated on ``h_start (1 + step)^k``
+    until it is non-negative; in the last bracket the rightmost root is tracked by
+    Newton's method on ``det Delta(s) = 0`` and its crossing bisected to ``rtol``.  Returns
+    ``inf`` when no loss of stability is seen up to ``h_max``.  (A crossing of another
+    root inside the last bracket would be missed: ``step`` sets that resolution.)
     """
     if not isinstance(system, DelaySystem):
         raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
     h_max = check_scalar(h_max, name="h_max", low=0.0, strict_low=True)
+    step = check_scalar(step, name="step", low=0.0, strict_low=True)
     if np.max(np.linalg.eigvals(system.delay_free_matrix()).real) >= 0:
         return 0.0
-    hs = np.geomspace(1e-3 * h_max, h_max, 3 * int(grid) + 1)
-    a = 0.0
-    for b in hs:
-        if spectral_abscissa_sparse(system, b) >= 0:
-            while b - a > rtol * b:
-                mid = 0.5 * (a + b)
-                if spectral_abscissa_sparse(system, mid) >= 0:
-                    b = mid
-                else:
-                    a = mid
-            return float(0.5 * (a + b))
+    B0, Bs, rhos = _canonical(system)
+    if h_start is None:  # doubling from a small delay brackets the first loss coarsely
+        a = 1e-2 / max(_bound(B0, Bs), 1e-12)
+        if spectral_abscissa_sparse(system, a) >= 0:
+            return float(a)  # unstable at once: the margin is below the data's time scale
+        while a < h_max and spectral_abscissa_sparse(system, min(2 * a, h_max)) < 0:
+            a = 2 * a
+        if a >= h_max:
+            return float("inf")
+    else:
+        a = check_scalar(h_start, name="h_start", low=0.0, strict_low=True)
+        if spectral_abscissa_sparse(system, a) >= 0:
+            raise InputValueError(f"h_start = {a:g} is not a stable delay scale")
+    b = a
+    while True:
+        b = min(h_max, a * (1 + step))
+        roots = rightmost_roots_sparse(system, b, count=1)
+        if roots[0].real >= 0:
+            break
+        if b >= h_max:
+            return float("inf")
         a = b
-    return float("inf")
+    s_b, hb = roots[0], b
+    while hb - a > rtol * hb:
+        mid = 0.5 * (a + hb)
+        s = _track(B0, Bs, rhos, s_b, mid)
+        if s is None:  # tracking lost: fall back to the global abscissa
+            if spectral_abscissa_sparse(system, mid) >= 0:
+                hb = mid
+            else:
+                a = mid
+            continue
+        if s.real >= 0:
+            hb, s_b = mid, s
+        else:
+            a = mid
+    return float(0.5 * (a + hb))

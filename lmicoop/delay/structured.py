@@ -38,19 +38,21 @@ SOLVERS = ("SCS", "CLARABEL")
 class _AgentBlockSolver(_PartSolver):
     """:class:`_PartSolver` with agent-block-diagonal decision matrices and sparse data."""
 
-    q = 4
+    #: agent of each coordinate of the part (set by :class:`_StructuredCache`)
+    labels: tuple = ()
 
     def _variable(self, name, r, c, symm):
         n = self.n
-        if r % n or c % n or n % self.q:
+        labels = np.asarray(self.labels)
+        if r % n or c % n or len(labels) != n:
             return super()._variable(name, r, c, symm)
         br, bc = r // n, c // n
-        N, q = n // self.q, self.q
         rows_all, cols_all, idx_all = [], [], []
         count = 0
-        for i in range(N):
-            ri = np.array([b * n + i * q + a for b in range(br) for a in range(q)])
-            ci = np.array([b * n + i * q + a for b in range(bc) for a in range(q)])
+        for a in np.unique(labels):
+            own = np.flatnonzero(labels == a)
+            ri = np.array([b * n + k for b in range(br) for k in own])
+            ci = np.array([b * n + k for b in range(bc) for k in own])
             R, C = np.meshgrid(ri, ci, indexing="ij")
             if symm:
                 iu = np.triu_indices(len(ri))
@@ -71,14 +73,13 @@ class _AgentBlockSolver(_PartSolver):
         # vec(X) in column-major order: entry (i, j) -> j * r + i
         M = sp.csr_matrix((np.ones(len(idx_all)), (cols_all * r + rows_all, idx_all)),
                           shape=(r * c, count))
-        X = cp.reshape(M @ y, (r, c), order="F")
-        return X
+        return cp.reshape(M @ y, (r, c), order="F")
 
     def _const(self, M):
         return sp.csr_matrix(M)
 
 
-def _solver_class(n: int, q: int, solver: str):
+def _solver_class(labels, solver: str):
     if solver not in SOLVERS:
         raise InputValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
     order = (solver,) + tuple(s for s in SOLVERS if s != solver)
@@ -86,23 +87,28 @@ def _solver_class(n: int, q: int, solver: str):
     class Solver(_AgentBlockSolver):
         solvers = order
 
-    Solver.q = q
-    Solver.n = n
+    Solver.labels = tuple(int(a) for a in labels)
+    Solver.n = len(labels)
     return Solver
 
 
 class _StructuredCache(_SolverCache):
-    def __init__(self, n, q, solver):
+    """Compiled agent-block-diagonal part SDPs; ``parts_idx`` are the current parts'
+    coordinates (agent of coordinate ``k``: ``k // q``)."""
+
+    def __init__(self, q, solver):
         super().__init__(parametrized=True)
-        self.cls = _solver_class(n, q, solver)
+        self.q, self.solver = q, solver
+        self.parts_idx: list = []
+        _solver_class((), solver)  # validates the solver name
 
     def get(self, i, prog):
         from .solve import _signature
 
         s = self.solvers.get(i)
         if s is None or s.signature != _signature(prog):
-            cls = _solver_class(prog.n, self.cls.q, self.cls.solvers[0])
-            s = cls(prog, self.parametrized)
+            labels = [k // self.q for k in self.parts_idx[i]]
+            s = _solver_class(labels, self.solver)(prog, self.parametrized)
             self.solvers[i] = s
         return s
 
@@ -166,10 +172,15 @@ def certify_max_delay_structured(
     if not floor < h_lo < h_max:
         raise InputValueError(f"need h_min < h_lo < h_max, got h_lo = {h_lo}, h_max = {h_max}")
     log: list = []
-    cache = _StructuredCache(system.n, int(q), solver)
+    cache = _StructuredCache(int(q), solver)
+
+    def program(h):
+        prog = _program_for(system, h, spec)
+        cache.parts_idx = [idx for idx, _p in prog.parts]
+        return prog
 
     def test(h):
-        return _test_point(lambda: _program_for(system, h, spec), m, log, h, "h", cache)
+        return _test_point(lambda: program(h), m, log, h, "h", cache)
 
     bis = _search(test, h_lo, h_max, rtol=rtol, max_steps=max_steps, test_hi=not exact_top)
     search = {"h_lo": h_lo, "h_max": h_max, "h_lo_given": explicit_lo, "rtol": rtol,

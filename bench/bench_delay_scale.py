@@ -1,6 +1,6 @@
 """Delay certificates at network size (issue 13): certified bound vs exact margin, time, memory.
 
-Run:  .venv/bin/python bench/bench_delay_scale.py [--quick] [--only SUBSTRING] [--json OUT]
+Run:  .venv/bin/python bench/bench_delay_scale.py [--quick] [--only SUBSTRING[,SUBSTRING...]] [--json OUT]
       [--timeout SECONDS_PER_CASE]
 
 Networks: ``N`` observers of the leader ``S = blkdiag([[0,-1],[1,0]], [[0,-2],[2,0]])``
@@ -257,7 +257,7 @@ def main(argv=None) -> int:
            "verify s", "peak MB", "ok/tamper")
     print(" | ".join(hdr))
     for spec in cases(quick):
-        if only and only not in spec["name"]:
+        if only and not any(o in spec["name"] for o in only.split(",")):
             continue
         try:
             p = subprocess.run([sys.executable, __file__, "--case", json.dumps(spec)],

@@ -19,6 +19,10 @@ Modules: :mod:`~lmicoop.delay.systems` (delay systems; observer error (7.4), pre
 :mod:`~lmicoop.delay.search` (the certified searches ``certify_*``),
 :mod:`~lmicoop.delay.spectrum` (exact delay margins, characteristic roots),
 :mod:`~lmicoop.delay.closed_forms` (the thesis's closed-form bounds of ch. 6-7),
+:mod:`~lmicoop.delay.decouple` (exact decoupling of identical-agent networks, kind
+``delay-decoupled-max-h``), :mod:`~lmicoop.delay.structured` (agent-block-diagonal LK
+matrices, first-order solvers), :mod:`~lmicoop.delay.spectrum_sparse` (Krylov rightmost
+roots and margins at network size),
 :mod:`~lmicoop.delay.simulate` (delay-differential simulation), :mod:`~lmicoop.delay.cli`
 (``lmicoop delay-margin`` / ``certify-delay``), :mod:`~lmicoop.delay.thesis` (the ch. 6 and 7
 examples, ``lmicoop example ch6|ch7``).
@@ -48,6 +52,12 @@ from .closed_forms import (
     thesis_example_ch6,
     thesis_example_ch7,
 )
+from .decouple import (
+    AgentDecoupling,
+    agent_decoupling,
+    certify_max_delay_decoupled,
+    decoupled_delay_margin,
+)
 from .lk import METHODS, delay_lmi_program, evaluate_expr
 from .search import certify_delay, certify_max_delay, certify_max_gain
 from .simulate import DelayTrajectory, simulate_delay
@@ -60,6 +70,12 @@ from .spectrum import (
     spectral_abscissa,
     stability_windows,
 )
+from .spectrum_sparse import (
+    exact_delay_margin_sparse,
+    rightmost_roots_sparse,
+    spectral_abscissa_sparse,
+)
+from .structured import certify_max_delay_structured
 from .systems import (
     VARIATIONS,
     DelaySystem,
@@ -69,6 +85,9 @@ from .systems import (
 )
 
 __all__ = [
+    "AgentDecoupling", "agent_decoupling", "certify_max_delay_decoupled",
+    "certify_max_delay_structured", "decoupled_delay_margin", "exact_delay_margin_sparse",
+    "rightmost_roots_sparse", "spectral_abscissa_sparse",
     "Crossing", "D_bar_711", "DelayBound", "DelaySystem", "DelayTrajectory", "METHODS",
     "ThesisDelayExample", "VARIATIONS", "alpha_lmi", "c0_711", "certify_delay",
     "certify_max_delay", "certify_max_gain", "check_variation", "delay_crossings",

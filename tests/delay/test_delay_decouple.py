@@ -135,3 +135,15 @@ def test_fast_varying_common_delay(net3):
     assert b.certified and b.value < dl.exact_delay_margin(net3)
     assert b.certificate.verify(mode="exact").ok
     assert b.certificate.problem["variation"] == "fast"
+
+
+def test_saved_certificate_passes_lmicoop_verify(bound3, tmp_path):
+    from lmicoop.cli import main as cli_main
+
+    path = bound3.certificate.save(tmp_path / "net3.json")
+    assert cli_main(["verify", str(path)]) == 0
+    d = bound3.certificate.to_dict()
+    d["sparse_matrices"]["A0"]["data"][0] = "5"  # hash left alone: integrity failure
+    bad = tmp_path / "bad.json"
+    bad.write_text(__import__("json").dumps(d))
+    assert cli_main(["verify", str(bad)]) != 0

@@ -1,7 +1,7 @@
 """Delay certificates at network size (issue 13): certified bound vs exact margin, time, memory.
 
-Run:  .venv/bin/python bench/bench_delay_scale.py [--quick] [--only SUBSTRING[,SUBSTRING...]] [--json OUT]
-      [--timeout SECONDS_PER_CASE]
+Run:  .venv/bin/python bench/bench_delay_scale.py [--quick] [--only SUBSTRING[,SUBSTRING...]]
+      [--json OUT] [--timeout SECONDS_PER_CASE]
 
 Networks: ``N`` observers of the leader ``S = blkdiag([[0,-1],[1,0]], [[0,-2],[2,0]])``
 (``q = 4``) on a directed ring plus chords (agent ``i`` hears ``i - 1`` and, for ``N > 3``,
@@ -110,8 +110,10 @@ def run_case(spec: dict) -> dict:
         sysd = network(N, kind, spec.get("delays", "common"))
     out["states"] = sysd.n
     te = time.perf_counter()
+    per = None
     if path == "decoupled":
-        exact, _per = decouple.decoupled_delay_margin(sysd, Q)
+        dec = decouple.agent_decoupling(sysd, Q)
+        exact, per = decouple.decoupled_delay_margin(sysd, Q, decoupling=dec)
     elif spec.get("exact", "dense") == "sparse":
         from lmicoop.delay import spectrum_sparse
 
@@ -130,7 +132,8 @@ def run_case(spec: dict) -> dict:
         kw["h_max"] = exact
     try:
         if path == "decoupled":
-            b = decouple.certify_max_delay_decoupled(sysd, Q, **kw)
+            b = decouple.certify_max_delay_decoupled(sysd, Q, decoupling=dec,
+                                                     block_margins=per, **kw)
         elif path == "structured":
             from lmicoop.delay import structured
 

@@ -285,6 +285,7 @@ def certify_max_delay_decoupled(
     decoupling: AgentDecoupling | None = None,
     critical: int = 2,
     verify_mode: str = "auto",
+    block_margins: list | None = None,
 ) -> DelayBound:
     """Largest verified delay scale ``h`` of a network that decouples exactly.
 
@@ -314,6 +315,10 @@ def certify_max_delay_decoupled(
         Blocks searched first (smallest exact margin).
     verify_mode : {"auto", "fast", "exact"}
         Mode of the final certificate check (``"auto"``: exact up to 300 rows).
+    block_margins : list, optional
+        The second value of :func:`decoupled_delay_margin` for this ``decoupling`` (saves
+        recomputing the blocks' exact margins; they only order the blocks and set the
+        default ``h_max``, they never enter the certificate).
 
     Returns
     -------
@@ -339,7 +344,11 @@ def certify_max_delay_decoupled(
     floor = system.h_min if spec["variation"] != "constant" else 0.0
     if h_lo is None and floor == 0.0:
         _require_delay_free_stable(system)
-    hstar, per = decoupled_delay_margin(system, dec.q, decoupling=dec)
+    if block_margins is None:
+        hstar, per = decoupled_delay_margin(system, dec.q, decoupling=dec)
+    else:
+        per = [(list(c), float(hm)) for c, hm in block_margins]
+        hstar = min(hm for _c, hm in per)
     exact_top = h_max is None and np.isfinite(hstar) and hstar > 0
     if h_max is None:
         h_max = float(hstar) if exact_top else 100.0

@@ -223,10 +223,11 @@ def cases(quick: bool) -> list[dict]:
                     "kind": "hetero", "delays": "classes", "path": "structured",
                     "variation": "fast", "method": "jensen", "exact": exact, "rtol": 1e-2,
                     "solver": "CLARABEL" if N < 10 else "SCS"})
-    for N in (3, 5):
+    for N in (3, 5, 10):
         out.append({"name": f"hetero N={N} classes constant monolithic", "N": N,
                     "kind": "hetero", "delays": "classes", "path": "monolithic",
-                    "variation": "constant", "method": "jensen", "rtol": 1e-2})
+                    "variation": "constant", "method": "jensen", "rtol": 1e-2,
+                    "exact": "dense" if N <= 5 else "sparse"})
     out.append({"name": "random 12x5 jensen", "kind": "random", "path": "monolithic",
                 "variation": "constant", "method": "jensen"})
     out.append({"name": "random 12x5 bessel-legendre N=2", "kind": "random",

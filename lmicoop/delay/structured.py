@@ -23,10 +23,11 @@ import scipy.sparse as sp
 
 from ..errors import DimensionError, InputValueError
 from ..validation import check_scalar
+from . import solve
 from .bound import DelayBound, _make_bound
 from .lk import _program_for, _spec
 from .search import _check_rtol, _default_h_max, _require_delay_free_stable, _search
-from .solve import _margin_for, _PartSolver, _SolverCache, _test_point
+from .solve import _margin_for, _PartSolver, _SolverCache, _test_point, ipm_memory_estimate
 from .systems import DelaySystem
 
 __all__ = ["certify_max_delay_structured", "SOLVERS"]
@@ -79,10 +80,19 @@ class _AgentBlockSolver(_PartSolver):
         return sp.csr_matrix(M)
 
 
+def _choose(solver: str, prog) -> str:
+    """``"auto"``: Clarabel while its dense scaling fits the memory limit (measured faster:
+    43.6 s vs 305.5 s at N = 10, bench_delay_scale), else SCS."""
+    if solver != "auto":
+        return solver
+    return "CLARABEL" if ipm_memory_estimate(prog) <= solve.MEMORY_LIMIT else "SCS"
+
+
 def _solver_class(labels, solver: str):
     if solver not in SOLVERS:
-        raise InputValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
-    order = (solver,) + tuple(s for s in SOLVERS if s != solver)
+        raise InputValueError(f"solver must be one of auto, {', '.join(SOLVERS)}, got "
+                              f"{solver!r}")
+    order = (solver,)  # no fallback: an interior-point fallback could exhaust the memory
 
     class Solver(_AgentBlockSolver):
         solvers = order
@@ -100,7 +110,8 @@ class _StructuredCache(_SolverCache):
         super().__init__(parametrized=True)
         self.q, self.solver = q, solver
         self.parts_idx: list = []
-        _solver_class((), solver)  # validates the solver name
+        if solver != "auto":
+            _solver_class((), solver)  # validates the solver name
 
     def get(self, i, prog):
         from .solve import _signature
@@ -108,7 +119,7 @@ class _StructuredCache(_SolverCache):
         s = self.solvers.get(i)
         if s is None or s.signature != _signature(prog):
             labels = [k // self.q for k in self.parts_idx[i]]
-            s = _solver_class(labels, self.solver)(prog, self.parametrized)
+            s = _solver_class(labels, _choose(self.solver, prog))(prog, self.parametrized)
             self.solvers[i] = s
         return s
 
@@ -117,7 +128,7 @@ def certify_max_delay_structured(
     system: DelaySystem,
     q: int,
     *,
-    solver: str = "SCS",
+    solver: str = "auto",
     variation: str = "constant",
     rate: float | None = None,
     method: str = "jensen",
@@ -132,9 +143,8 @@ def certify_max_delay_structured(
 
     Same search, verification rules and certificate (kind ``delay-max-h``) as
     :func:`lmicoop.delay.certify_max_delay`; the decision matrices only couple coordinates
-    of the same agent (``q`` states each), and ``solver`` (``"SCS"``, first order, or
-    ``"CLARABEL"``) proposes the points.  Exactly decoupled parts (disconnected agents)
-    are still solved separately.
+    of the same agent (``q`` states each), and ``solver`` proposes the points.  Exactly
+    decoupled parts (:meth:`DelaySystem.components`) are still solved separately.
 
     Parameters
     ----------
@@ -142,7 +152,9 @@ def certify_max_delay_structured(
         ``n = N q`` states, agent ``i`` on coordinates ``i q .. i q + q - 1``.
     q : int
         States per agent.
-    solver : {"SCS", "CLARABEL"}
+    solver : {"auto", "SCS", "CLARABEL"}
+        ``"auto"``: Clarabel while :func:`lmicoop.delay.solve.ipm_memory_estimate` is
+        within the memory limit (it was faster where both fit), SCS beyond.
     variation, rate, method, order, h_max, h_lo, rtol, max_steps, margin
         As in :func:`lmicoop.delay.certify_max_delay` (``method`` defaults to Jensen).
     """

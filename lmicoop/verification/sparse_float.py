@@ -276,51 +276,22 @@ def _inf_like(V, E):
     return P
 
 
-#: Products whose result has at most this many entries and whose factors are dense enough
-#: (:func:`_dense_product`) are formed with dense BLAS (same values up to the summation order,
-#: covered by the same ``gamma_k`` bound; the result is stored sparse again).
-DENSE_PRODUCT_MAX = 16_000_000
-
-
-def _dense_product(X, Y) -> bool:
-    """Use dense BLAS for ``X @ Y``: large, dense enough, every stored entry finite.
-
-    Sound: a dot product of ``k`` nonzero terms has the error bound ``gamma_k |x||y|`` in any
-    summation order (added zeros are exact, a fused multiply-add rounds once); non-finite
-    entries would turn structural zeros into NaN, so they keep the sparse path.
-    """
-    r, m = X.shape
-    c = Y.shape[1]
-    if r * c > DENSE_PRODUCT_MAX or r * m > DENSE_PRODUCT_MAX or m * c > DENSE_PRODUCT_MAX:
-        return False
-    if r * m * c < 1_000_000:
-        return False
-    dense_enough = X.nnz > 0.05 * r * m or Y.nnz > 0.05 * m * c
-    return bool(dense_enough and np.isfinite(X.data).all() and np.isfinite(Y.data).all())
-
-
-def _prod(X, Y):
-    if _dense_product(X, Y):
-        return sp.csr_matrix(X.toarray() @ Y.toarray())
-    return (X @ Y).tocsr()
-
-
 def _mm(a, b):
     Va, Ea = a
     Vb, Eb = b
-    V = _prod(Va, Vb)
+    V = (Va @ Vb).tocsr()
     Aa, Ab = _absf(Va), _absf(Vb)
     k = max(min(_row_nnz_max(Va), _col_nnz_max(Vb)), 1)
     exact = (not Ea.nnz and not Eb.nnz and _all_pow2_or_exact_mm(Va, Vb, k))
     if exact:
         return V, _zero(V.shape)
-    AB = _prod(Aa, Ab)
+    AB = (Aa @ Ab).tocsr()
     E = AB * _exf.gamma(k)
     E.data = E.data + 3 * (k + 1) * ETA
     if Ea.nnz:
-        E = E + _prod(Ea, (Ab + Eb).tocsr())
+        E = E + Ea @ (Ab + Eb)
     if Eb.nnz:
-        E = E + _prod(Aa, Eb)
+        E = E + Aa @ Eb
     return V, _floor(_up(E, k + 8))
 
 

@@ -23,6 +23,10 @@ Modules: :mod:`~lmicoop.delay.systems` (delay systems; observer error (7.4), pre
 ``exp(S theta)`` chosen for a delay range, ``lc.delay.design``),
 :mod:`~lmicoop.delay.spectrum` (exact delay margins, characteristic roots),
 :mod:`~lmicoop.delay.closed_forms` (the thesis's closed-form bounds of ch. 6-7),
+:mod:`~lmicoop.delay.decouple` (exact decoupling of identical-agent networks, kind
+``delay-decoupled-max-h``), :mod:`~lmicoop.delay.structured` (agent-block-diagonal LK
+matrices, first-order solvers), :mod:`~lmicoop.delay.spectrum_sparse` (Krylov rightmost
+roots and margins at network size),
 :mod:`~lmicoop.delay.simulate` (delay-differential simulation), :mod:`~lmicoop.delay.cli`
 (``lmicoop delay-margin`` / ``certify-delay``), :mod:`~lmicoop.delay.thesis` (the ch. 6 and 7
 examples, ``lmicoop example ch6|ch7``), :mod:`~lmicoop.delay.network` (:class:`DelayNetwork`: a
@@ -58,6 +62,12 @@ from .closed_forms import (
     thesis_example_ch7,
 )
 from .cost import choose_spec, estimate_cost
+from .decouple import (
+    AgentDecoupling,
+    agent_decoupling,
+    certify_max_delay_decoupled,
+    decoupled_delay_margin,
+)
 from .lk import METHODS, delay_lmi_program, evaluate_expr
 from .network import DelayNetwork, network_links
 from .refute import DelayInstability, delay_instability_certificate, instability_above
@@ -72,6 +82,12 @@ from .spectrum import (
     spectral_abscissa,
     stability_windows,
 )
+from .spectrum_sparse import (
+    exact_delay_margin_sparse,
+    rightmost_roots_sparse,
+    spectral_abscissa_sparse,
+)
+from .structured import certify_max_delay_structured
 from .synthesis import DelayDesign, coupled_error_system, design_delay_observer
 from .systems import (
     VARIATIONS,
@@ -92,6 +108,9 @@ __all__ = [
     "Crossing", "D_bar_711", "DelayBound", "DelayNetwork", "DelaySystem", "DelayTrajectory",
     "DelayWindows", "METHODS", "WindowBound", "certify_windows", "choose_spec", "estimate_cost",
     "network_links",
+    "AgentDecoupling", "agent_decoupling", "certify_max_delay_decoupled",
+    "certify_max_delay_structured", "decoupled_delay_margin", "exact_delay_margin_sparse",
+    "rightmost_roots_sparse", "spectral_abscissa_sparse",
     "ThesisDelayExample", "VARIATIONS", "alpha_lmi", "c0_711", "certify_delay",
     "certify_max_delay", "certify_max_gain", "check_variation", "delay_crossings",
     "delay_lmi_program", "eps_d",

@@ -45,7 +45,7 @@ from ..validation import check_scalar
 from ..verification import expr as E
 from .bound import DelayBound, _jsonable, _system_dict
 from .lk import _program_for, _spec
-from .search import _check_rtol, _require_delay_free_stable, _search
+from .search import _check_rtol, _require_delay_free_stable, _search, search_ends
 from .solve import (
     CHECK_MODE,
     SAFETY,
@@ -352,15 +352,7 @@ def certify_max_delay_decoupled(
     exact_top = h_max is None and np.isfinite(hstar) and hstar > 0
     if h_max is None:
         h_max = float(hstar) if exact_top else 100.0
-    h_max = check_scalar(h_max, name="h_max", low=0.0, strict_low=True)
-    if h_max <= floor:
-        raise InputValueError(f"h_max = {h_max} must exceed h_min = {floor}")
-    explicit_lo = h_lo is not None
-    if h_lo is None:
-        h_lo = max(1e-3 * h_max, floor + 1e-3 * (h_max - floor))
-    h_lo = check_scalar(h_lo, name="h_lo", low=0.0, strict_low=True)
-    if not floor < h_lo < h_max:
-        raise InputValueError(f"need h_min < h_lo < h_max, got h_lo = {h_lo}, h_max = {h_max}")
+    h_max, h_lo, explicit_lo = search_ends(h_max, h_lo, floor)
     sz = dec.transformed(system)
     order_ = sorted(range(len(per)), key=lambda i: per[i][1])
     parts = [(per[i][0], sz.subsystem(per[i][0]), per[i][1]) for i in order_]

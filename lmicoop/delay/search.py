@@ -177,6 +177,21 @@ def _method_spec(system, variation, rate, method, order, time_budget, prog, info
     return _spec(variation, rate, method, order)
 
 
+def search_ends(h_max, h_lo, floor: float) -> tuple[float, float, bool]:
+    """Validated ends ``(h_max, h_lo, h_lo_given)`` of a delay search above ``floor``
+    (``h_min`` for time-varying delays, else 0); ``h_lo`` defaults to just above the floor."""
+    h_max = check_scalar(h_max, name="h_max", low=0.0, strict_low=True)
+    if h_max <= floor:
+        raise InputValueError(f"h_max = {h_max} must exceed h_min = {floor}")
+    explicit_lo = h_lo is not None
+    if h_lo is None:
+        h_lo = max(1e-3 * h_max, floor + 1e-3 * (h_max - floor))
+    h_lo = check_scalar(h_lo, name="h_lo", low=0.0, strict_low=True)
+    if not floor < h_lo < h_max:
+        raise InputValueError(f"need h_min < h_lo < h_max, got h_lo = {h_lo}, h_max = {h_max}")
+    return h_max, h_lo, explicit_lo
+
+
 def certify_delay(
     system: DelaySystem,
     h: float,
@@ -316,15 +331,7 @@ def certify_max_delay(
     exact_top = h_max is None
     if h_max is None:
         h_max, exact_top = _default_h_max(system)
-    h_max = check_scalar(h_max, name="h_max", low=0.0, strict_low=True)
-    if h_max <= floor:
-        raise InputValueError(f"h_max = {h_max} must exceed h_min = {floor}")
-    explicit_lo = h_lo is not None
-    if h_lo is None:
-        h_lo = max(1e-3 * h_max, floor + 1e-3 * (h_max - floor))
-    h_lo = check_scalar(h_lo, name="h_lo", low=0.0, strict_low=True)
-    if not floor < h_lo < h_max:
-        raise InputValueError(f"need h_min < h_lo < h_max, got h_lo = {h_lo}, h_max = {h_max}")
+    h_max, h_lo, explicit_lo = search_ends(h_max, h_lo, floor)
     log: list = []
     cache = _SolverCache(parametrized=True)
 

@@ -22,11 +22,16 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import DimensionError, InputValueError
-from ..validation import check_scalar
 from . import solve
 from .bound import DelayBound, _make_bound
 from .lk import _program_for, _spec
-from .search import _check_rtol, _default_h_max, _require_delay_free_stable, _search
+from .search import (
+    _check_rtol,
+    _default_h_max,
+    _require_delay_free_stable,
+    _search,
+    search_ends,
+)
 from .solve import _margin_for, _PartSolver, _SolverCache, _test_point, ipm_memory_estimate
 from .systems import DelaySystem
 
@@ -174,15 +179,7 @@ def certify_max_delay_structured(
     exact_top = h_max is None
     if h_max is None:
         h_max, exact_top = _default_h_max(system)
-    h_max = check_scalar(h_max, name="h_max", low=0.0, strict_low=True)
-    if h_max <= floor:
-        raise InputValueError(f"h_max = {h_max} must exceed h_min = {floor}")
-    explicit_lo = h_lo is not None
-    if h_lo is None:
-        h_lo = max(1e-3 * h_max, floor + 1e-3 * (h_max - floor))
-    h_lo = check_scalar(h_lo, name="h_lo", low=0.0, strict_low=True)
-    if not floor < h_lo < h_max:
-        raise InputValueError(f"need h_min < h_lo < h_max, got h_lo = {h_lo}, h_max = {h_max}")
+    h_max, h_lo, explicit_lo = search_ends(h_max, h_lo, floor)
     log: list = []
     cache = _StructuredCache(int(q), solver)
 

@@ -102,7 +102,7 @@ from .windows import DelayWindows, WindowBound, certify_windows
 design = design_delay_observer
 
 __all__ = [
-    "DelayDesign", "coupled_error_system", "design", "design_delay_observer",
+    "DelayDesign", "coupled_error_system", "design",
     "BracketReport", "DelayBracket", "DelayInstability", "bracket_max_delay",
     "bracket_max_gain", "delay_instability_certificate", "instability_above",
     "Crossing", "D_bar_711", "DelayBound", "DelayNetwork", "DelaySystem", "DelayTrajectory",

@@ -36,10 +36,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import expm
 
-from ..errors import DimensionError, InputValueError
+from ..errors import InputValueError
 from ..model.problems import CORP
 from ..validation import check_matrix, check_scalar
-from .systems import DelaySystem, check_variation, observer_error_system
+from .systems import DelaySystem, _check_gains, check_variation, observer_error_system
 
 __all__ = ["DelayNetwork", "network_links"]
 
@@ -149,18 +149,12 @@ class DelayNetwork:
         if self.observer == "predictor" and var != "constant":
             raise InputValueError("the predictor observer (6.3) needs known constant delays "
                                   "(variation constant)")
-        try:
-            G = list(self.gains)
+        raw = self.gains
+        try:  # an empty matrix means "no gain" here, like None or 0
+            raw = [None if Gi is not None and np.size(Gi) == 0 else Gi for Gi in raw]
         except TypeError:
-            raise InputValueError("gains must be a sequence G_1, ..., G_N") from None
-        if len(G) != corp.N:
-            raise DimensionError(f"{corp.N} agents but {len(G)} observer gains were given")
-        gains = []
-        for i, (ag, Gi) in enumerate(zip(corp.agents, G), start=1):
-            p = ag.Cw.shape[0]
-            if Gi is None or (np.isscalar(Gi) and float(Gi) == 0.0) or np.size(Gi) == 0:
-                Gi = np.zeros((corp.q, p))
-            gains.append(check_matrix(Gi, name=f"G_{i}", shape=(corp.q, p)))
+            pass  # _check_gains names the problem
+        gains = _check_gains(corp, raw)
         mu = check_scalar(self.mu, name="mu", low=0.0, strict_low=True)
         delays = _check_delays(corp, self.delays)
         if max(delays.values()) <= 0.0:

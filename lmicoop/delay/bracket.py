@@ -189,6 +189,22 @@ def _best(runs):
     return max(good, key=lambda r: r.value) if good else runs[-1]
 
 
+def _climb_orders(certify, upper, refuted, method, order, max_order, rt, tg, attempts):
+    """Certify at increasing Bessel-Legendre orders (``certify(N)``) until the gap to the
+    refuted value is within ``tg`` (or at once when nothing is refuted); each run is logged
+    in ``attempts``; returns the best run."""
+    runs = []
+    for N in _orders(method, order, max_order):
+        lo = certify(N)
+        runs.append(lo)
+        g = _gap(lo, refuted)
+        attempts.append({"method": method, "order": N, "rtol": rt, "certified": lo.value,
+                         "gap": g, "time_s": round(lo.time_s, 3)})
+        if upper is None or (g is not None and g <= tg):
+            break
+    return _best(runs)
+
+
 def bracket_max_delay(system: DelaySystem, *, method: str = "bessel-legendre",
                       order: int | None = None, max_order: int = 4, rtol: float | None = None,
                       target_gap: float = 1e-3, h_max: float | None = None,
@@ -235,18 +251,12 @@ def bracket_max_delay(system: DelaySystem, *, method: str = "bessel-legendre",
         note = ("no destabilizing crossing found by the spectral method (floating point) "
                 f"{'for any h' if h_max is None else f'up to h = {h_max:g}'}: stability may be "
                 "delay-independent; nothing refuted")
-    runs, attempts = [], [{"refutation": t} for t in tried]
-    for N in _orders(method, order, max_order):
-        lo = certify_max_delay(system, variation="constant", method=method, order=N,
-                               rtol=rt, margin=margin,
-                               h_max=None if math.isfinite(hstar) else h_max)
-        runs.append(lo)
-        g = _gap(lo, None if upper is None else upper.h)
-        attempts.append({"method": method, "order": N, "rtol": rt, "certified": lo.value,
-                         "gap": g, "time_s": round(lo.time_s, 3)})
-        if upper is None or (g is not None and g <= tg):
-            break
-    lo = _best(runs)
+    attempts = [{"refutation": t} for t in tried]
+    lo = _climb_orders(
+        lambda N: certify_max_delay(system, variation="constant", method=method, order=N,
+                                    rtol=rt, margin=margin,
+                                    h_max=None if math.isfinite(hstar) else h_max),
+        upper, None if upper is None else upper.h, method, order, max_order, rt, tg, attempts)
     return DelayBracket(parameter="h", certified=lo.value,
                         refuted=None if upper is None else upper.h, lower=lo, upper=upper,
                         estimate=float(hstar), attempts=tuple(attempts), note=note,
@@ -292,17 +302,12 @@ def bracket_max_gain(builder, h: float, *, mu_max: float, mu_min: float | None =
         note = (f"no loss of stability found by the spectral method up to mu_max = {mu_max:g}; "
                 "nothing refuted")
     top = mstar if limit and mstar > 0 else mu_max
-    runs, attempts = [], [{"refutation": t} for t in tried]
-    for N in _orders(method, order, max_order):
-        lo = certify_max_gain(builder, h, mu_max=top, mu_min=mu_min, method=method, order=N,
-                              rtol=rt, margin=margin, mu_max_is_limit=limit)
-        runs.append(lo)
-        g = _gap(lo, None if upper is None else upper.gain)
-        attempts.append({"method": method, "order": N, "rtol": rt, "certified": lo.value,
-                         "gap": g, "time_s": round(lo.time_s, 3)})
-        if upper is None or (g is not None and g <= tg):
-            break
-    lo = _best(runs)
+    attempts = [{"refutation": t} for t in tried]
+    lo = _climb_orders(
+        lambda N: certify_max_gain(builder, h, mu_max=top, mu_min=mu_min, method=method,
+                                   order=N, rtol=rt, margin=margin, mu_max_is_limit=limit),
+        upper, None if upper is None else upper.gain, method, order, max_order, rt, tg,
+        attempts)
     name = lo.system_name or (upper.system_name if upper is not None else "")
     return DelayBracket(parameter="gain", certified=lo.value,
                         refuted=None if upper is None else upper.gain, lower=lo, upper=upper,

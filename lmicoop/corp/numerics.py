@@ -91,18 +91,16 @@ def state_scaling(A: np.ndarray, ins: list = (), outs: list = ()) -> tuple:
     xs = np.arange(n)
     entries = [(A - np.diag(np.diag(A)), xs, xs)]
     off = n
-    vin = []
-    for B, k in zip(ins, sizes_in):
-        v = off + np.arange(k)
-        entries.append((B, xs, v))
-        vin.append(v)
-        off += k
-    vout = []
-    for C, k in zip(outs, sizes_out):
-        v = off + np.arange(k)
-        entries.append((C, v, xs))
-        vout.append(v)
-        off += k
+    groups = []  # the variables of each input (output) block, coupled to x by its entries
+    for mats, sizes, as_input in ((ins, sizes_in, True), (outs, sizes_out, False)):
+        vs = []
+        for M, k in zip(mats, sizes):
+            v = off + np.arange(k)
+            entries.append((M, xs, v) if as_input else (M, v, xs))
+            vs.append(v)
+            off += k
+        groups.append(vs)
+    vin, vout = groups
     s = balance_exponents(entries, nv)
     return s[:n], [s[v] for v in vin], [s[v] for v in vout]
 

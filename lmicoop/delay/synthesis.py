@@ -144,13 +144,6 @@ def _window_of(windows, h_min: float, h_max: float) -> tuple:
     return (math.nan, math.nan)
 
 
-def exact_ok(system: DelaySystem, h_max: float) -> bool:
-    """Whether the uncoupled system is stable at every delay up to ``h_max`` (exactly)."""
-    from .spectrum import exact_delay_margin
-
-    return exact_delay_margin(system) > h_max
-
-
 def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayDesign:
     """Design ``mu`` and the phase advance ``theta`` of the observer (7.3) for a delay range.
 
@@ -262,7 +255,7 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
                           meta=sys.meta)
         bound = certify_max_delay(sys, h_max=top, h_lo=max(h_max * 0.5, h_min * 1.001)
                                   if h_min > 0 else None, rtol=o["rtol"], **kw)
-    G = tuple(np.asarray(A) for A in base.meta.get("gains", ())) if "gains" in base.meta else ()
+    G = tuple(np.asarray(A) for A in base.meta.get("gains", ()))
     return DelayDesign(
         mu=float(mu), theta=float(theta),
         gains={"mu": float(mu), "Gamma": expm(np.asarray(S, float) * theta), "G": G},
@@ -272,4 +265,4 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
         info={"method": bound.method, "order": bound.order,
               "worst_decay_exact": best["worst_decay"],
               "thesis_worst_decay_exact": min(-spectral_abscissa(base, float(h)) for h in hs)
-              if exact_ok(base, h_max) else None})
+              if thesis_exact > h_max else None})

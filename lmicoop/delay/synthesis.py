@@ -183,6 +183,9 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
     from .spectrum import exact_delay_margin, spectral_abscissa, stability_windows
 
     o = parse_options(options, OPTIONS, where="design_delay_observer")
+    if not callable(system_of_mu):
+        raise InputValueError("lc.delay.design needs a function mu -> DelaySystem (the "
+                              f"uncoupled observer error), got {type(system_of_mu).__name__}")
     if not (isinstance(h_range, list | tuple) and len(h_range) == 2):
         raise InputValueError(f"h_range must be a pair (h_min, h_max), got {h_range!r}")
     h_min = check_scalar(h_range[0], name="h_min", low=0.0)

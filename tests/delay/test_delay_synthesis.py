@@ -56,6 +56,8 @@ def test_bad_ranges_are_refused():
         lc.delay.design(_toy, S_TOY, 1, (1.0, 0.5), mu=0.5)
     with pytest.raises(lc.InputValueError, match="time-varying"):
         lc.delay.design(_toy, S_TOY, 1, (0.2, 0.5), mu=0.5)
+    with pytest.raises(lc.InputValueError, match="needs a function mu -> DelaySystem"):
+        lc.delay.design(_toy(0.5), S_TOY, 1, (0.0, 0.5), mu=0.5)
     with pytest.raises(lc.InputValueError, match="unknown option"):
         lc.delay.design(_toy, S_TOY, 1, (0.0, 0.5), gamma=1)
 

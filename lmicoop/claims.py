@@ -19,6 +19,9 @@ sense        meaning proved by :mod:`lmicoop.verify`
              (margin 0; exact guardian-map decision, :mod:`lmicoop.verification.segment`)
 ``"segment-unstable"``  (op ``segment``) ``A + t D`` not Hurwitz for some ``t in [lo, hi]``
              (margin 0; exact)
+``"no-crossing"``  (op ``delay_sweep``) no characteristic root of the delay system on the
+             imaginary axis for any ``h in [0, h_max]`` (margin 0; a rigorous cover,
+             :mod:`lmicoop.verification.crossing`)
 ===========  ==========================================================
 
 Claims are built by the synthesis modules and never talk about solver variables.
@@ -35,12 +38,12 @@ __all__ = ["Constraint", "Claim", "SENSES", "SPECIAL_SENSES", "number_str", "sen
 
 #: [two-sided] senses decided by a dedicated decider, each with its top-level op
 SPECIAL_SENSES = {"root": "delay_char", "segment-hurwitz": "segment",
-                  "segment-unstable": "segment"}
+                  "segment-unstable": "segment", "no-crossing": "delay_sweep"}
 
 SENSES = ("<", ">", "<=", ">=", "norm<=", *SPECIAL_SENSES)
 
 _NEED = {"<": "> 0", ">": "> 0", "<=": "= 0", ">=": "= 0", "norm<=": ">= 0", "root": "> 0",
-         "segment-hurwitz": "= 0", "segment-unstable": "= 0"}
+         "segment-hurwitz": "= 0", "segment-unstable": "= 0", "no-crossing": "= 0"}
 
 
 def sense_rule(sense: str, margin, expr) -> str | None:

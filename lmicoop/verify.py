@@ -181,6 +181,10 @@ def _decide_constraint(con, env, mode: str):
         from .verification.segment import decide_segment_constraint
 
         return decide_segment_constraint(con, env), use
+    if con.sense == "no-crossing":  # [issue 13] a rigorous frequency sweep of a delay system
+        from .verification.crossing import decide_sweep_constraint
+
+        return decide_sweep_constraint(con, env), use
     from .verification.sparse_decide import maybe_decide  # large sparse blocks (issue 8)
 
     if (d := maybe_decide(con, env, margin, use, rows)) is not None:

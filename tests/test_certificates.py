@@ -168,6 +168,15 @@ def _delay_instability():
     return delay_instability_certificate(sys, 6.18).certificate
 
 
+def _delay_sweep():
+    """x' = -x/2 - x(t - h): stable for every constant h in [0, 2.4184) (frequency sweep)."""
+    from lmicoop.delay import DelaySystem
+    from lmicoop.delay.sweep import certify_max_delay_sweep
+
+    sys = DelaySystem([[-0.5]], [[[-1.0]]], name="scalar")
+    return certify_max_delay_sweep(sys, backoff=1e-2, progress=False).certificate
+
+
 def _hurwitz_segment():
     """Ch. 3, thesis output-feedback loop of agent 1 along (3.27): the exact margin 13.985."""
     from lmicoop.robust.internal_model import internal_model
@@ -240,6 +249,7 @@ SUITE = {
     "delay-ex1-gain": (_delay_gain, "delay-max-gain", ALL_MODES, 10),
     "delay-ex1-at-h": (_delay_at_h, "delay-at-h", ALL_MODES, 10),
     "delay-ex1-instability": (_delay_instability, "delay-instability", ALL_MODES, 10),
+    "delay-sweep": (_delay_sweep, "delay-sweep-max-h", ALL_MODES, 6),
     "ch3-hurwitz-segment": (_hurwitz_segment, "hurwitz-segment", ALL_MODES, 6),
 
 
@@ -686,6 +696,18 @@ def _special_true_by_floats(con, env, res):
         slack = 1e-7 * (1 + abs(s))
         assert rl - slack <= s.real <= rh + slack and il - slack <= s.imag <= ih + slack, s
         assert s.real >= float(parse_number(con.margin)) - slack, (s, con.margin)
+        return
+    if con.sense == "no-crossing":  # sampled boxes: numpy's sigma_min beats the variation
+        mats = [val(a) for a in node["A"]]
+        r = val(node["ratios"]).ravel()
+        boxes = np.vstack([val(b) for b in node["boxes"]])
+        nk = [np.linalg.norm(a, 2) for a in mats[1:]]
+        for wlo, whi, hlo, hhi in boxes[:: max(1, len(boxes) // 100)]:
+            wc, hc, dw, dh = (wlo + whi) / 2, (hlo + hhi) / 2, (whi - wlo) / 2, (hhi - hlo) / 2
+            M = 1j * wc * np.eye(len(mats[0])) - mats[0] - sum(
+                A * np.exp(-1j * wc * rk * hc) for A, rk in zip(mats[1:], r))
+            p = dw + sum(a * rk * (abs(wc) * dh + hc * dw + dw * dh) for a, rk in zip(nk, r))
+            assert np.linalg.svd(M, compute_uv=False)[-1] >= p * (1 - 1e-9), (wc, hc)
         return
     A, Dm = val(node["A"]), val(node["D"])
     lo, hi = float(val(node["lo"])[0, 0]), float(val(node["hi"])[0, 0])

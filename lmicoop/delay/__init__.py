@@ -88,6 +88,7 @@ from .spectrum_sparse import (
     spectral_abscissa_sparse,
 )
 from .structured import certify_max_delay_structured
+from .sweep import SweepBound, certify_max_delay_sweep, first_crossing_estimate
 from .synthesis import DelayDesign, coupled_error_system, design_delay_observer
 from .systems import (
     VARIATIONS,
@@ -111,6 +112,7 @@ __all__ = [
     "AgentDecoupling", "agent_decoupling", "certify_max_delay_decoupled",
     "certify_max_delay_structured", "decoupled_delay_margin", "exact_delay_margin_sparse",
     "rightmost_roots_sparse", "spectral_abscissa_sparse",
+    "SweepBound", "certify_max_delay_sweep", "first_crossing_estimate",
     "ThesisDelayExample", "VARIATIONS", "alpha_lmi", "c0_711", "certify_delay",
     "certify_max_delay", "certify_max_gain", "check_variation", "delay_crossings",
     "delay_lmi_program", "eps_d",

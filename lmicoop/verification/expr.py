@@ -72,7 +72,7 @@ from .numbers import format_fraction, parse_number
 
 __all__ = [
     "MAX_DEPTH", "MAX_NODES", "MAX_RESULT_DIM", "MAX_RESULT_ENTRIES", "OPS", "SPECIAL_OPS",
-    "infer_shape", "delay_char", "segment",
+    "infer_shape", "delay_char", "segment", "delay_sweep",
     "eval_exact", "matrix_names", "mat", "eye", "zeros", "add", "sub", "neg", "matmul", "scale",
     "T", "sym", "kron", "blkdiag", "block", "expm", "contains_expm", "UNIT_ROUNDOFF", "ETA",
 ]
@@ -131,10 +131,14 @@ OPS: dict[str, frozenset[str]] = {
     # lmicoop.verification.segment).  No evaluator computes them; their deciders do.
     "delay_char": frozenset({"op", "A", "tau", "box"}),
     "segment": frozenset({"op", "A", "D", "lo", "hi"}),
+    # [issue 13] the characteristic matrix on the imaginary axis over a cover of
+    # [0, wmax] x [0, h] (sense "no-crossing", lmicoop.verification.crossing)
+    "delay_sweep": frozenset({"op", "A", "ratios", "h", "wmax", "boxes"}),
 }
 
 #: the special top-level ops and the sense each one belongs to
-SPECIAL_OPS = {"delay_char": ("root",), "segment": ("segment-hurwitz", "segment-unstable")}
+SPECIAL_OPS = {"delay_char": ("root",), "segment": ("segment-hurwitz", "segment-unstable"),
+               "delay_sweep": ("no-crossing",)}
 
 
 MAX_EXPM_DIM = 400
@@ -242,6 +246,15 @@ def delay_char(A: Sequence[dict], tau: Sequence[dict], box: dict) -> dict:
     """[two-sided] ``sI - A[0] - sum_k A[k] exp(-s tau[k-1])`` with a complex box (2x2 tree
     ``[[re_lo, re_hi], [im_lo, im_hi]]``); the root of a ``"root"`` constraint."""
     return {"op": "delay_char", "A": list(A), "tau": list(tau), "box": box}
+
+
+def delay_sweep(A: Sequence[dict], ratios: dict, h: dict, wmax: dict,
+                boxes: Sequence[dict]) -> dict:
+    """[issue 13] ``i omega I - A[0] - sum_k A[k] exp(-i omega r_k h)`` over the cover
+    ``boxes`` (m_j x 4 trees, rows ``w_lo, w_hi, h_lo, h_hi``) of ``[0, wmax] x [0, h]``
+    (``ratios``: 1 x K tree); the root of a ``"no-crossing"`` constraint."""
+    return {"op": "delay_sweep", "A": list(A), "ratios": ratios, "h": h, "wmax": wmax,
+            "boxes": list(boxes)}
 
 
 def segment(A: dict, D: dict, lo: dict, hi: dict) -> dict:
@@ -488,6 +501,26 @@ def _special_shape(node: dict, op: str, sub_shape, ctx: str, path: str) -> tuple
         if sub_shape(child, part) != (1, 1):
             raise _fail(ctx, path, f"'{op}': {part} must be 1x1")
 
+    if op == "delay_sweep":
+        A = node["A"]
+        if not isinstance(A, list) or len(A) < 2:
+            raise _fail(ctx, path, "'delay_sweep': A must list A0, A1, ..., AK (K >= 1)")
+        sizes = {square(a, f"A[{i}]") for i, a in enumerate(A)}
+        if len(sizes) != 1:
+            raise _fail(ctx, path, "'delay_sweep': the matrices A_k differ in size")
+        if sub_shape(node["ratios"], "ratios") != (1, len(A) - 1):
+            raise _fail(ctx, path, f"'delay_sweep': ratios must be 1x{len(A) - 1}")
+        scalar(node["h"], "h")
+        scalar(node["wmax"], "wmax")
+        if not isinstance(node["boxes"], list) or not node["boxes"]:
+            raise _fail(ctx, path, "'delay_sweep': boxes must list m_j x 4 matrices")
+        for j, b in enumerate(node["boxes"]):
+            rb, cb = sub_shape(b, f"boxes[{j}]")
+            if cb != 4 or rb < 1:
+                raise _fail(ctx, path, "'delay_sweep': boxes must be m_j x 4 matrices (w_lo, "
+                                       "w_hi, h_lo, h_hi)")
+        n = sizes.pop()
+        return n, n
     if op == "segment":
         n = square(node["A"], "A")
         if square(node["D"], "D") != n:
@@ -560,7 +593,7 @@ def matrix_names(tree: Any) -> set[str]:
                 if isinstance(r, list):
                     stack.extend(r)
         if node.get("op") in SPECIAL_OPS:  # [two-sided]
-            for key in ("A", "tau", "D", "box", "lo", "hi"):
+            for key in ("A", "tau", "D", "box", "lo", "hi", "ratios", "h", "wmax", "boxes"):
                 v = node.get(key)
                 stack.extend(v if isinstance(v, list) else [v])
     return out

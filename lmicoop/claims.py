@@ -21,7 +21,7 @@ sense        meaning proved by :mod:`lmicoop.verify`
              (margin 0; exact)
 ``"no-crossing"``  (op ``delay_sweep``) no characteristic root of the delay system on the
              imaginary axis for any ``h in [0, h_max]`` (margin 0; a rigorous cover,
-             :mod:`lmicoop.verification.crossing`)
+             :mod:`lmicoop.verification.frequency_sweep`)
 ===========  ==========================================================
 
 Claims are built by the synthesis modules and never talk about solver variables.

@@ -182,7 +182,7 @@ def _decide_constraint(con, env, mode: str):
 
         return decide_segment_constraint(con, env), use
     if con.sense == "no-crossing":  # [issue 13] a rigorous frequency sweep of a delay system
-        from .verification.crossing import decide_sweep_constraint
+        from .verification.frequency_sweep import decide_sweep_constraint
 
         return decide_sweep_constraint(con, env), use
     from .verification.sparse_decide import maybe_decide  # large sparse blocks (issue 8)

@@ -8,7 +8,7 @@ imaginary axis (retarded type).  So the system is exponentially stable for *ever
 1. ``A_0 + sum_k A_k`` is Hurwitz (the delay-free system; a Lyapunov certificate), and
 2. ``M(omega, h) = i omega I - A_0 - sum_k A_k e^{-i omega r_k h}`` is nonsingular on
    ``[0, wmax] x [0, h_b]`` with ``wmax >= ||A_0|| + sum_k ||A_k||`` (no imaginary root
-   for any ``h`` in the range; :mod:`lmicoop.verification.crossing`: a cover by boxes, each
+   for any ``h`` in the range; :mod:`lmicoop.verification.frequency_sweep`: a cover by boxes, each
    excluded by a small-gain test with rigorous floating-point bounds).
 
 :func:`certify_max_delay_sweep` finds the first crossing by a floating-point branch and
@@ -42,8 +42,8 @@ import scipy.linalg as sla
 from ..claims import Claim, Constraint
 from ..errors import CertificateError, InputValueError
 from ..validation import check_scalar
-from ..verification import crossing as CR
 from ..verification import expr as E
+from ..verification import frequency_sweep as CR
 from ..verification.expr_float import float_up
 from .bound import DelayBound, _jsonable, _system_dict
 from .progress import Progress
@@ -336,7 +336,7 @@ def certify_max_delay_sweep(system: DelaySystem, *, h_max: float | None = None,
                "steps": _jsonable(steps)}
     provenance = {"generator": "lmicoop.delay.sweep",
                   "method": "floating-point branch and bound in h order (first crossing), "
-                            "then a rigorous halving cover (lmicoop.verification.crossing)",
+                            "then a rigorous halving cover (lmicoop.verification.frequency_sweep)",
                   "time_s": round(t2 - t0, 3)}
     title = (f"{system.name}: stable for every constant delay scale in [0, {h_b:.10g}] "
              "(frequency sweep)")

@@ -132,7 +132,7 @@ OPS: dict[str, frozenset[str]] = {
     "delay_char": frozenset({"op", "A", "tau", "box"}),
     "segment": frozenset({"op", "A", "D", "lo", "hi"}),
     # [issue 13] the characteristic matrix on the imaginary axis over a cover of
-    # [0, wmax] x [0, h] (sense "no-crossing", lmicoop.verification.crossing)
+    # [0, wmax] x [0, h] (sense "no-crossing", lmicoop.verification.frequency_sweep)
     "delay_sweep": frozenset({"op", "A", "ratios", "h", "wmax", "boxes"}),
 }
 

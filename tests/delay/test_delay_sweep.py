@@ -11,7 +11,7 @@ from independent_margin import first_crossing_delay
 import lmicoop as lc
 from lmicoop.certificate import canonical_hash
 from lmicoop.delay import DelaySystem, certify_max_delay_sweep, exact_delay_margin
-from lmicoop.verification import crossing as CR
+from lmicoop.verification import frequency_sweep as CR
 
 EX1 = DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]], name="Ex1")
 

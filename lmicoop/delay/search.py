@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -164,6 +165,25 @@ def _require_delay_free_stable(system: DelaySystem) -> None:
             "delay range is stable (constant delays: see certify_windows)")
 
 
+#: ``method=`` of the rigorous frequency sweep (constant delays, :mod:`lmicoop.delay.sweep`)
+SWEEP = "frequency-sweep"
+
+
+def _sweep(system, variation, h_max, h_lo, prog, info):
+    """``certify_max_delay(method="frequency-sweep")``: constant delays, ``[0, h]``."""
+    from .sweep import certify_max_delay_sweep
+
+    if variation != "constant":
+        raise InputValueError(f"method {SWEEP!r} certifies constant delays only (got "
+                              f"variation={variation!r}); time-varying delays need an LK "
+                              "method ('jensen', 'wirtinger', 'bessel-legendre' or 'auto')")
+    if h_lo is not None:
+        raise InputValueError(f"method {SWEEP!r} certifies [0, h] (no h_lo); windows away "
+                              "from 0: lmicoop.delay.certify_windows")
+    b = certify_max_delay_sweep(system, h_max=h_max, progress=prog)
+    return replace(b, info={**b.info, **info})
+
+
 def _method_spec(system, variation, rate, method, order, time_budget, prog, info):
     """The LK spec; ``method="auto"`` (no order) chooses by estimated cost and says so."""
     if method == "auto" and order is None:
@@ -260,12 +280,17 @@ def certify_max_delay(
         ``tau_k' <= rate`` (``"rate"``) or no rate bound (``"fast"``).
     rate : float, optional
         The rate bound ``d`` (``variation="rate"`` only).
-    method : {"auto", "jensen", "wirtinger", "bessel-legendre"}
+    method : {"auto", "jensen", "wirtinger", "bessel-legendre", "frequency-sweep"}
         ``"auto"`` (without ``order``): the tightest method whose estimated search fits
         ``time_budget`` (:func:`lmicoop.delay.cost.choose_spec`; constant delays:
         Bessel–Legendre N=2, Wirtinger, Jensen; time-varying: Wirtinger + RCC, Jensen +
-        RCC); the choice and its reason are in ``info["method_choice"]`` and a progress
-        line.  ``"auto"`` with ``order``: Bessel–Legendre of that order (constant delays).
+        RCC); when no LK method fits and the delays are constant (delay-free system
+        Hurwitz, no ``h_lo``), the frequency sweep.  The choice and its reason are in
+        ``info["method_choice"]`` and a progress line.  ``"auto"`` with ``order``:
+        Bessel–Legendre of that order (constant delays).  ``"frequency-sweep"``: constant
+        delays only, :func:`lmicoop.delay.sweep.certify_max_delay_sweep` (a
+        :class:`~lmicoop.delay.sweep.SweepBound`, kind ``delay-sweep-max-h``: stable for
+        every constant ``h`` in ``[0, value]``).
     order : int, optional
         Bessel–Legendre order ``N`` (default 2).
     h_max : float, optional
@@ -320,7 +345,17 @@ def certify_max_delay(
     t0 = time.perf_counter()
     prog = Progress(f"certify_max_delay({system.name})", progress)
     info: dict = {}
+    if method == SWEEP:
+        return _sweep(system, variation, h_max, h_lo, prog, info)
     spec = _method_spec(system, variation, rate, method, order, time_budget, prog, info)
+    if (method == "auto" and order is None and spec["variation"] == "constant" and h_lo is None
+            and info["method_choice"]["reason"].startswith("no method fits")
+            and _delay_free_stable(system)):
+        info["method_choice"] = {**info["method_choice"], "chosen": SWEEP, "reason": (
+            "no LK method fits the budget; constant delays: the frequency sweep "
+            "(lmicoop.delay.sweep, one n x n factorisation per box)")}
+        prog(f"method auto -> {SWEEP} (no LK method fits the budget)")
+        return _sweep(system, variation, h_max, h_lo, prog, info)
     rtol = _check_rtol(rtol)
     m = _margin_for(system, margin)
     floor = system.h_min if spec["variation"] != "constant" else 0.0

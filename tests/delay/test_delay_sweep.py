@@ -149,3 +149,18 @@ def test_delay_independent_system_covers_the_whole_range():
     b = certify_max_delay_sweep(sys, h_max=20.0, progress=False)
     assert b.value == 20.0 and math.isinf(b.info["crossing_estimate"])
     assert b.verify().ok
+
+
+def test_certify_max_delay_dispatches_to_the_sweep(ex1):
+    from lmicoop.delay import SweepBound, certify_max_delay
+
+    b = certify_max_delay(EX1, method="frequency-sweep", progress=False)
+    assert isinstance(b, SweepBound) and b.value == ex1.value
+    # "auto" takes the sweep when no LK method fits the budget (constant delays only)
+    a = certify_max_delay(EX1, time_budget=1e-9, progress=False)
+    assert a.method == "frequency-sweep" and a.value == ex1.value
+    assert a.info["method_choice"]["chosen"] == "frequency-sweep"
+    with pytest.raises(lc.InputValueError, match="constant delays only"):
+        certify_max_delay(EX1, method="frequency-sweep", variation="fast")
+    with pytest.raises(lc.InputValueError, match="no h_lo"):
+        certify_max_delay(EX1, method="frequency-sweep", h_lo=1.0)

@@ -87,3 +87,18 @@ def test_certify_delay_command_certificates_verify(example, tmp_path, capsys):
     assert "certificate written" in text
     kinds = _verify_all(out.parent, capsys)
     assert set(kinds.values()) <= {"delay-max-h"}
+
+
+def test_certify_delay_frequency_sweep_verifies_and_simulates(tmp_path, capsys):
+    """`certify-delay --method frequency-sweep`: kind delay-sweep-max-h, verified from the
+    file, and `simulate` runs it inside the certified interval."""
+    src = sorted(Path("examples").glob("delay_*.yaml"))[0]
+    out = tmp_path / "sweep" / "c.json"
+    code = main(["certify-delay", str(src), "--method", "frequency-sweep", "--out", str(out)])
+    text, err = capsys.readouterr()
+    assert code == 0, (text, err)
+    assert "frequency-sweep" in text and "ratio 0.99" in text
+    kinds = _verify_all(out.parent, capsys)
+    assert set(kinds.values()) == {"delay-sweep-max-h"}
+    assert main(["simulate", str(out)]) == 0
+    assert "0.9 x the certified end" in capsys.readouterr()[0]

@@ -11,7 +11,7 @@ Both read a *delay-system file* (YAML or JSON, read with ``yaml.safe_load`` /
     h_min: 0                        # optional, lower end of time-varying delays
     variation: constant             # constant | rate | fast   (certify-delay)
     rate: null                      # d with tau' <= d < 1 (variation: rate)
-    method: auto                    # auto | jensen | wirtinger | bessel-legendre
+    method: auto                    # auto | jensen | wirtinger | bessel-legendre | frequency-sweep
     order: null                     # Bessel-Legendre order N (default 2)
     h_max: null                     # optional search range (default: exact margin)
     h_lo: null
@@ -196,7 +196,8 @@ def add_delay_parsers(subparsers) -> None:
                    help="delay variation (default: the file's variation, else constant)")
     c.add_argument("--rate", type=_rate, default=None,
                    help="d with tau' <= d < 1, for --variation rate (default: the file's rate)")
-    c.add_argument("--method", choices=["auto", "jensen", "wirtinger", "bessel-legendre"],
+    c.add_argument("--method", choices=["auto", "jensen", "wirtinger", "bessel-legendre",
+                                        "frequency-sweep"],
                    default=None, help="LK inequality (default: the file's method, else auto)")
     c.add_argument("--order", type=int, default=None,
                    help="Bessel-Legendre order N (default: the file's order, else 2)")

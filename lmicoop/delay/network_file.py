@@ -24,7 +24,7 @@ Implements the contract of :mod:`lmicoop.model.kinds` (``parse``, ``check``, ``d
       certify: max                # max (default; predictor: gain): largest delay scale;
                                   # given: the file's delays; gain: largest mu at them
       mu_max: 1.0                 # certify gain: upper end of the gain search
-      method: auto                # auto | jensen | wirtinger | bessel-legendre
+      method: auto                # auto | jensen | wirtinger | bessel-legendre | frequency-sweep
       order: 2
       rtol: 1.0e-3
       h_max: 1.0
@@ -57,7 +57,7 @@ __all__ = ["DelayNetworkFile", "parse", "check", "design", "simulate", "describe
 PROBLEM = "delay-network"
 
 #: certificate kinds :func:`simulate` reads (``lmicoop simulate CERT`` dispatches on them)
-CERTIFICATE_KINDS = ("delay-max-h", "delay-max-gain", "delay-at-h")
+CERTIFICATE_KINDS = ("delay-max-h", "delay-max-gain", "delay-at-h", "delay-sweep-max-h")
 
 _CORP_KEYS = {"name", "leader", "defaults", "agents", "graph", "description"}
 _TOP = _CORP_KEYS | {"kind", "delays", "gains", "thesis_gains", "design", "observer"}
@@ -407,6 +407,9 @@ def simulate(certificate, *, t_final: float | None = None, dt: float | None = No
                          ratios=[float.fromhex(r) for r in sd["ratios"]],
                          h_min=float.fromhex(sd["h_min"]), name=sd["name"])
     h = float(cert.matrix("h")[0, 0])
+    where = ""
+    if cert.kind == "delay-sweep-max-h":  # every h in [0, end] is certified: simulate inside,
+        h, where = 0.9 * h, " (0.9 x the certified end)"  # where the decay shows in time
     variation = cert.problem["variation"]
     rng = np.random.default_rng(0)
     if t_final is None:
@@ -440,6 +443,6 @@ def simulate(certificate, *, t_final: float | None = None, dt: float | None = No
         fig.tight_layout()
         fig.savefig(plot, dpi=120)
         plt.close(fig)
-    msg = (f"{variation} delays at h = {h:.6g}, {t_final:g} s: peak ||x|| {first:.3g} on the "
-           f"first tenth, {last:.3g} on the last ({'decays' if ok else 'does NOT decay'})")
+    msg = (f"{variation} delays at h = {h:.6g}{where}, {t_final:g} s: peak ||x|| {first:.3g} on "
+           f"the first tenth, {last:.3g} on the last ({'decays' if ok else 'does NOT decay'})")
     return ok, msg

@@ -162,7 +162,9 @@ def first_crossing_estimate(system: DelaySystem, h_hi: float, *, wmax: float | N
     nk = [float(x) for x in data.norm2[1:]]
     wm = _dyadic(float(data.wmax_bound) * (1 + 1e-9), up=True) if wmax is None else \
         float(wmax)
-    heap = [(0.0, 0.0, wm, 0.0, float(h_hi))]
+    h_hi = _dyadic(float(h_hi), up=True)  # short mantissas: the halvings stay exact
+    wm = _dyadic(wm, up=True)
+    heap = [(0.0, 0.0, wm, 0.0, h_hi)]
     count = 0
     while heap:
         hlo, wlo, whi, _, hhi = heapq.heappop(heap)

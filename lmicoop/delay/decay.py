@@ -1,0 +1,460 @@
+"""Certified exponential decay rates of a delay system at constant delays (issue 14, item 1).
+
+For ``x' = A0 x + sum_k A_k x(t - r_k h)`` the exact change of variables ``z = e^{alpha t} x``
+gives
+
+.. math::
+
+    \\dot z(t) = (A_0 + \\alpha I) z(t) + \\sum_k e^{\\alpha r_k h} A_k\\, z(t - r_k h),
+
+so "exponentially stable with rate ``alpha`` at delay ``h``" (every solution obeys
+``|x(t)| <= c e^{-alpha t} max_{[-r h, 0]} |x|``) is the stability of the transformed system at
+the same ``h``, which the room's Lyapunov-Krasovskii certificate proves (Bessel-Legendre
+hierarchy, constant delays; Seuret & Gouaisbaut 2015). The factors ``e^{alpha r_k h}`` are
+transcendental, so the certificate (kind ``delay-decay``) stores the *original* matrices
+``A0, A1, ...`` and the 1x1 matrix ``alpha``, and its LMI trees build the transformed ones::
+
+    A0 -> A0 + kron(alpha, I_n),     A_k -> kron(expm(r_k h * alpha), A_k)
+
+(``expm`` of a 1x1 matrix: a rigorous enclosure of ``e^{alpha r_k h}``); ``lmicoop verify``
+re-derives them from the stored data, exactly or in rigorous floating point, without a solver.
+
+:func:`certify_decay` certifies one rate, :func:`certify_max_decay` the largest certified
+rate by bisection (every accepted point verified), :func:`exact_decay` is the exact rate
+``-max Re s`` of the rightmost characteristic root (:mod:`lmicoop.delay.spectrum`, floating
+point, not a certificate), and :func:`certify_max_delay_at_rate` the largest ``h`` certified
+with a required rate (the transformed system depends on ``h`` through ``e^{alpha r_k h}``, so
+each ``h`` of that search is its own program).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+
+from .. import sdp
+from ..claims import Claim, Constraint, number_str
+from ..errors import InputValueError
+from ..results import ResultProtocol
+from ..validation import check_scalar
+from ..verification import expr as E
+from .systems import DelaySystem
+
+__all__ = ["DecayRate", "certify_decay", "certify_max_decay", "certify_max_delay_at_rate",
+           "decay_system", "exact_decay", "exact_delay_at_rate"]
+
+#: certificate kind of a certified decay rate
+KIND = "delay-decay"
+
+
+def decay_system(system: DelaySystem, alpha: float, h: float) -> DelaySystem:
+    """The transformed system of ``z = e^{alpha t} x`` at constant delays ``r_k h``.
+
+    ``A0 + alpha I`` and ``e^{alpha r_k h} A_k`` (floating point: the solver's data; the
+    certificate re-derives them rigorously). ``meta`` records ``alpha`` and ``h``.
+    """
+    if not isinstance(system, DelaySystem):
+        raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
+    alpha = check_scalar(alpha, name="alpha")
+    h = check_scalar(h, name="h", low=0.0, strict_low=True)
+    meta = dict(system.meta)
+    meta.update({"decay_transform": "z = exp(alpha t) x", "alpha": alpha, "h": h})
+    Ad = [math.exp(alpha * r * h) * A for A, r in zip(system.Ad, system.ratios)]
+    return DelaySystem(system.A0 + alpha * np.eye(system.n), Ad, ratios=system.ratios,
+                       name=f"{system.name}, z = exp({alpha:.6g} t) x", meta=meta)
+
+
+def exact_decay(system: DelaySystem, h: float) -> float:
+    """Exact decay rate at constant delays ``r_k h``: ``-max Re s`` of the rightmost root.
+
+    Floating point (:func:`lmicoop.delay.spectrum.spectral_abscissa`), not a certificate;
+    negative when the system is unstable at ``h``.
+    """
+    from .spectrum import spectral_abscissa
+
+    h = check_scalar(h, name="h", low=0.0, strict_low=True)
+    return -spectral_abscissa(system, h)
+
+
+def exact_delay_at_rate(system: DelaySystem, alpha: float, h_max: float, *,
+                        grid: int = 48, tol: float = 1e-4) -> float:
+    """Largest ``h <= h_max`` with exact decay ``>= alpha`` at every delay in ``(0, h]``.
+
+    A scan of :func:`exact_decay` on ``grid`` points, then bisection on the first crossing
+    (floating point, not a certificate). Returns ``0.0`` when the first grid point fails and
+    ``h_max`` when none does.
+    """
+    h_max = check_scalar(h_max, name="h_max", low=0.0, strict_low=True)
+    hs = np.linspace(h_max / grid, h_max, grid)
+    prev = 0.0
+    for h in hs:
+        if exact_decay(system, float(h)) < alpha:
+            a, b = prev, float(h)
+            while b - a > tol * h_max:
+                m = 0.5 * (a + b)
+                if m > 0 and exact_decay(system, m) >= alpha:
+                    a = m
+                else:
+                    b = m
+            return a
+        prev = float(h)
+    return h_max
+
+
+# ---------------------------------------------------------------------------
+# the certificate: trees over the original data and alpha
+# ---------------------------------------------------------------------------
+
+
+def _substitute(tree, n: int, shifts: dict):
+    """``tree`` with ``A0 -> A0 + kron(alpha, I)`` and ``A_k -> kron(expm(s_k alpha), A_k)``."""
+    def walk(node):
+        if isinstance(node, dict):
+            if node.get("op") == "mat":
+                name = node["name"]
+                if name == "A0":
+                    return E.add(E.mat("A0"), E.kron(E.mat("alpha"), E.eye(n)))
+                if name in shifts:
+                    return E.kron(E.expm(E.mat("alpha"), shifts[name]), E.mat(name))
+                return node
+            return {k: walk(v) for k, v in node.items()}
+        if isinstance(node, list):
+            return [walk(v) for v in node]
+        return node
+    return walk(copy.deepcopy(tree))
+
+
+def _statement(system: DelaySystem, alpha: float, h: float, base: str) -> str:
+    return (f"{system.name}: exponentially stable with decay rate alpha = {alpha:.10g} at the "
+            f"constant delays r_k h, h = {h:.10g}: |x(t)| <= c exp(-alpha t) max|x| on the "
+            "initial interval. Proof: z = exp(alpha t) x solves z' = (A0 + alpha I) z + "
+            "sum_k exp(alpha r_k h) A_k z(t - r_k h), and the LMIs below (built from the stored "
+            "A0, A_k and alpha, the factors exp(alpha r_k h) enclosed rigorously) are the "
+            f"Lyapunov-Krasovskii certificate of that system at h: {base}")
+
+
+def _certificate(system: DelaySystem, alpha: float, h: float, point, margin: float, spec,
+                 steps, search: dict):
+    """The ``delay-decay`` certificate of one verified point (not yet verified itself)."""
+    from ..certificate import Certificate
+    from .bound import _jsonable, _system_dict
+    from .solve import CHECK_MODE, SAFETY, SOLVER_SETTINGS
+
+    prog = point.program
+    a_exact = Fraction(alpha)
+    hq = Fraction(h)
+    shifts = {f"A{k}": Fraction(r) * hq for k, r in enumerate(system.ratios, start=1)}
+    cons = tuple(Constraint(lmi.name, _substitute(lmi.tree(), system.n, shifts), lmi.sense,
+                            Fraction(margin) * prog.g**lmi.shift) for lmi in prog.lmis)
+    data = {k: np.array(v) for k, v in prog.data.items()}
+    for k, A in enumerate([system.A0, *system.Ad]):  # the original data, not the transformed
+        data[f"A{k}"] = np.array(A, dtype=float)
+    data["alpha"] = np.array([[float(a_exact)]])
+    mats = {**data, **{k: np.array(v) for k, v in point.values.items()}}
+    values = {**{k: v for k, v in prog.delays.items()}, "alpha": a_exact, "h": hq,
+              "margin": margin}
+    claim = Claim(name="delay_decay", reference=prog.reference + "; exponential transform "
+                  "z = exp(alpha t) x", statement=_statement(system, alpha, h, prog.statement),
+                  constraints=cons, kind="lmi", values=values)
+    order = f" N={spec['order']}" if spec["method"] == "bessel-legendre" else ""
+    title = (f"{system.name}: certified decay rate {alpha:.10g} at constant delay scale "
+             f"h = {h:.10g} ({spec['method']}{order})")
+    problem = {"system": _system_dict(system), "variation": "constant", "alpha": number_str(
+        a_exact), "h": number_str(hq), "method": spec["method"], "order": spec["order"],
+        "transform": "z = exp(alpha t) x: A0 -> A0 + alpha I, A_k -> exp(alpha r_k h) A_k",
+        "search": _jsonable(search), "steps": _jsonable(list(steps))}
+    provenance = {"generator": "lmicoop.delay.decay", "solver_versions": sdp.solver_versions(),
+                  "solver_settings": _jsonable(SOLVER_SETTINGS),
+                  "margin_t_at_certified_point": _jsonable(point.t),
+                  "check": {"mode": CHECK_MODE, "margin": float(margin).hex(),
+                            "safety": SAFETY}}
+    return Certificate.build(kind=KIND, title=title, matrices=mats, claims=[claim],
+                             problem=problem, provenance=provenance)
+
+
+# ---------------------------------------------------------------------------
+# the result
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class DecayRate(ResultProtocol):
+    """A certified decay rate at constant delays (common result protocol).
+
+    Attributes
+    ----------
+    alpha : float or None
+        Largest certified rate (``None``: no rate certified).
+    exact : float
+        Exact rate ``-max Re s`` at ``h`` (floating point; negative: unstable).
+    h : float
+        Delay scale (delays ``r_k h``).
+    method, order : str, int
+    bracket : tuple
+        Final search bracket ``(verified, not verified)``.
+    steps : tuple of dict
+        Every rate tried: solver status, margin ``t``, verdict, times.
+    certificate : Certificate or None
+        Kind ``delay-decay``, verified (``mode="auto"``) before it is returned.
+    """
+
+    _SUMMARY = (("h", "h"), ("certified decay rate", "alpha"), ("exact decay rate", "exact"),
+                ("method", "method"))
+
+    alpha: float | None
+    exact: float
+    h: float
+    method: str
+    order: int | None
+    bracket: tuple
+    steps: tuple
+    margin: float
+    system_name: str = ""
+    certificate: object = None
+    time_s: float = 0.0
+    info: dict = field(default_factory=dict)
+
+    @property
+    def certified(self) -> bool:
+        return self.alpha is not None
+
+    @property
+    def ratio(self) -> float | None:
+        """Certified over exact rate (``None`` when either is missing or not positive)."""
+        if self.alpha is None or not self.exact > 0:
+            return None
+        return self.alpha / self.exact
+
+
+# ---------------------------------------------------------------------------
+# one rate, and the searches
+# ---------------------------------------------------------------------------
+
+
+def _spec_of(method: str, order):
+    from .lk import _spec
+
+    if method not in ("jensen", "wirtinger", "bessel-legendre"):
+        raise InputValueError(f"method must be 'jensen', 'wirtinger' or 'bessel-legendre' for "
+                              f"a decay certificate, got {method!r}")
+    return _spec("constant", None, method, order if method == "bessel-legendre" else None)
+
+
+def _tester(system: DelaySystem, spec: dict, margin: float, log: list, prog=None):
+    """``test(alpha, h) -> (verdict, (point, certificate))``: solve, then verify the
+    ``delay-decay`` certificate of the point solver-free (fast, then exact mode)."""
+    from ..errors import LmicoopError
+    from .lk import _program_for
+    from .solve import _test_point
+
+    def test(alpha: float, h: float, label: str, x: float):
+        tsys = decay_system(system, alpha, h)
+        verdict, point = _test_point(lambda: _program_for(tsys, h, spec), margin, log, x,
+                                     label)
+        cert = None
+        if verdict is True:
+            try:
+                cert = _certificate(system, alpha, h, point, margin, spec, (), {})
+                ok = cert.verify(mode="fast").ok or cert.verify(mode="exact").ok
+            except LmicoopError as exc:  # e.g. an enclosure that does not fit a double
+                log[-1]["certificate_error"] = str(exc)
+                ok = False
+            if not ok:
+                verdict, cert = None, None
+                log[-1]["verdict"] = None
+                log[-1]["note"] = "the decay certificate did not verify"
+        if prog is not None:
+            t = log[-1].get("t")
+            prog(f"{label} = {x:.6g}: {'verified' if verdict else 'not verified'} "
+                 f"(t = {'-' if t is None else f'{t:.3g}'}, {log[-1]['time_s']:.1f} s)")
+        return verdict, (point, cert)
+    return test
+
+
+def _finish(system, alpha_of, h, best, payload, bis, log, spec, margin, t0, search,
+            exact_rate):
+    from ..errors import CertificateError
+
+    cert = None
+    if best is not None:
+        point, _ = payload
+        a, hh = alpha_of(best), h if h is not None else best
+        cert = _certificate(system, a, hh, point, margin, spec, log, search)
+        rep = cert.verify(mode="auto")
+        if not rep.ok:
+            raise CertificateError(f"the {KIND} certificate of {system.name!r} does not verify "
+                                   f"({', '.join(rep.failed) or 'hash mismatch'}); please "
+                                   "report this")
+    return cert
+
+
+def certify_decay(system: DelaySystem, alpha: float, h: float, *,
+                  method: str = "bessel-legendre", order: int | None = 2,
+                  margin: float | None = None) -> DecayRate:
+    """Certify the decay rate ``alpha`` at constant delays ``r_k h`` (one point).
+
+    Returns a :class:`DecayRate` with ``alpha`` set when the LK program of the transformed
+    system is feasible and its ``delay-decay`` certificate verifies, else ``alpha=None``.
+    """
+    from .solve import _margin_for
+
+    if not isinstance(system, DelaySystem):
+        raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
+    alpha = check_scalar(alpha, name="alpha", low=0.0, strict_low=True)
+    h = check_scalar(h, name="h", low=0.0, strict_low=True)
+    spec = _spec_of(method, order)
+    m = _margin_for(decay_system(system, alpha, h), margin)
+    t0 = time.perf_counter()
+    log: list = []
+    ok, payload = _tester(system, spec, m, log)(alpha, h, "alpha", alpha)
+    bis = sdp.BisectionResult(alpha if ok else None, payload, (alpha, alpha), [])
+    cert = _finish(system, lambda a: a, h, bis.best, payload, bis, log, spec, m, t0,
+                   {"alpha": alpha, "h": h}, None)
+    return DecayRate(alpha=bis.best, exact=exact_decay(system, h), h=h, method=spec["method"],
+                     order=spec["order"], bracket=(alpha, alpha), steps=tuple(log), margin=m,
+                     system_name=system.name, certificate=cert,
+                     time_s=time.perf_counter() - t0)
+
+
+def certify_max_decay(system: DelaySystem, h: float, *, method: str = "bessel-legendre",
+                      order: int | None = 2, rtol: float = 1e-2, max_steps: int = 20,
+                      alpha_max: float | None = None, margin: float | None = None,
+                      progress=None) -> DecayRate:
+    """Largest certified decay rate at constant delays ``r_k h`` (bisection on ``alpha``).
+
+    The search runs over ``(0, alpha_max)``, ``alpha_max`` the exact rate
+    (:func:`exact_decay`, never tried: no strict LMI holds at the exact limit); every accepted
+    rate is an LK program of :func:`decay_system` solved and its ``delay-decay`` certificate
+    verified without the solver, so the result is the largest verified rate, never
+    interpolated.
+
+    Parameters
+    ----------
+    system : DelaySystem
+    h : float
+        Delay scale (constant delays ``r_k h``).
+    method : {"bessel-legendre", "wirtinger", "jensen"}
+    order : int, default 2
+        Bessel-Legendre order.
+    rtol : float, default 1e-2
+        Relative width of the final bracket.
+    alpha_max : float, optional
+        Upper end (default: the exact rate).
+    progress : bool or Progress, optional
+
+    Returns
+    -------
+    DecayRate
+        ``alpha=None`` when no rate was certified (e.g. unstable at ``h``).
+
+    Examples
+    --------
+    >>> sys = DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]])
+    >>> r = certify_max_decay(sys, 1.0, progress=False)
+    >>> r.alpha <= r.exact
+    True
+    """
+    from .progress import Progress
+    from .search import _search
+    from .solve import _margin_for
+
+    if not isinstance(system, DelaySystem):
+        raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
+    h = check_scalar(h, name="h", low=0.0, strict_low=True)
+    rtol = check_scalar(rtol, name="rtol", low=0.0, strict_low=True, high=0.5)
+    spec = _spec_of(method, order)
+    t0 = time.perf_counter()
+    exact = exact_decay(system, h)
+    top = exact if alpha_max is None else check_scalar(alpha_max, name="alpha_max", low=0.0,
+                                                       strict_low=True)
+    log: list = []
+    prog = Progress(f"certify_max_decay({system.name}, h={h:.4g})", progress)
+    if not top > 0:
+        prog(f"exact decay rate {exact:.4g} <= 0 at h = {h:.4g}: nothing to certify")
+        return DecayRate(alpha=None, exact=exact, h=h, method=spec["method"],
+                         order=spec["order"], bracket=(0.0, 0.0), steps=(), margin=0.0,
+                         system_name=system.name, time_s=time.perf_counter() - t0,
+                         info={"note": "unstable (or not decaying) at this delay"})
+    m = _margin_for(decay_system(system, top, h), margin)
+    test = _tester(system, spec, m, log, prog)
+    bis = _search(lambda a: test(a, h, "alpha", a), 1e-3 * top, top, rtol=rtol,
+                  max_steps=max_steps, test_hi=alpha_max is not None)
+    search = {"h": h, "alpha_lo": 1e-3 * top, "alpha_max": top, "alpha_max_is_exact":
+              alpha_max is None, "rtol": rtol}
+    cert = _finish(system, lambda a: a, h, bis.best, bis.best_payload, bis, log, spec, m, t0,
+                   search, exact)
+    prog(f"certified decay rate {bis.best} (exact {exact:.6g}, {len(log)} points)")
+    return DecayRate(alpha=bis.best, exact=exact, h=h, method=spec["method"],
+                     order=spec["order"], bracket=tuple(bis.bracket), steps=tuple(log),
+                     margin=m, system_name=system.name, certificate=cert,
+                     time_s=time.perf_counter() - t0)
+
+
+@dataclass(frozen=True, eq=False)
+class DelayAtRate(ResultProtocol):
+    """The largest certified delay scale ``h`` with a required decay rate ``alpha``.
+
+    Attributes
+    ----------
+    h : float or None
+        Largest certified ``h`` (the certificate speaks of that constant delay).
+    exact_h : float
+        Largest ``h`` with exact decay ``>= alpha`` on all of ``(0, h]`` (floating point).
+    alpha : float
+    certificate : Certificate or None
+        Kind ``delay-decay`` at ``(alpha, h)``.
+    """
+
+    _SUMMARY = (("decay rate", "alpha"), ("certified h", "h"), ("exact h", "exact_h"))
+
+    alpha: float
+    h: float | None
+    exact_h: float
+    bracket: tuple
+    steps: tuple
+    certificate: object = None
+    time_s: float = 0.0
+    info: dict = field(default_factory=dict)
+
+
+def certify_max_delay_at_rate(system: DelaySystem, alpha: float, *, h_max: float,
+                              method: str = "bessel-legendre", order: int | None = 2,
+                              rtol: float = 1e-2, max_steps: int = 20,
+                              margin: float | None = None, progress=None) -> DelayAtRate:
+    """Largest ``h`` certified with decay rate ``alpha`` (bisection on ``h``).
+
+    ``h_max`` bounds the search (and the exact scan of :func:`exact_delay_at_rate`); the
+    search runs below the exact value when it is positive. Each ``h`` is its own program
+    (the transformed delayed matrices are ``e^{alpha r_k h} A_k``). The certificate is a
+    constant-delay one at the returned ``h`` (as :func:`certify_max_delay`'s).
+    """
+    from .progress import Progress
+    from .search import _search
+    from .solve import _margin_for
+
+    alpha = check_scalar(alpha, name="alpha", low=0.0, strict_low=True)
+    h_max = check_scalar(h_max, name="h_max", low=0.0, strict_low=True)
+    spec = _spec_of(method, order)
+    t0 = time.perf_counter()
+    exact_h = exact_delay_at_rate(system, alpha, h_max)
+    prog = Progress(f"certify_max_delay_at_rate({system.name}, alpha={alpha:.4g})", progress)
+    if not exact_h > 0:
+        prog(f"the exact decay is below {alpha:.4g} at the smallest delays: nothing to certify")
+        return DelayAtRate(alpha=alpha, h=None, exact_h=exact_h, bracket=(0.0, 0.0), steps=(),
+                           time_s=time.perf_counter() - t0)
+    log: list = []
+    m = _margin_for(decay_system(system, alpha, exact_h), margin)
+    test = _tester(system, spec, m, log, prog)
+    bis = _search(lambda h: test(alpha, h, "h", h), 1e-3 * exact_h, exact_h, rtol=rtol,
+                  max_steps=max_steps, test_hi=exact_h >= h_max)
+    search = {"alpha": alpha, "h_lo": 1e-3 * exact_h, "h_max": exact_h, "rtol": rtol}
+    cert = _finish(system, lambda _h: alpha, None, bis.best, bis.best_payload, bis, log, spec,
+                   m, t0, search, None)
+    prog(f"certified h = {bis.best} at rate {alpha:.4g} (exact {exact_h:.6g})")
+    return DelayAtRate(alpha=alpha, h=bis.best, exact_h=exact_h, bracket=tuple(bis.bracket),
+                       steps=tuple(log), certificate=cert, time_s=time.perf_counter() - t0)

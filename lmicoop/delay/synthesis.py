@@ -51,6 +51,8 @@ OPTIONS = {
                      choices=("jensen", "wirtinger", "bessel-legendre", "auto")),
     "order": Option(2),
     "rtol": Option(2e-3, low=0.0, strict_low=True),
+    "objective": Option("delay", choices=("delay", "decay")),
+    "points": Option(None),
 }
 
 
@@ -106,6 +108,7 @@ class DelayDesign(ResultProtocol):
     _SUMMARY = (("mu", "mu"), ("theta", "theta"), ("certified h", "certified_h"),
                 ("exact window end", "exact_end"), ("thesis gains: exact margin",
                                                     "thesis_exact_margin"),
+                ("certified decay", "certified_decay"), ("exact worst decay", "exact_decay"),
                 ("variation", "variation"))
 
     mu: float
@@ -116,15 +119,36 @@ class DelayDesign(ResultProtocol):
     certified_h: float | None
     thesis_exact_margin: float
     variation: str
-    bound: DelayBound
+    bound: DelayBound | None
     system: DelaySystem
     candidates: tuple = ()
     time_s: float = 0.0
     info: dict = field(default_factory=dict)
+    #: ``"delay"`` (certified delay range) or ``"decay"`` (certified decay rates)
+    objective: str = "delay"
+    #: objective ``"decay"``: a :class:`~lmicoop.delay.decay.DecayRate` per certified delay
+    decay: tuple = ()
 
     @property
     def certificate(self):
-        return self.bound.certificate
+        """The delay certificate, or (objective ``"decay"``) the worst point's decay one."""
+        if self.bound is not None:
+            return self.bound.certificate
+        worst = min(self.decay, key=lambda r: -1.0 if r.alpha is None else r.alpha,
+                    default=None)
+        return None if worst is None else worst.certificate
+
+    @property
+    def certified_decay(self) -> float | None:
+        """Objective ``"decay"``: the smallest certified rate over the points (else None)."""
+        if not self.decay or any(r.alpha is None for r in self.decay):
+            return None
+        return min(r.alpha for r in self.decay)
+
+    @property
+    def exact_decay(self) -> float:
+        """The exact worst decay rate over the scored delays (floating point)."""
+        return float(self.info.get("worst_decay_exact", math.nan))
 
     @property
     def exact_end(self) -> float:
@@ -142,6 +166,23 @@ def _window_of(windows, h_min: float, h_max: float) -> tuple:
         if lo <= h_min + 1e-12 and hi >= h_max and (h_min > 0 or lo == 0.0):
             return (lo, hi)
     return (math.nan, math.nan)
+
+
+def _decay_points(points, h_min: float, h_max: float) -> tuple:
+    """The delays a decay design certifies: given, ``h`` alone, or 3 points of the range."""
+    if points is None:
+        if h_min == h_max:
+            return (h_max,)
+        return tuple(float(h) for h in np.linspace(h_min, h_max, 4)[1:]) if h_min == 0 \
+            else tuple(float(h) for h in np.linspace(h_min, h_max, 3))
+    try:
+        pts = tuple(float(p) for p in points)
+    except (TypeError, ValueError):
+        raise InputValueError(f"points must be a sequence of delays, got {points!r}") from None
+    if not pts or not all(h_min <= p <= h_max and p > 0 for p in pts):
+        raise InputValueError(f"points must be positive delays in [{h_min:g}, {h_max:g}], "
+                              f"got {points!r}")
+    return pts
 
 
 def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayDesign:
@@ -169,6 +210,14 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
     method : str, default "bessel-legendre"
     order : int, default 2
     rtol : float, default 2e-3
+    objective : {"delay", "decay"}, default "delay"
+        ``"delay"``: certify the largest delay (the range's top, above). ``"decay"``:
+        maximise the exact worst decay rate over the range, then certify the largest decay
+        rate at each of ``points`` (constant delays; :func:`lmicoop.delay.decay.
+        certify_max_decay`, kind ``delay-decay``); ``h_range`` may then be one delay ``h``.
+    points : sequence of float, optional
+        Objective ``"decay"``: the delays certified (default ``h`` for one delay, else 3
+        points of ``(h_min, h_max]``).
 
     Returns
     -------
@@ -186,13 +235,21 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
     if not callable(system_of_mu):
         raise InputValueError("lc.delay.design needs a function mu -> DelaySystem (the "
                               f"uncoupled observer error), got {type(system_of_mu).__name__}")
+    decay = o["objective"] == "decay"
+    if decay and not isinstance(h_range, list | tuple):
+        h = check_scalar(h_range, name="h", low=0.0, strict_low=True)
+        h_range = (h, h)
     if not (isinstance(h_range, list | tuple) and len(h_range) == 2):
         raise InputValueError(f"h_range must be a pair (h_min, h_max), got {h_range!r}")
     h_min = check_scalar(h_range[0], name="h_min", low=0.0)
     h_max = check_scalar(h_range[1], name="h_max", low=0.0, strict_low=True)
-    if not h_min < h_max:
+    if not (h_min < h_max or (decay and h_min == h_max)):
         raise InputValueError(f"h_range needs h_min < h_max, got ({h_min}, {h_max})")
-    if h_min > 0 and o["variation"] == "constant":
+    if decay and o["variation"] != "constant":
+        raise InputValueError("objective='decay' certifies constant delays (the transform "
+                              "z = exp(alpha t) x keeps a time-varying delay's system "
+                              "time-varying); use variation='constant'")
+    if h_min > 0 and o["variation"] == "constant" and not decay:
         raise InputValueError("a range [h_min, h_max] with h_min > 0 is certified for "
                               "time-varying delays (variation='rate' or 'fast'), which covers "
                               "every constant delay in it; a constant-delay certificate speaks "
@@ -202,7 +259,7 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
     t0 = time.perf_counter()
     cands = []
 
-    hs = np.linspace(h_min, h_max, 5)
+    hs = np.unique(np.linspace(h_min, h_max, 5))
 
     def score(mu, th):
         """The exact worst decay rate over the range (rightmost root at 5 delays)."""
@@ -242,6 +299,23 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
             f"no tried (mu, theta) makes the observer stable for every delay in "
             f"[{h_min:g}, {h_max:g}] (best worst-case decay {best['worst_decay']:.3g}); try "
             "a smaller range, other mus or thetas")
+    if decay:
+        from .decay import certify_max_decay, exact_decay
+
+        pts = _decay_points(o["points"], h_min, h_max)
+        rates = tuple(certify_max_decay(sys, h, method=o["method"] if o["method"] != "auto"
+                                        else "bessel-legendre", order=o["order"],
+                                        progress=False) for h in pts)
+        G = tuple(np.asarray(A) for A in base.meta.get("gains", ()))
+        return DelayDesign(
+            mu=float(mu), theta=float(theta),
+            gains={"mu": float(mu), "Gamma": expm(np.asarray(S, float) * theta), "G": G},
+            h_range=(h_min, h_max), exact_window=tuple(window), certified_h=None,
+            thesis_exact_margin=float(thesis_exact), variation="constant", bound=None,
+            system=sys, candidates=tuple(cands), time_s=time.perf_counter() - t0,
+            objective="decay", decay=rates,
+            info={"worst_decay_exact": best["worst_decay"], "points": list(pts),
+                  "thesis_exact_decay": [exact_decay(base, h) for h in pts]})
     kw = dict(variation=o["variation"], method=o["method"])
     if o["method"] == "bessel-legendre":
         kw["order"] = o["order"]

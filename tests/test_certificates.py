@@ -159,6 +159,16 @@ def _delay_at_h():
                          method="jensen").certificate
 
 
+def _delay_decay():
+    """Ex1 at h = 1: the largest certified decay rate (z = exp(alpha t) x, kind delay-decay;
+    the trees rebuild A0 + alpha I and exp(alpha h) A1 from the stored A0, A1 and alpha)."""
+    from lmicoop.delay import DelaySystem
+    from lmicoop.delay.decay import certify_max_decay
+
+    sys = DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]])
+    return certify_max_decay(sys, 1.0, rtol=5e-2, progress=False).certificate
+
+
 def _delay_instability():
     """Ex1 just above its delay margin (6.172581): a verified root with Re s > 0."""
     from lmicoop.delay import DelaySystem
@@ -240,6 +250,7 @@ SUITE = {
     "delay-ex1-gain": (_delay_gain, "delay-max-gain", ALL_MODES, 10),
     "delay-ex1-at-h": (_delay_at_h, "delay-at-h", ALL_MODES, 10),
     "delay-ex1-instability": (_delay_instability, "delay-instability", ALL_MODES, 10),
+    "delay-ex1-decay": (_delay_decay, "delay-decay", ALL_MODES, 10),
     "ch3-hurwitz-segment": (_hurwitz_segment, "hurwitz-segment", ALL_MODES, 6),
 
 

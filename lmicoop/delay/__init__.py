@@ -21,6 +21,9 @@ Modules: :mod:`~lmicoop.delay.systems` (delay systems; observer error (7.4), pre
 :mod:`~lmicoop.delay.bracket` (two-sided margins ``certified <= true <= refuted``),
 :mod:`~lmicoop.delay.synthesis` (delay-aware design: ``mu`` and a phase-advance coupling
 ``exp(S theta)`` chosen for a delay range, ``lc.delay.design``),
+:mod:`~lmicoop.delay.decay` (certified decay rates at constant delays, kind
+``delay-decay``), :mod:`~lmicoop.delay.tradeoff` (the certified decay-delay fronts,
+``lmicoop tradeoff``),
 :mod:`~lmicoop.delay.spectrum` (exact delay margins, characteristic roots),
 :mod:`~lmicoop.delay.closed_forms` (the thesis's closed-form bounds of ch. 6-7),
 :mod:`~lmicoop.delay.decouple` (exact decoupling of identical-agent networks, kind
@@ -62,6 +65,16 @@ from .closed_forms import (
     thesis_example_ch7,
 )
 from .cost import choose_spec, estimate_cost
+from .decay import (
+    DecayRate,
+    DelayAtRate,
+    certify_decay,
+    certify_max_decay,
+    certify_max_delay_at_rate,
+    decay_system,
+    exact_decay,
+    exact_delay_at_rate,
+)
 from .decouple import (
     AgentDecoupling,
     agent_decoupling,
@@ -96,6 +109,7 @@ from .systems import (
     observer_error_system,
     predictor_error_system,
 )
+from .tradeoff import TradeoffFront, tradeoff, tradeoff_from_file
 from .windows import DelayWindows, WindowBound, certify_windows
 
 #: ``lc.delay.design``: the delay-aware observer design (issue 14)
@@ -103,6 +117,9 @@ design = design_delay_observer
 
 __all__ = [
     "DelayDesign", "coupled_error_system", "design",
+    "DecayRate", "DelayAtRate", "certify_decay", "certify_max_decay",
+    "certify_max_delay_at_rate", "decay_system", "exact_decay", "exact_delay_at_rate",
+    "TradeoffFront", "tradeoff", "tradeoff_from_file",
     "BracketReport", "DelayBracket", "DelayInstability", "bracket_max_delay",
     "bracket_max_gain", "delay_instability_certificate", "instability_above",
     "Crossing", "D_bar_711", "DelayBound", "DelayNetwork", "DelaySystem", "DelayTrajectory",

@@ -1,4 +1,4 @@
-"""Delay commands of the CLI: ``lmicoop delay-margin`` and ``lmicoop certify-delay``.
+"""Delay commands of the CLI: ``lmicoop delay-margin``, ``certify-delay`` and ``tradeoff``.
 
 The lead's ``lmicoop/cli.py`` registers them with :func:`add_delay_parsers`.
 Both read a *delay-system file* (YAML or JSON, read with ``yaml.safe_load`` /
@@ -33,6 +33,7 @@ __all__ = [
     "load_delay_file",
     "cmd_delay_margin",
     "cmd_certify_delay",
+    "cmd_tradeoff",
     "add_delay_parsers",
 ]
 
@@ -169,6 +170,48 @@ def cmd_certify_delay(args) -> int:
     return 0
 
 
+def cmd_tradeoff(args) -> int:
+    """``lmicoop tradeoff FILE --out DIR``: the certified decay-delay fronts of a
+    ``delay-network`` file (:func:`lmicoop.delay.tradeoff.tradeoff_from_file`), written as
+    ``DIR/tradeoff.csv``, ``DIR/tradeoff.png`` and one certificate per certified point in
+    ``DIR/certificates/``; prints the fronts and one summary line."""
+    from .tradeoff import tradeoff_from_file
+
+    opts = {k: getattr(args, k) for k in ("hs", "alphas", "mus")
+            if getattr(args, k) is not None}
+    front = tradeoff_from_file(args.file, **opts)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = front.write_csv(out / "tradeoff.csv")
+    png = out / "tradeoff.png"
+    front.plot(png)
+    cdir = out / "certificates"
+    cdir.mkdir(exist_ok=True)
+    n = 0
+    for front_name, rows in (("decay", front.decay_rows), ("rate", front.rate_rows)):
+        for r in rows:
+            for k, cert in enumerate(r["certificates"]):
+                cert.save(cdir / f"{front_name}_{r['gains']}_{r['grid']:.4g}_{k}.json")
+                n += 1
+    print(front.summary())
+    tg = front.target()
+    held = sum(t[3] for t in tg)
+    print(f"{front.name}: fronts at {len(front.hs)} delays and {len(front.alphas)} rates in "
+          f"{front.time_s:.0f} s; target (designed certified decay >= thesis exact) holds at "
+          f"{held}/{len(tg)} delays; wrote {csv_path}, {png} and {n} certificates in {cdir}")
+    return 0
+
+
+def _floats(x: str) -> tuple:
+    import argparse
+
+    try:
+        return tuple(float(v) for v in x.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a comma-separated list of numbers: {x!r}") \
+            from None
+
+
 def _rate(x: str) -> float:
     try:
         return float(x)
@@ -209,3 +252,19 @@ def add_delay_parsers(subparsers) -> None:
                    help="relative bracket width that stops the search (default: the file's "
                         "rtol, else 1e-3)")
     c.set_defaults(func=cmd_certify_delay)
+    t = subparsers.add_parser(
+        "tradeoff", help="certified decay-delay fronts of a delay-network file, designed vs "
+                         "thesis gains (CSV, PNG, certificates)")
+    t.add_argument("file", help="delay-network problem file (e.g. examples/ch7.yaml)")
+    t.add_argument("--out", default="out/tradeoff",
+                   help="output folder (default: out/tradeoff)")
+    t.add_argument("--hs", type=_floats, default=None,
+                   help="delay grid, comma-separated (default: 4 points up to 1.5 x the "
+                        "thesis gains' exact margin)")
+    t.add_argument("--alphas", type=_floats, default=None,
+                   help="decay-rate grid, comma-separated (default: 1/4, 1/2, 3/4 of the "
+                        "thesis gains' delay-free decay rate)")
+    t.add_argument("--mus", type=_floats, default=None,
+                   help="gains mu the design may choose, comma-separated (default: 1, 2 and 4 "
+                        "times the thesis's mu; the thesis's mu alone: the same gain)")
+    t.set_defaults(func=cmd_tradeoff)

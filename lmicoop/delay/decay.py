@@ -45,8 +45,8 @@ from ..validation import check_scalar
 from ..verification import expr as E
 from .systems import DelaySystem
 
-__all__ = ["DecayRate", "certify_decay", "certify_max_decay", "certify_max_delay_at_rate",
-           "decay_system", "exact_decay", "exact_delay_at_rate"]
+__all__ = ["DecayRate", "DelayAtRate", "certify_decay", "certify_max_decay",
+           "certify_max_delay_at_rate", "decay_system", "exact_decay", "exact_delay_at_rate"]
 
 #: certificate kind of a certified decay rate
 KIND = "delay-decay"

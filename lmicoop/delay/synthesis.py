@@ -210,6 +210,7 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
     method : str, default "bessel-legendre"
     order : int, default 2
     rtol : float, default 2e-3
+        Relative width of the final bracket (objective ``"decay"``: at least 1e-2).
     objective : {"delay", "decay"}, default "delay"
         ``"delay"``: certify the largest delay (the range's top, above). ``"decay"``:
         maximise the exact worst decay rate over the range, then certify the largest decay
@@ -305,7 +306,8 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
         pts = _decay_points(o["points"], h_min, h_max)
         rates = tuple(certify_max_decay(sys, h, method=o["method"] if o["method"] != "auto"
                                         else "bessel-legendre", order=o["order"],
-                                        progress=False) for h in pts)
+                                        rtol=max(o["rtol"], 1e-2), progress=False)
+                      for h in pts)
         G = tuple(np.asarray(A) for A in base.meta.get("gains", ()))
         return DelayDesign(
             mu=float(mu), theta=float(theta),

@@ -227,7 +227,7 @@ def _c(x) -> str:
 
 def tradeoff(system_of_mu, S, N: int, *, thesis_mu: float, hs=None, alphas=None,
              points=(0.5, 1.0), mus=None, thetas=None, method: str = "bessel-legendre",
-             order: int = 2, rtol: float = 2e-2, progress=None, name: str = "") -> TradeoffFront:
+             order: int = 2, rtol: float = 1e-2, progress=None, name: str = "") -> TradeoffFront:
     """The certified decay-delay fronts of the observer (7.3), designed beside thesis gains.
 
     Parameters
@@ -244,7 +244,8 @@ def tradeoff(system_of_mu, S, N: int, *, thesis_mu: float, hs=None, alphas=None,
     hs : sequence of float, optional
         Delay grid (default 4 points up to 1.5 times the thesis gains' exact margin).
     alphas : sequence of float, optional
-        Rate grid (default 3 fractions of the thesis gains' delay-free decay rate).
+        Rate grid (default 1/4, 1/2, 3/4 and 2 times the thesis gains' delay-free decay
+        rate: the last one the thesis gains reach at no delay).
     points : sequence of float, default (0.5, 1.0)
         Fractions of ``h`` certified on the decay front.
     mus, thetas : optional
@@ -258,8 +259,12 @@ def tradeoff(system_of_mu, S, N: int, *, thesis_mu: float, hs=None, alphas=None,
     -------
     TradeoffFront
     """
-    from .decay import certify_max_decay, certify_max_delay_at_rate, exact_decay, \
-        exact_delay_at_rate
+    from .decay import (
+        certify_max_decay,
+        certify_max_delay_at_rate,
+        exact_decay,
+        exact_delay_at_rate,
+    )
     from .progress import Progress
     from .spectrum import exact_delay_margin
     from .synthesis import design_delay_observer
@@ -284,7 +289,7 @@ def tradeoff(system_of_mu, S, N: int, *, thesis_mu: float, hs=None, alphas=None,
         hs = tuple(top * k / 4 for k in range(1, 5))
     hs = _grid(hs, "hs")
     if alphas is None:
-        alphas = tuple(decay0 * k for k in (0.25, 0.5, 0.75)) if decay0 > 0 else (0.01,)
+        alphas = tuple(decay0 * k for k in (0.25, 0.5, 0.75, 2.0)) if decay0 > 0 else (0.01,)
     alphas = _grid(alphas, "alphas")
     mus = tuple(mus) if mus is not None else (thesis_mu, 2 * thesis_mu, 4 * thesis_mu)
     prog(f"thesis gains: mu = {thesis_mu:g}, exact delay margin {margin:.4g}, delay-free "
@@ -306,7 +311,7 @@ def tradeoff(system_of_mu, S, N: int, *, thesis_mu: float, hs=None, alphas=None,
     for h in hs:
         d = design_delay_observer(system_of_mu, S, N, (0.0, h), mus=mus, thetas=thetas,
                                   objective="decay", points=[f * h for f in fr],
-                                  method=method, order=order)
+                                  method=method, order=order, rtol=rtol)
         designs.append(d)
         rates = d.decay
         decay_rows.append({

@@ -1,0 +1,175 @@
+"""Certified decay rates (z = exp(alpha t) x), objective='decay' and the trade-off front
+(issue 14, items 1-2)."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+import lmicoop as lc
+from lmicoop.certificate import canonical_hash
+from lmicoop.delay import DelaySystem
+from lmicoop.delay.decay import (
+    certify_decay,
+    certify_max_decay,
+    certify_max_delay_at_rate,
+    decay_system,
+    exact_decay,
+    exact_delay_at_rate,
+)
+from lmicoop.delay.spectrum import rightmost_roots
+
+EX1 = DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]], name="Ex1")
+S_TOY = np.array([[0.0, 1.0], [-1.0, 0.0]])
+
+
+def _toy(mu):
+    """One agent, harmonic leader, full measurement: eta~' = S eta~ - mu eta~(t - h)."""
+    return DelaySystem(S_TOY, [-mu * np.eye(2)], name="toy observer error")
+
+
+def test_transform_shifts_every_root_by_alpha():
+    """The roots of the transformed system are those of the original plus alpha."""
+    a, h = 0.3, 1.0
+    r0 = rightmost_roots(EX1, h, count=3)
+    r1 = rightmost_roots(decay_system(EX1, a, h), h, count=3)
+    assert np.allclose(sorted(r0.real + a), sorted(r1.real), atol=1e-8)
+    assert exact_decay(EX1, h) == pytest.approx(-r0[0].real)
+
+
+def test_max_decay_is_certified_below_the_exact_rate_and_verifies():
+    r = certify_max_decay(EX1, 1.0, progress=False)
+    assert r.alpha is not None and 0.95 * r.exact <= r.alpha < r.exact
+    assert r.certificate.kind == "delay-decay"
+    for mode in ("exact", "fast"):
+        assert r.verify(mode).ok
+    d = r.certificate.to_dict()
+    claim = d["claims"][0]
+    assert claim["name"] == "delay_decay" and "decay rate" in claim["statement"]
+    from lmicoop.verification.exact_matrix import decode_matrix
+
+    # the certificate stores the original matrices and alpha; the trees transform them
+    assert np.array_equal(decode_matrix(d["matrices"]["A0"], "A0").to_float(), EX1.A0)
+    assert decode_matrix(d["matrices"]["alpha"], "alpha").to_float()[0, 0] == r.alpha
+    assert "expm" in json.dumps(claim["constraints"])
+    assert "certified decay rate" in r.summary()
+
+
+def test_a_rate_above_the_exact_one_is_not_certified_and_an_edited_alpha_fails(tmp_path):
+    assert certify_decay(EX1, 1.05 * exact_decay(EX1, 1.0), 1.0).alpha is None
+    r = certify_max_decay(EX1, 1.0, progress=False, rtol=5e-2)
+    path = r.certificate.save(tmp_path / "d.json")
+    assert lc.Certificate.load(path).verify(mode="exact").ok
+    data = json.loads(path.read_text())
+    data["matrices"]["alpha"]["data"] = [str(1.1 * exact_decay(EX1, 1.0))]
+    data["sha256"] = canonical_hash(data)  # consistent edit: only the LMIs can catch it
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(data))
+    for mode in ("exact", "fast"):
+        assert not lc.Certificate.load(bad).verify(mode=mode).ok
+
+
+def test_unstable_delay_certifies_nothing():
+    h = 7.0  # above Ex1's exact margin 6.1726
+    r = certify_max_decay(EX1, h, progress=False)
+    assert r.exact < 0 and r.alpha is None and r.certificate is None
+
+
+def test_largest_delay_at_a_rate_is_below_the_exact_one():
+    a = 0.2
+    d = certify_max_delay_at_rate(EX1, a, h_max=6.0, progress=False)
+    assert d.h is not None and d.h <= d.exact_h
+    assert exact_decay(EX1, d.exact_h * 0.999) >= a > exact_decay(EX1, d.exact_h * 1.01)
+    assert d.certificate.verify(mode="fast").ok
+    assert exact_delay_at_rate(EX1, a, 6.0) == pytest.approx(d.exact_h)
+
+
+def test_design_objective_decay_at_one_delay_and_over_a_range():
+    one = lc.delay.design(_toy, S_TOY, 1, 1.0, mu=0.5, objective="decay")
+    assert one.objective == "decay" and one.bound is None and len(one.decay) == 1
+    thesis = one.info["thesis_exact_decay"][0]
+    assert one.certified_decay > thesis  # the phase advance buys decay at h = 1
+    assert one.certified_decay <= one.decay[0].exact
+    assert one.verify("exact").ok and one.certificate.kind == "delay-decay"
+    rng = lc.delay.design(_toy, S_TOY, 1, (0.0, 1.0), mu=0.5, objective="decay",
+                          points=(0.5, 1.0))
+    assert [r.h for r in rng.decay] == [0.5, 1.0]
+    assert rng.certified_decay == min(r.alpha for r in rng.decay)
+    assert "certified decay" in rng.summary()
+    with pytest.raises(lc.InputValueError, match="constant"):
+        lc.delay.design(_toy, S_TOY, 1, 1.0, mu=0.5, objective="decay", variation="fast")
+    with pytest.raises(lc.InputValueError, match="points"):
+        lc.delay.design(_toy, S_TOY, 1, (0.0, 1.0), mu=0.5, objective="decay", points=(2.0,))
+
+
+def test_tradeoff_front_on_a_toy(tmp_path):
+    f = lc.delay.tradeoff(_toy, S_TOY, 1, thesis_mu=0.5, hs=(0.5, 1.0), alphas=(0.2,),
+                          mus=(0.5, 1.0), progress=False, name="toy")
+    for r in (*f.decay_rows, *f.rate_rows):
+        assert r["certified"] is not None and r["certified"] <= r["exact"]
+    for _h, dc, te, ok in f.target():
+        assert ok == (dc >= te)
+    assert f.target_holds  # on this toy the phase advance more than covers the gap
+    assert f.verify("fast").ok and len(f.certificates) == 2 * 2 * 2 + 2
+    rows = list(csv.DictReader(f.write_csv(tmp_path / "t.csv").open()))
+    assert {r["front"] for r in rows} == {"decay-at-h", "h-at-decay"} and len(rows) == 6
+    f.plot(tmp_path / "t.png")
+    assert (tmp_path / "t.png").stat().st_size > 10_000
+    assert "target" in f.summary() and json.dumps(f.to_dict())
+    with pytest.raises(lc.InputValueError, match="fractions of h"):
+        lc.delay.tradeoff(_toy, S_TOY, 1, thesis_mu=0.5, points=(2.0,))
+    with pytest.raises(lc.InputValueError, match="positive"):
+        lc.delay.tradeoff(_toy, S_TOY, 1, thesis_mu=0.5, hs=(-1.0,))
+
+
+TOY_FILE = """
+kind: delay-network
+name: toy network
+leader:
+  S: [[0, 1], [-1, 0]]
+defaults: {A: [[0, 1], [0, 0]], B: [[0], [1]], C: [[1, 0]], D: 0, E: [[0, 0], [0, 0]],
+           F: [[-1, 0]]}
+agents:
+  - {Cw: [[1, 0], [0, 1]]}
+graph:
+  edges: [[0, 1]]
+delays:
+  h: 0.1
+  variation: constant
+thesis_gains:
+  mu: 0.5
+  G: [[[1, 0], [0, 1]]]
+"""
+
+
+def test_cli_tradeoff_writes_csv_png_and_certificates(tmp_path, capsys):
+    from lmicoop.cli import main
+
+    p = tmp_path / "toy.yaml"
+    p.write_text(TOY_FILE)
+    out = tmp_path / "out"
+    assert main(["--quiet", "tradeoff", str(p), "--out", str(out), "--hs", "0.5,1.0",
+                 "--alphas", "0.2"]) == 0
+    text = capsys.readouterr().out
+    assert "target" in text and "holds at 2/2 delays" in text
+    assert (out / "tradeoff.csv").exists() and (out / "tradeoff.png").exists()
+    certs = sorted((out / "certificates").glob("*.json"))
+    assert certs
+    assert main(["verify", str(certs[0])]) == 0
+    assert main(["tradeoff", str(tmp_path / "missing.yaml")]) == 2
+
+
+@pytest.mark.slow
+def test_ch7_front_designed_certified_vs_thesis_exact():
+    """Issue 14 target on the ch. 7 observer (constant common delays): the designed gains'
+    certified decay against the thesis gains' exact decay at every grid point."""
+    from lmicoop.delay.tradeoff import tradeoff_from_file
+
+    f = tradeoff_from_file("examples/ch7.yaml", progress=False)
+    assert f.info["thesis_exact_margin"] == pytest.approx(0.5625, abs=1e-3)
+    for r in (*f.decay_rows, *f.rate_rows):
+        if r["certified"] is not None:
+            assert r["certified"] <= r["exact"] * (1 + 1e-9)
+    assert f.verify("fast").ok
+    assert f.target_holds, f.summary()

@@ -85,11 +85,14 @@ def exact_delay_at_rate(system: DelaySystem, alpha: float, h_max: float, *,
                         grid: int = 48, tol: float = 1e-4) -> float:
     """Largest ``h <= h_max`` with exact decay ``>= alpha`` at every delay in ``(0, h]``.
 
-    A scan of :func:`exact_decay` on ``grid`` points, then bisection on the first crossing
-    (floating point, not a certificate). Returns ``0.0`` when the first grid point fails and
-    ``h_max`` when none does.
+    The delay-free rate (``h -> 0``: ``-max Re eig(A0 + sum_k A_k)``) first, then a scan of
+    :func:`exact_decay` on ``grid`` points and bisection on the first crossing (floating
+    point, not a certificate: a dip between two grid points can be missed). Returns ``0.0``
+    when the delay-free rate is below ``alpha`` and ``h_max`` when no point fails.
     """
     h_max = check_scalar(h_max, name="h_max", low=0.0, strict_low=True)
+    if -float(np.max(np.linalg.eigvals(system.delay_free_matrix()).real)) < alpha:
+        return 0.0
     hs = np.linspace(h_max / grid, h_max, grid)
     prev = 0.0
     for h in hs:

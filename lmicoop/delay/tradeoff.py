@@ -329,7 +329,7 @@ def tradeoff(system_of_mu, S, N: int, *, thesis_mu: float, hs=None, alphas=None,
     rate_rows = []
     h_top = 2.0 * max(hs)
     for a in alphas:
-        best = max(designs, key=lambda d: exact_delay_at_rate(d.system, a, h_top, grid=24))
+        best = max(designs, key=lambda d: exact_delay_at_rate(d.system, a, h_top))
         for gains, sys, mu, theta in (("designed", best.system, best.mu, best.theta),
                                       ("thesis", thesis, thesis_mu, 0.0)):
             r = certify_max_delay_at_rate(sys, a, h_max=h_top, **kw)
@@ -355,11 +355,11 @@ def tradeoff_from_file(path, **options) -> TradeoffFront:
     """
     from ..model.io import load_problem
     from .network import DelayNetwork
-    from .network_file import _observer_gains
+    from .network_file import PROBLEM, _observer_gains
 
     pf = load_problem(path)
-    if getattr(pf, "kind", None) != "delay-network":
-        raise InputValueError(f"{path}: lmicoop tradeoff needs a delay-network problem file, "
+    if getattr(pf, "kind", None) != PROBLEM:
+        raise InputValueError(f"{path}: lmicoop tradeoff needs a {PROBLEM} problem file, "
                               f"got kind {getattr(pf, 'kind', '?')!r}")
     if pf.observer != "plain":
         raise InputValueError(f"{path}: the trade-off is for the observer (7.3) "

@@ -83,6 +83,9 @@ def test_largest_delay_at_a_rate_is_below_the_exact_one():
     assert exact_decay(EX1, d.exact_h * 0.999) >= a > exact_decay(EX1, d.exact_h * 1.01)
     assert d.certificate.verify(mode="fast").ok
     assert exact_delay_at_rate(EX1, a, 6.0) == pytest.approx(d.exact_h)
+    # A0 + A1 has decay 1.9: no delay range keeps a rate 2 (h -> 0 is the delay-free system)
+    assert exact_delay_at_rate(EX1, 2.0, 6.0) == 0.0
+    assert certify_max_delay_at_rate(EX1, 2.0, h_max=6.0, progress=False).h is None
 
 
 def test_design_objective_decay_at_one_delay_and_over_a_range():

@@ -168,6 +168,18 @@ def _window_of(windows, h_min: float, h_max: float) -> tuple:
     return (math.nan, math.nan)
 
 
+def _candidates(values, name: str, positive: bool) -> tuple:
+    """A non-empty sequence of finite numbers (positive, or non-negative), as floats."""
+    try:
+        out = tuple(float(v) for v in np.ravel(np.asarray(values, dtype=float)))
+    except (TypeError, ValueError):
+        out = ()
+    if not out or not all(math.isfinite(v) and (v > 0 if positive else v >= 0) for v in out):
+        what = "positive" if positive else "non-negative"
+        raise InputValueError(f"{name} must be a sequence of {what} numbers, got {values!r}")
+    return out
+
+
 def _decay_points(points, h_min: float, h_max: float) -> tuple:
     """The delays a decay design certifies: given, ``h`` alone, or 3 points of the range."""
     if points is None:
@@ -255,8 +267,10 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
                               "time-varying delays (variation='rate' or 'fast'), which covers "
                               "every constant delay in it; a constant-delay certificate speaks "
                               "of one h only")
-    mus = (o["mu"],) if o["mu"] is not None else tuple(o["mus"] or (0.03, 0.06, 0.12))
-    thetas = tuple(o["thetas"] or np.linspace(0.0, 1.2 * h_max, 7))
+    mus = (o["mu"],) if o["mu"] is not None else (
+        (0.03, 0.06, 0.12) if o["mus"] is None else _candidates(o["mus"], "mus", True))
+    thetas = (tuple(np.linspace(0.0, 1.2 * h_max, 7)) if o["thetas"] is None
+              else _candidates(o["thetas"], "thetas", False))
     t0 = time.perf_counter()
     cands = []
 

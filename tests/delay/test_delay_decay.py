@@ -96,12 +96,16 @@ def test_design_objective_decay_at_one_delay_and_over_a_range():
     assert one.certified_decay <= one.decay[0].exact
     assert one.verify("exact").ok and one.certificate.kind == "delay-decay"
     rng = lc.delay.design(_toy, S_TOY, 1, (0.0, 1.0), mu=0.5, objective="decay",
-                          points=(0.5, 1.0))
+                          points=(0.5, 1.0), thetas=np.linspace(0.0, 1.2, 7))  # arrays too
     assert [r.h for r in rng.decay] == [0.5, 1.0]
     assert rng.certified_decay == min(r.alpha for r in rng.decay)
     assert "certified decay" in rng.summary()
     with pytest.raises(lc.InputValueError, match="constant"):
         lc.delay.design(_toy, S_TOY, 1, 1.0, mu=0.5, objective="decay", variation="fast")
+    with pytest.raises(lc.InputValueError, match="mus must be a sequence"):
+        lc.delay.design(_toy, S_TOY, 1, 1.0, objective="decay", mus="abc")
+    with pytest.raises(lc.InputValueError, match="thetas must be a sequence"):
+        lc.delay.design(_toy, S_TOY, 1, 1.0, objective="decay", thetas=[-1.0])
     with pytest.raises(lc.InputValueError, match="points"):
         lc.delay.design(_toy, S_TOY, 1, (0.0, 1.0), mu=0.5, objective="decay", points=(2.0,))
 

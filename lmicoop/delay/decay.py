@@ -279,15 +279,14 @@ def _tester(system: DelaySystem, spec: dict, margin: float, log: list, prog=None
     return test
 
 
-def _finish(system, alpha_of, h, best, payload, bis, log, spec, margin, t0, search,
-            exact_rate):
+def _finish(system, alpha: float, h: float, payload, log, spec, margin, search):
+    """The certificate of the best point (with the search's steps), verified in auto mode."""
     from ..errors import CertificateError
 
     cert = None
-    if best is not None:
+    if payload is not None:
         point, _ = payload
-        a, hh = alpha_of(best), h if h is not None else best
-        cert = _certificate(system, a, hh, point, margin, spec, log, search)
+        cert = _certificate(system, alpha, h, point, margin, spec, log, search)
         rep = cert.verify(mode="auto")
         if not rep.ok:
             raise CertificateError(f"the {KIND} certificate of {system.name!r} does not verify "
@@ -315,11 +314,11 @@ def certify_decay(system: DelaySystem, alpha: float, h: float, *,
     t0 = time.perf_counter()
     log: list = []
     ok, payload = _tester(system, spec, m, log)(alpha, h, "alpha", alpha)
-    bis = sdp.BisectionResult(alpha if ok else None, payload, (alpha, alpha), [])
-    cert = _finish(system, lambda a: a, h, bis.best, payload, bis, log, spec, m, t0,
-                   {"alpha": alpha, "h": h}, None)
-    return DecayRate(alpha=bis.best, exact=exact_decay(system, h), h=h, method=spec["method"],
-                     order=spec["order"], bracket=(alpha, alpha), steps=tuple(log), margin=m,
+    cert = _finish(system, alpha, h, payload if ok else None, log, spec, m,
+                   {"alpha": alpha, "h": h})
+    return DecayRate(alpha=alpha if ok else None, exact=exact_decay(system, h), h=h,
+                     method=spec["method"], order=spec["order"], bracket=(alpha, alpha),
+                     steps=tuple(log), margin=m,
                      system_name=system.name, certificate=cert,
                      time_s=time.perf_counter() - t0)
 
@@ -389,8 +388,8 @@ def certify_max_decay(system: DelaySystem, h: float, *, method: str = "bessel-le
                   max_steps=max_steps, test_hi=alpha_max is not None)
     search = {"h": h, "alpha_lo": 1e-3 * top, "alpha_max": top, "alpha_max_is_exact":
               alpha_max is None, "rtol": rtol}
-    cert = _finish(system, lambda a: a, h, bis.best, bis.best_payload, bis, log, spec, m, t0,
-                   search, exact)
+    cert = _finish(system, bis.best, h, bis.best_payload if bis.best is not None else None,
+                   log, spec, m, search)
     prog(f"certified decay rate {bis.best} (exact {exact:.6g}, {len(log)} points)")
     return DecayRate(alpha=bis.best, exact=exact, h=h, method=spec["method"],
                      order=spec["order"], bracket=tuple(bis.bracket), steps=tuple(log),
@@ -456,8 +455,8 @@ def certify_max_delay_at_rate(system: DelaySystem, alpha: float, *, h_max: float
     bis = _search(lambda h: test(alpha, h, "h", h), 1e-3 * exact_h, exact_h, rtol=rtol,
                   max_steps=max_steps, test_hi=exact_h >= h_max)
     search = {"alpha": alpha, "h_lo": 1e-3 * exact_h, "h_max": exact_h, "rtol": rtol}
-    cert = _finish(system, lambda _h: alpha, None, bis.best, bis.best_payload, bis, log, spec,
-                   m, t0, search, None)
+    cert = _finish(system, alpha, bis.best, bis.best_payload if bis.best is not None else None,
+                   log, spec, m, search)
     prog(f"certified h = {bis.best} at rate {alpha:.4g} (exact {exact_h:.6g})")
     return DelayAtRate(alpha=alpha, h=bis.best, exact_h=exact_h, bracket=tuple(bis.bracket),
                        steps=tuple(log), certificate=cert, time_s=time.perf_counter() - t0)

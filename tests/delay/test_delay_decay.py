@@ -56,6 +56,20 @@ def test_max_decay_is_certified_below_the_exact_rate_and_verifies():
     assert "certified decay rate" in r.summary()
 
 
+def test_simulation_stays_in_the_certified_envelope():
+    """e^{alpha t} |x(t)| stays bounded at the certified rate, and grows at 1.5 x the exact."""
+    from lmicoop.delay import simulate_delay
+
+    r = certify_max_decay(EX1, 1.0, progress=False, rtol=5e-2)
+    tr = simulate_delay(EX1, t_final=30.0, dt=0.01, h=1.0, x0=[1.0, -1.0])
+    n = np.linalg.norm(tr.x, axis=1)
+    early, late = tr.t <= 10, tr.t >= 20
+    z = n * np.exp(r.alpha * tr.t)
+    assert z[late].max() <= z[early].max()
+    w = n * np.exp(1.5 * r.exact * tr.t)
+    assert w[late].max() > 10 * w[early].max()
+
+
 def test_a_rate_above_the_exact_one_is_not_certified_and_an_edited_alpha_fails(tmp_path):
     assert certify_decay(EX1, 1.05 * exact_decay(EX1, 1.0), 1.0).alpha is None
     r = certify_max_decay(EX1, 1.0, progress=False, rtol=5e-2)

@@ -189,7 +189,8 @@ class TradeoffFront(ResultProtocol):
         axes[0].set_title("decay rate at delay h (unstable: 0)")
         axes[1].set_title("delay tolerated with decay >= alpha")
         axes[0].legend(fontsize=8)
-        fig.suptitle(f"{self.name}: certified (LK, solid) vs exact (spectrum, dashed)")
+        fig.suptitle(f"{self.name}: certified (LK, solid) vs exact (spectrum, dashed); lines "
+                     "join the grid points")
         fig.tight_layout()
         if path is not None:
             fig.savefig(path, dpi=120)

@@ -57,7 +57,7 @@ __all__ = ["DelayNetworkFile", "parse", "check", "design", "simulate", "describe
 PROBLEM = "delay-network"
 
 #: certificate kinds :func:`simulate` reads (``lmicoop simulate CERT`` dispatches on them)
-CERTIFICATE_KINDS = ("delay-max-h", "delay-max-gain", "delay-at-h")
+CERTIFICATE_KINDS = ("delay-max-h", "delay-max-gain", "delay-at-h", "delay-decay")
 
 _CORP_KEYS = {"name", "leader", "defaults", "agents", "graph", "description"}
 _TOP = _CORP_KEYS | {"kind", "delays", "gains", "thesis_gains", "design", "observer"}
@@ -387,7 +387,9 @@ def simulate(certificate, *, t_final: float | None = None, dt: float | None = No
     delays switching at random inside their ranges) and compare with the claim (decay).
 
     Returns ``(ok, message)``: ``ok`` when the state's peak over the last tenth of the run is
-    below half its peak over the first tenth (a sanity check of the stability claim).
+    below half its peak over the first tenth (a sanity check of the stability claim); for a
+    ``delay-decay`` certificate (rate ``alpha``) also when ``e^{alpha t} ||x(t)||`` does not
+    grow: its peak over the last tenth is at most its peak over the first half.
     """
     from ..certificate import Certificate
     from .simulate import simulate_delay
@@ -428,6 +430,14 @@ def simulate(certificate, *, t_final: float | None = None, dt: float | None = No
     k = max(1, len(t) // 10)
     first, last = float(np.max(nrm[:k])), float(np.max(nrm[-k:]))
     ok = bool(np.all(np.isfinite(nrm)) and last < 0.5 * first)
+    envelope = ""
+    if cert.kind == "delay-decay":
+        alpha = float(cert.matrix("alpha")[0, 0])
+        z = nrm * np.exp(alpha * np.asarray(t))
+        grows = float(np.max(z[-k:])) > float(np.max(z[: len(t) // 2]))
+        ok = ok and not grows
+        envelope = (f"; exp({alpha:.4g} t) ||x|| {'GROWS' if grows else 'does not grow'} "
+                    "(certified decay rate)")
     if plot:
         from ..plots import _plt
 
@@ -440,6 +450,7 @@ def simulate(certificate, *, t_final: float | None = None, dt: float | None = No
         fig.tight_layout()
         fig.savefig(plot, dpi=120)
         plt.close(fig)
+    verdict = "decays" if last < 0.5 * first else "does NOT decay"
     msg = (f"{variation} delays at h = {h:.6g}, {t_final:g} s: peak ||x|| {first:.3g} on the "
-           f"first tenth, {last:.3g} on the last ({'decays' if ok else 'does NOT decay'})")
+           f"first tenth, {last:.3g} on the last ({verdict}){envelope}")
     return ok, msg

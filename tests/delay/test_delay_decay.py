@@ -68,6 +68,10 @@ def test_simulation_stays_in_the_certified_envelope():
     assert z[late].max() <= z[early].max()
     w = n * np.exp(1.5 * r.exact * tr.t)
     assert w[late].max() > 10 * w[early].max()
+    from lmicoop.delay.network_file import simulate  # what `lmicoop simulate CERT` runs
+
+    ok, msg = simulate(r.certificate, t_final=30.0)
+    assert ok and "does not grow" in msg
 
 
 def test_a_rate_above_the_exact_one_is_not_certified_and_an_edited_alpha_fails(tmp_path):

@@ -98,6 +98,31 @@ class ResultProtocol:
 
 
 @dataclass(frozen=True)
+class BracketReport:
+    """Verification of both sides of a two-sided result (issue 15), each certificate
+    re-checked: ``lower`` the certified (stable) side, ``upper`` the refuted (unstable) side
+    or None, ``beyond`` a proof that no instability exists beyond the certified value (None
+    when there is none).  Used by :class:`lmicoop.delay.DelayBracket` and the switching
+    brackets (:mod:`lmicoop.switching.bracket`)."""
+
+    lower: object
+    upper: object | None
+    beyond: object | None = None
+
+    @property
+    def ok(self) -> bool:
+        return all(r is None or r.ok for r in (self.lower, self.upper, self.beyond))
+
+    def summary(self) -> str:
+        out = ["-- certified side (stable) --", self.lower.summary()]
+        if self.upper is not None:
+            out += ["-- refuted side (unstable) --", self.upper.summary()]
+        if self.beyond is not None:
+            out += ["-- no instability beyond (stable) --", self.beyond.summary()]
+        return "\n".join(out)
+
+
+@dataclass(frozen=True)
 class SummaryTable:
     """A table of headline numbers, our certified value beside the thesis's and the exact one.
 

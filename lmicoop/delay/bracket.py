@@ -29,31 +29,13 @@ import time
 from dataclasses import dataclass, field
 
 from ..errors import InputValueError
-from ..results import ResultProtocol
+from ..results import BracketReport, ResultProtocol
 from ..validation import check_scalar
 from .bound import DelayBound
 from .refute import REFUTE_STEPS, DelayInstability, instability_above
 from .systems import DelaySystem
 
 __all__ = ["DelayBracket", "BracketReport", "bracket_max_delay", "bracket_max_gain"]
-
-
-@dataclass(frozen=True)
-class BracketReport:
-    """Verification of both sides of a :class:`DelayBracket` (each certificate re-checked)."""
-
-    lower: object
-    upper: object | None
-
-    @property
-    def ok(self) -> bool:
-        return self.lower.ok and (self.upper is None or self.upper.ok)
-
-    def summary(self) -> str:
-        out = ["-- certified side (stable) --", self.lower.summary()]
-        if self.upper is not None:
-            out += ["-- refuted side (unstable) --", self.upper.summary()]
-        return "\n".join(out)
 
 
 @dataclass(frozen=True, eq=False)

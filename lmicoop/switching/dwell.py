@@ -12,6 +12,7 @@ point.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -365,24 +366,131 @@ def _gc_certificate(system, dc: DwellTimeClass, alpha: float, verify_mode: str,
     return DwellTimeCertificate(cert, ver, dc, alpha, kappa, 0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class DwellBisection:
-    """Result of :func:`minimum_dwell_time` / :func:`maximum_dwell_time`."""
+    """Result of :func:`minimum_dwell_time` / :func:`maximum_dwell_time`: both sides (issue 15).
+
+    Attributes
+    ----------
+    value : float
+        The certified dwell bound (also ``.certified``).
+    certificate : DwellTimeCertificate
+        The certified side: every signal of the class is stable (kind
+        ``switching-dwell-time``; ``.certificate.certificate`` is the
+        :class:`~lmicoop.certificate.Certificate`).
+    bracket, steps
+        The bisection's last bracket and its trials.
+    bound : {"min", "max"}
+        Minimum dwell (class "dwell >= value": ``refuted <= true <= certified``) or maximum
+        dwell (ranged class ``[min_dwell, value]``: ``certified <= true <= refuted``).
+    refuted : float or None
+        The dwell bound of an admissible periodic signal proved unstable: ``min`` of its
+        durations (minimum dwell) or ``max`` (maximum dwell).
+    refutation : PeriodicCertificate or None
+        Its monodromy certificate (kind ``switching-monodromy-unstable``).
+    unstable_signal : PeriodicSignal or None
+    beyond : DwellTimeCertificate or None
+        Maximum dwell only: a certificate of the minimum-dwell class "dwell >= min_dwell",
+        which contains every ranged class, so no maximum dwell is destabilizing (proved).
+    note : str
+    attempts : tuple of dict
+        The refutation search (dwell bounds tried, candidates certified or not).
+    """
 
     value: float
     certificate: DwellTimeCertificate
     bracket: tuple
     steps: list
+    bound: str = "min"
+    refuted: float | None = None
+    refutation: object | None = None
+    unstable_signal: object | None = None
+    beyond: DwellTimeCertificate | None = None
+    note: str = ""
+    attempts: tuple = ()
+    system_name: str = ""
+
+    @property
+    def certified(self) -> float:
+        return self.value
+
+    @property
+    def gap(self) -> float | None:
+        """``|refuted - certified| / min(certified, refuted)`` (None without a refuted side)."""
+        from .bracket import two_sided_gap
+
+        return two_sided_gap(self.value, self.refuted)
+
+    @property
+    def certificates(self) -> tuple:
+        return tuple(c for c in (self.certificate.certificate,
+                                 None if self.refutation is None
+                                 else self.refutation.certificate,
+                                 None if self.beyond is None else self.beyond.certificate)
+                     if c is not None)
+
+    def verify(self, mode: str = "auto"):
+        """Re-check every certificate of both sides (no solver): a ``BracketReport``."""
+        from ..results import BracketReport
+
+        return BracketReport(
+            self.certificate.certificate.verify(mode=mode),
+            None if self.refutation is None else self.refutation.certificate.verify(mode=mode),
+            None if self.beyond is None else self.beyond.certificate.verify(mode=mode))
+
+    def summary(self) -> str:
+        """``refuted <= true <= certified`` (minimum dwell) or ``certified <= true <=
+        refuted`` (maximum dwell), with the gap and the certificates."""
+        from .bracket import signal_text, two_sided_lines
+
+        what = "minimum dwell" if self.bound == "min" else "maximum dwell"
+        up = None if self.refutation is None else signal_text(self.unstable_signal,
+                                                              self.refutation)
+        dc = self.certificate.dwell_class
+        lines = two_sided_lines(f"DwellBisection ({self.system_name}: {dc})", what,
+                                self.value, self.refuted,
+                                self.certificate.certificate.kind, up, self.note,
+                                below=self.bound == "min")
+        if self.beyond is not None:
+            lines.append(f"  beyond                every dwell >= "
+                         f"{self.beyond.dwell_class.min_dwell:g} certified stable "
+                         f"[{self.beyond.certificate.kind}]: no maximum dwell destabilizes")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        from ..results import plain
+
+        return {"result": "DwellBisection", "bound": self.bound, "certified": self.value,
+                "refuted": self.refuted, "gap": self.gap, "note": self.note,
+                "unstable_signal": None if self.unstable_signal is None else {
+                    "sequence": [str(k) for k in self.unstable_signal.sequence],
+                    "durations": plain(list(self.unstable_signal.durations))},
+                "certificates": [{"kind": c.kind, "sha256": c.to_dict()["sha256"]}
+                                 for c in self.certificates]}
+
+
+def _final(cert):
+    final = cert.certificate.verify(mode="exact")
+    if not final.ok:  # pragma: no cover - fast and exact agree on these margins
+        raise CertificateError("the bisection's best dwell-time certificate fails in exact mode")
+    return DwellTimeCertificate(cert.certificate, final, cert.dwell_class, cert.rate,
+                                cert.kappa, cert.steps)
 
 
 def minimum_dwell_time(system: SwitchedSystem, modes: Sequence, *, transitions=None,
                        lo: float = 1e-3, hi: float = 10.0, alpha: float = 0.0,
                        steps: Sequence[int] = (4,), rtol: float = 2e-2,
-                       verify_mode: str = "fast", method: str = "expm") -> DwellBisection:
-    """Smallest certified dwell time ``tau_d`` in ``[lo, hi]`` (bisection, solver-free checks).
+                       verify_mode: str = "fast", method: str = "expm",
+                       refute: bool = True, max_cycle: int = 2) -> DwellBisection:
+    """Smallest certified dwell time ``tau_d`` in ``[lo, hi]`` (bisection, solver-free checks),
+    and (``refute=True``) an admissible periodic signal proved unstable just below it.
 
     Each trial is a certificate verified in ``verify_mode`` (unknown counts as not verified);
-    the returned certificate is re-verified in exact mode.
+    the returned certificate is re-verified in exact mode.  The refuted side
+    (:func:`~lmicoop.switching.bracket.refute_min_dwell`) is a periodic signal over a cycle
+    of at most ``max_cycle`` modes with every dwell ``>= refuted``, whose monodromy matrix has
+    a Floquet multiplier of modulus ``> 1`` (kind ``switching-monodromy-unstable``, verified
+    exactly): ``refuted <= true minimum dwell <= certified``.
 
     Raises
     ------
@@ -409,20 +517,35 @@ def minimum_dwell_time(system: SwitchedSystem, modes: Sequence, *, transitions=N
     if b.best is None:
         raise CertificateError(f"{system.description}: switching among {list(modes)} cannot be "
                                f"certified even with dwell time {hi:g}")
-    cert = b.best_payload
-    final = cert.certificate.verify(mode="exact")
-    if not final.ok:  # pragma: no cover - fast and exact agree on these margins
-        raise CertificateError("the bisection's best dwell-time certificate fails in exact mode")
-    return DwellBisection(-b.best, DwellTimeCertificate(cert.certificate, final, cert.dwell_class,
-                                                        cert.rate, cert.kappa, cert.steps),
-                          (-b.bracket[1], -b.bracket[0]), b.steps)
+    cert = _final(b.best_payload)
+    value = -b.best
+    out = DwellBisection(value, cert, (-b.bracket[1], -b.bracket[0]), b.steps, "min",
+                         system_name=system.description)
+    if not refute:
+        return out
+    from .bracket import refute_min_dwell
+
+    pc, sig, tried = refute_min_dwell(system, modes, value, transitions=transitions,
+                                      max_cycle=max_cycle)
+    note = "" if pc is not None else (
+        f"no periodic signal over cycles of <= {max_cycle} modes with every dwell below "
+        f"{value:.6g} was found unstable (floating-point search down to {value / 2:.6g})")
+    return dataclasses.replace(out, refuted=None if sig is None else min(sig.durations),
+                               refutation=pc, unstable_signal=sig, note=note,
+                               attempts=tuple(tried))
 
 
 def maximum_dwell_time(system: SwitchedSystem, modes: Sequence, min_dwell: float, *,
                        transitions=None, hi: float = 10.0, alpha: float = 0.0,
                        steps: Sequence[int] = (4,), rtol: float = 2e-2,
-                       verify_mode: str = "fast") -> DwellBisection:
-    """Largest ``max_dwell`` certified for a ranged class ``[min_dwell, max_dwell]`` (bisection)."""
+                       verify_mode: str = "fast", refute: bool = True,
+                       max_cycle: int = 2, refute_hi: float | None = None) -> DwellBisection:
+    """Largest ``max_dwell`` certified for a ranged class ``[min_dwell, max_dwell]`` (bisection),
+    and (``refute=True``) the other side: an admissible periodic signal with dwells in
+    ``[min_dwell, refuted]`` proved unstable (:func:`~lmicoop.switching.bracket.refute_max_dwell`,
+    searched up to ``refute_hi``, default ``3 certified``), so ``certified <= true <= refuted``.
+    When none is found and every mode is Hurwitz, the class "dwell >= min_dwell" is certified
+    if it can be (``.beyond``): then no maximum dwell destabilizes, proved."""
     from ..sdp import bisect
 
     system.require(modes)
@@ -441,10 +564,30 @@ def maximum_dwell_time(system: SwitchedSystem, modes: Sequence, min_dwell: float
     if b.best is None:
         raise CertificateError(f"{system.description}: the ranged class over {list(modes)} cannot "
                                f"be certified even with max_dwell = min_dwell = {min_dwell:g}")
-    cert = b.best_payload
-    final = cert.certificate.verify(mode="exact")
-    if not final.ok:  # pragma: no cover
-        raise CertificateError("the bisection's best dwell-time certificate fails in exact mode")
-    return DwellBisection(b.best, DwellTimeCertificate(cert.certificate, final, cert.dwell_class,
-                                                       cert.rate, cert.kappa, cert.steps),
-                          b.bracket, b.steps)
+    cert = _final(b.best_payload)
+    out = DwellBisection(b.best, cert, b.bracket, b.steps, "max",
+                         system_name=system.description)
+    if not refute:
+        return out
+    from .bracket import refute_max_dwell
+
+    top = 3.0 * b.best if refute_hi is None else float(refute_hi)
+    pc, sig, tried = refute_max_dwell(system, modes, min_dwell, b.best,
+                                      transitions=transitions, hi=max(top, b.best),
+                                      max_cycle=max_cycle)
+    if pc is not None:
+        return dataclasses.replace(out, refuted=max(sig.durations), refutation=pc,
+                                   unstable_signal=sig, attempts=tuple(tried))
+    beyond, note = None, (f"no periodic signal over cycles of <= {max_cycle} modes with dwells "
+                          f"in [{min_dwell:g}, {top:.6g}] was found unstable (floating-point "
+                          "search)")
+    if all(float(np.max(np.linalg.eigvals(system.floats[k]).real)) < 0 for k in modes):
+        try:
+            beyond = _final(dwell_time_certificate(
+                system, DwellTimeClass(tuple(modes), min_dwell, None, transitions),
+                alpha=alpha, verify_mode="exact", method="expm"))
+            note = (f"no instability at any maximum dwell: every signal with dwell >= "
+                    f"{min_dwell:g} is certified stable")
+        except CertificateError as exc:
+            note += f"; the class dwell >= {min_dwell:g} could not be certified ({exc})"
+    return dataclasses.replace(out, beyond=beyond, note=note, attempts=tuple(tried))

@@ -14,7 +14,9 @@ the checks), :mod:`~lmicoop.switching.systems` (switched systems per mode: obser
 (4.5), closed loop, monodromy), :mod:`~lmicoop.switching.averaged` (averaged observer design,
 Lemma 4.3.2, (4.8), (4.15)), :mod:`~lmicoop.switching.periodic` (clock-dependent Lyapunov
 and monodromy certificates of periodic signals), :mod:`~lmicoop.switching.dwell` (dwell-time
-classes), :mod:`~lmicoop.switching.design` (:func:`design_switching`),
+classes, both sides), :mod:`~lmicoop.switching.bracket` (two-sided results: an unstable
+admissible signal beside every certified class; period and gain brackets),
+:mod:`~lmicoop.switching.design` (:func:`design_switching`),
 :mod:`~lmicoop.switching.floquet` (Floquet data and the averaged-matrix certificate),
 :mod:`~lmicoop.switching.simulate` (the original switched loop),
 :mod:`~lmicoop.switching.thesis` (Examples of ch. 4 and 5, ``lmicoop example ch4|ch5``).
@@ -54,11 +56,14 @@ _LAZY = {
     "DwellTimeCertificate": ".dwell", "DwellBisection": ".dwell",
     "dwell_time_certificate": ".dwell", "minimum_dwell_time": ".dwell",
     "maximum_dwell_time": ".dwell",
+    "SwitchingBracket": ".bracket", "bracket_period": ".bracket",
+    "bracket_switching_gain": ".bracket", "refute_min_dwell": ".bracket",
+    "refute_max_dwell": ".bracket",
     "nonconvergence_certificate": ".design", "SwitchingDesign": ".design",
     "design_switching": ".design", "cascade_lyapunov": ".design",
     "run_ch4_example": ".thesis", "run_ch5_example": ".thesis",
     # the modules themselves: lc.switching.<module>
-    "averaged": "", "design": "", "dwell": "", "periodic": "", "simulate": "",
+    "averaged": "", "bracket": "", "design": "", "dwell": "", "periodic": "", "simulate": "",
     "systems": "", "thesis": "", "topology": "",
 }
 __getattr__, __dir__ = lazy(__name__, _LAZY, globals())
@@ -66,14 +71,15 @@ __getattr__, __dir__ = lazy(__name__, _LAZY, globals())
 __all__ = [
     "AveragedObserver", "DwellBisection", "DwellTimeCertificate", "DwellTimeClass",
     "FloquetReport", "PeriodicCertificate", "PeriodicSignal", "SwitchedLoop", "SwitchedSystem",
-    "SwitchedTrajectory", "SwitchingDesign", "SwitchingTimes", "SwitchingTopology",
-    "averaged_R_certificate", "averaged_matrix", "averaged_zeta", "averaging_report",
-    "cascade_lyapunov", "check_switching", "closed_loop_system", "combined_detectability_item",
+    "SwitchedTrajectory", "SwitchingBracket", "SwitchingDesign", "SwitchingTimes",
+    "SwitchingTopology", "averaged_R_certificate", "averaged_matrix", "averaged_zeta",
+    "averaging_report", "bracket_period", "bracket_switching_gain", "cascade_lyapunov",
+    "check_switching", "closed_loop_system", "combined_detectability_item",
     "design_averaged_observer", "design_switching", "dwell_time_certificate", "floquet",
     "individual_detectability", "integrated_laplacian", "joint_connectivity_item",
     "loop_from_design", "maximum_dwell_time", "minimum_dwell_time", "monodromy",
     "monodromy_certificate", "nonconvergence_certificate", "observer_error_system",
     "periodic_certificate", "periodic_instability_certificate", "prior_method_applicable",
-    "prior_observer_matrices", "rigorous_floquet", "run_ch4_example", "run_ch5_example",
-    "simulate_switched", "thesis_averaged_matrix",
+    "prior_observer_matrices", "refute_max_dwell", "refute_min_dwell", "rigorous_floquet",
+    "run_ch4_example", "run_ch5_example", "simulate_switched", "thesis_averaged_matrix",
 ]

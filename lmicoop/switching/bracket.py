@@ -23,13 +23,16 @@ decides): simple cycles of the allowed transitions up to ``max_cycle`` modes, du
 grid of the admissible box polished by L-BFGS-B on ``log rho``, the dwell bound moved by
 geometric steps from the certified value and refined by bisection.
 
-*Period* (:func:`bracket_period`): a periodic signal with its durations scaled by ``c``
-(period ``c T``).  ``rho`` is sampled on a geometric grid from the nominal period upwards;
-at the first loss of stability (refined by bisection, floating point) a monodromy
-certificate proves stability at ``T_c`` just below and instability at ``T_r`` just above, so
-stability is lost in ``[T_c, T_r]``.  Stability is *proved* at ``T_c`` only: between the
-nominal period and ``T_c`` the spectral radius is sampled (an instability window narrower
-than a sample step could be missed); the summary says so.
+*Period and gain* (:func:`bracket_period`: a periodic signal with its durations scaled
+together; :func:`bracket_switching_gain`: the coupling gain ``mu`` of a family
+``mu -> SwitchedSystem`` under a fixed signal).  ``rho(Phi)`` is sampled on a geometric grid
+from the nominal value upwards; at the first loss of stability (refined by bisection,
+floating point) a monodromy certificate proves stability at ``x_c`` just below and
+instability at ``x_r`` just above, so stability is lost in ``[x_c, x_r]``.  Stability is
+*proved* at ``x_c`` only: between the nominal value and ``x_c`` the spectral radius is
+sampled (an instability window narrower than a sample step could be missed); the summary
+says so.  Where ``rho`` is 1 to working precision (marginal modes dominate) neither side
+is certified and the scan stops there, saying so.
 """
 
 from __future__ import annotations
@@ -48,8 +51,8 @@ from ..validation import check_scalar
 from .systems import SwitchedSystem, _segments, _spectral_radius
 from .topology import PeriodicSignal
 
-__all__ = ["PeriodBracket", "bracket_period", "refute_min_dwell", "refute_max_dwell",
-           "REFUTE_STEPS", "two_sided_gap"]
+__all__ = ["SwitchingBracket", "bracket_period", "bracket_switching_gain", "refute_min_dwell",
+           "refute_max_dwell", "REFUTE_STEPS", "two_sided_gap"]
 
 #: relative steps from a certified value (or a float crossing) tried for a refutation
 REFUTE_STEPS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
@@ -57,6 +60,8 @@ REFUTE_STEPS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
 _DWELL_MOVES = (1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0)
 #: required float excess ``rho - 1`` of a candidate unstable signal, tried in turn
 _EXCESS = (1e-6, 1e-5, 1e-4, 1e-3)
+#: ``|rho - 1|`` below which a float spectral radius counts as 1 (no certificate either way)
+_MARGINAL = 1e-8
 
 
 def two_sided_gap(certified, refuted) -> float | None:
@@ -272,25 +277,27 @@ def signal_text(signal: PeriodicSignal, pc) -> str:
 # ---------------------------------------------------------------------------
 
 @dataclass(frozen=True, eq=False)
-class PeriodBracket(ResultProtocol):
-    """``certified <= true <= refuted`` for the period of a periodic switching signal.
+class SwitchingBracket(ResultProtocol):
+    """``certified <= true <= refuted`` for the period or the gain of periodic switching.
 
     Attributes
     ----------
+    parameter : {"period", "gain"}
     certified : float
-        Period ``T_c`` at which stability is proved (kind ``switching-monodromy-stable``).
+        Value ``x_c`` at which stability is proved (kind ``switching-monodromy-stable``).
     refuted : float or None
-        Period ``T_r`` at which instability is proved (kind ``switching-monodromy-unstable``),
-        None when ``rho < 1`` at every sampled period up to ``period_max``.
+        Value ``x_r`` at which instability is proved (kind ``switching-monodromy-unstable``),
+        None when ``rho < 1`` at every sampled value up to the searched maximum.
     nominal : float
-        Period of the given signal (durations are scaled by ``T / nominal``).
+        The starting value (the given signal's period, or the given gain).
     lower, upper : PeriodicCertificate
     estimate : float or None
         Floating-point crossing ``rho = 1`` (not a proof).
     samples : int
-        Periods sampled between the nominal one and the crossing (floating point).
+        Values sampled between the nominal one and the crossing (floating point).
     """
 
+    parameter: str
     certified: float
     refuted: float | None
     nominal: float
@@ -335,17 +342,18 @@ class PeriodBracket(ResultProtocol):
             r = _r_of(self.upper)
             up = (f"{self.refutation.kind}: rho(Phi) >= {r:.8g}" if r is not None
                   else self.refutation.kind)
+        p = "T" if self.parameter == "period" else "mu"
         lines = two_sided_lines(
-            f"PeriodBracket ({self.system_name}; nominal period {self.nominal:.6g})",
-            "T", self.certified, self.refuted, self.certificate.kind, up, self.note)
+            f"SwitchingBracket ({self.system_name}; nominal {p} = {self.nominal:.6g})",
+            p, self.certified, self.refuted, self.certificate.kind, up, self.note)
         if self.estimate is not None:
-            lines.append(f"  float crossing        T = {self.estimate:.10g} (floating point, "
-                         "not a proof)")
+            lines.append(f"  float crossing        {p} = {self.estimate:.10g} (floating "
+                         "point, not a proof)")
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
         d = super().to_dict()
-        d.update({"parameter": "period", "nominal": self.nominal, "note": self.note,
+        d.update({"parameter": self.parameter, "nominal": self.nominal, "note": self.note,
                   "samples": self.samples,
                   "refutation": None if self.refutation is None else {
                       "kind": self.refutation.kind,
@@ -353,20 +361,96 @@ class PeriodBracket(ResultProtocol):
         return d
 
 
-def _scaled(signal: PeriodicSignal, c: float) -> PeriodicSignal:
-    return PeriodicSignal(signal.sequence, tuple(c * d for d in signal.durations))
+def _scan(family, x0: float, x_max: float, samples: int, steps, verify_mode: str, *,
+          parameter: str, name: str, signal) -> SwitchingBracket:
+    """Scan ``rho`` of ``family(x) -> (system, signal)`` from ``x0`` to ``x_max`` and certify
+    both sides of the first crossing (see the module docstring)."""
+    from .periodic import monodromy_certificate
+
+    t0 = time.perf_counter()
+    p = "T" if parameter == "period" else "mu"
+
+    def rho(x):
+        sy, sg = family(x)
+        return _rho(sy, sg.sequence, sg.durations)
+
+    r0 = rho(x0)
+    if not r0 < 1 - _MARGINAL:
+        raise CertificateError(f"{name}: not stable at the nominal {p} = {x0:g} (rho = "
+                               f"{r0:.10g}); nothing to bracket")
+    prev, cross, marginal, n_s = x0, None, None, 0
+    for x in np.geomspace(x0, x_max, samples)[1:]:
+        n_s += 1
+        r = rho(x)
+        if r > 1 + _MARGINAL:
+            cross = x
+            break
+        if r > 1 - _MARGINAL:
+            marginal = x
+            break
+        prev = x
+
+    def cert(x):
+        return monodromy_certificate(*family(x), verify_mode=verify_mode)
+
+    common = {"parameter": parameter, "nominal": x0, "samples": n_s, "system_name": name,
+              "signal": signal}
+    if cross is None:
+        note = (f"rho(Phi) < 1 at all {n_s} sampled values up to {p} = {x_max:g} (floating "
+                "point; not a proof between samples): nothing refuted")
+        if marginal is not None:
+            note = (f"from {p} = {marginal:.6g} on rho(Phi) is 1 to working precision "
+                    f"(|rho - 1| < {_MARGINAL:g}: marginal modes, e.g. the leader's, dominate), "
+                    f"so neither side can be certified there; rho(Phi) < 1 at the {n_s - 1} "
+                    "samples below (floating point): nothing refuted")
+        return SwitchingBracket(certified=prev, refuted=None, lower=cert(prev), upper=None,
+                                estimate=None, note=note, time_s=time.perf_counter() - t0,
+                                **common)
+    a, b = prev, cross
+    for _ in range(80):
+        m = 0.5 * (a + b)
+        if rho(m) < 1:
+            a = m
+        else:
+            b = m
+        if b - a <= 1e-15 * b:
+            break
+    xstar = 0.5 * (a + b)
+    tried = []
+    for d in steps:
+        try:
+            lower, upper = cert(xstar * (1 - d)), cert(xstar * (1 + d))
+        except CertificateError as exc:
+            tried.append({"d": d, "certified": False, "reason": str(exc)[:200]})
+            continue
+        if not lower.stable or upper.stable:  # pragma: no cover - float sides agree
+            tried.append({"d": d, "certified": False, "reason": "sides disagree"})
+            continue
+        tried.append({"d": d, "certified": True})
+        return SwitchingBracket(
+            certified=xstar * (1 - d), refuted=xstar * (1 + d), lower=lower, upper=upper,
+            estimate=xstar, attempts=tuple(tried), time_s=time.perf_counter() - t0,
+            note=(f"stability proved at {p}_c; between the nominal {p} and {p}_c rho(Phi) < 1 "
+                  f"at {n_s} geometric samples (floating point)"), **common)
+    raise CertificateError(f"{name}: the crossing at {p} = {xstar:.10g} could not be "
+                           f"certified on both sides (d in {list(steps)})")
+
+
+def _samples(samples) -> int:
+    return int(check_scalar(samples, name="samples", low=2))
 
 
 def bracket_period(system: SwitchedSystem, signal: PeriodicSignal, *,
                    period_max: float | None = None, samples: int = 400,
-                   steps=REFUTE_STEPS, verify_mode: str = "exact") -> PeriodBracket:
+                   steps=REFUTE_STEPS, verify_mode: str = "exact") -> SwitchingBracket:
     """Both sides of the largest period (durations scaled together) keeping ``signal`` stable.
 
     Parameters
     ----------
     system : SwitchedSystem
     signal : PeriodicSignal
-        Stable nominal signal (``rho(Phi) < 1``); its durations are scaled by ``T / T_0``.
+        Stable nominal signal (``rho(Phi) < 1``, eqs. (4.9)-(4.11)); its durations are scaled
+        by ``T / T_0``.
     period_max : float, optional
         Largest period searched (default ``10 T_0``).
     samples : int
@@ -378,15 +462,14 @@ def bracket_period(system: SwitchedSystem, signal: PeriodicSignal, *,
 
     Returns
     -------
-    PeriodBracket
+    SwitchingBracket
+        ``parameter="period"``.
 
     Raises
     ------
     CertificateError
         The nominal signal is not stable, or no pair of certificates verifies.
     """
-    from .periodic import monodromy_certificate
-
     if not isinstance(system, SwitchedSystem):
         raise InputValueError(f"expected a SwitchedSystem, got {type(system).__name__}")
     segs = _segments(signal)
@@ -394,63 +477,34 @@ def bracket_period(system: SwitchedSystem, signal: PeriodicSignal, *,
     T0 = signal.period
     period_max = 10.0 * T0 if period_max is None else check_scalar(
         period_max, name="period_max", low=T0, strict_low=True)
-    samples = int(check_scalar(samples, name="samples", low=2))
-    t0 = time.perf_counter()
 
-    def rho(c):
-        return _rho(system, signal.sequence, [c * d for d in signal.durations])
+    def family(T):
+        return system, PeriodicSignal(signal.sequence,
+                                      tuple(d * T / T0 for d in signal.durations))
 
-    if not rho(1.0) < 1:
-        raise CertificateError(f"{system.description}: not stable at the nominal period "
-                               f"{T0:g} (rho = {rho(1.0):.6g}); nothing to bracket")
-    cs = np.geomspace(1.0, period_max / T0, samples)
-    prev, cross = 1.0, None
-    n_s = 0
-    for c in cs[1:]:
-        n_s += 1
-        if rho(c) >= 1:
-            cross = c
-            break
-        prev = c
-    name = system.description
-    if cross is None:
-        lower = monodromy_certificate(system, _scaled(signal, prev), verify_mode=verify_mode)
-        return PeriodBracket(
-            certified=prev * T0, refuted=None, nominal=T0, lower=lower, upper=None,
-            estimate=None, samples=n_s,
-            note=(f"rho(Phi) < 1 at all {samples} sampled periods up to {period_max:g} "
-                  "(floating point; not a proof between samples): nothing refuted"),
-            time_s=time.perf_counter() - t0, system_name=name, signal=signal)
-    a, b = prev, cross
-    for _ in range(80):
-        m = 0.5 * (a + b)
-        if rho(m) < 1:
-            a = m
-        else:
-            b = m
-        if b - a <= 1e-15 * b:
-            break
-    cstar = 0.5 * (a + b)
-    tried = []
-    for d in steps:
-        try:
-            lower = monodromy_certificate(system, _scaled(signal, cstar * (1 - d)),
-                                          verify_mode=verify_mode)
-            upper = monodromy_certificate(system, _scaled(signal, cstar * (1 + d)),
-                                          verify_mode=verify_mode)
-        except CertificateError as exc:
-            tried.append({"d": d, "certified": False, "reason": str(exc)[:200]})
-            continue
-        if not lower.stable or upper.stable:  # pragma: no cover - float sides agree
-            tried.append({"d": d, "certified": False, "reason": "sides disagree"})
-            continue
-        tried.append({"d": d, "certified": True})
-        return PeriodBracket(
-            certified=cstar * (1 - d) * T0, refuted=cstar * (1 + d) * T0, nominal=T0,
-            lower=lower, upper=upper, estimate=cstar * T0, samples=n_s,
-            note=(f"stability proved at T_c; between the nominal period and T_c rho(Phi) < 1 "
-                  f"at {n_s} geometric samples (floating point)"),
-            time_s=time.perf_counter() - t0, system_name=name, signal=signal,
-            attempts=tuple(tried))
-    raise CertificateError(f"{name}: the period crossing at T = {cstar * T0:.10g} could not be "
-                           f"certified on both sides (d in {list(steps)})")
+    return _scan(family, T0, period_max, _samples(samples), steps, verify_mode,
+                 parameter="period", name=system.description, signal=signal)
+
+
+def bracket_switching_gain(builder, signal: PeriodicSignal, mu: float, *, mu_max: float,
+                           samples: int = 400, steps=REFUTE_STEPS,
+                           verify_mode: str = "exact") -> SwitchingBracket:
+    """Both sides of the largest coupling gain keeping periodic switching stable.
+
+    ``builder(mu)`` gives the :class:`SwitchedSystem` at gain ``mu`` (e.g.
+    ``lambda m: observer_error_system(top, G, m)``, the observer error (4.5)); ``mu`` is the
+    nominal (stable) gain, ``mu_max`` the largest one searched.  Otherwise as
+    :func:`bracket_period`; returns a :class:`SwitchingBracket` with ``parameter="gain"``.
+    """
+    if not callable(builder):
+        raise InputValueError("builder must be a callable mu -> SwitchedSystem")
+    _segments(signal)
+    mu = check_scalar(mu, name="mu", low=0.0, strict_low=True)
+    mu_max = check_scalar(mu_max, name="mu_max", low=mu, strict_low=True)
+    first = builder(mu)
+    if not isinstance(first, SwitchedSystem):
+        raise InputValueError(f"builder(mu) must give a SwitchedSystem, got "
+                              f"{type(first).__name__}")
+    return _scan(lambda m: (builder(m), signal), mu, mu_max, _samples(samples), steps,
+                 verify_mode, parameter="gain", name=f"{first.description} (gain family)",
+                 signal=signal)

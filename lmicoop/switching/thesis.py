@@ -307,6 +307,32 @@ def _thesis_loop_gains(top, feedback: str, thesis: dict) -> dict:
     return {k: thesis[k] for k in ("K1", "G", "H") if k in thesis}
 
 
+def _save_bracket(b, stem: str, out: Path) -> bool:
+    print(b.summary())
+    ok = _verify_both(b.certificate, f"{stem}_stable.json", out)
+    if b.refutation is not None:
+        ok &= _verify_both(b.refutation, f"{stem}_unstable.json", out)
+    return ok
+
+
+def _brackets_ch4(top, sig, out: Path) -> bool:
+    """Period / gain brackets of the observer error (4.5): thesis gains and the resonance."""
+    from .bracket import bracket_period, bracket_switching_gain
+    from .systems import observer_error_system
+    from .topology import PeriodicSignal
+
+    G = ch4_thesis_gains()["G"]
+    obs = observer_error_system(top, G, 1.5)
+    ok = _save_bracket(bracket_period(obs, sig, period_max=20.0), "ch4_period_thesis", out)
+    ok &= _save_bracket(bracket_switching_gain(lambda m: observer_error_system(top, G, m), sig,
+                                               1.5, mu_max=100.0), "ch4_gain_thesis", out)
+    c = averaging_counterexamples()["R_hurwitz_unstable"]
+    res = bracket_period(observer_error_system(top, c["G"], c["mu"]),
+                         PeriodicSignal.uniform(c["signal"].sequence, 1.0))
+    ok &= _save_bracket(res, "ch4_period_resonance", out) and res.refuted is not None
+    return ok
+
+
 def run_ch4_example(out_dir: Path, *, t_final: float = 120.0) -> bool:
     """Example 4.5: reproduce, design, certify (exact), verify, simulate, plot.  Returns ok."""
     from ..errors import AssumptionError
@@ -401,12 +427,17 @@ def run_ch4_example(out_dir: Path, *, t_final: float = 120.0) -> bool:
         print(f"arbitrary switching among modes 1..6 with dwell >= 1 s: {exc}")
     gc = SwitchedSystem.from_matrices({1: [[0, 1], [-10, -1]], 2: [[0, 1], [-0.1, -0.5]]},
                                       description="Geromel-Colaneri example")
-    b = minimum_dwell_time(gc, [1, 2], lo=0.05, hi=6.0)
-    print(f"Geromel & Colaneri's two-mode example: smallest certified dwell time "
-          f"{b.value:.4f} s (verified exactly); equal-dwell periodic switching is unstable up "
-          "to 2.70 s")
-    ok &= b.certificate.verification.ok
-    b.certificate.certificate.save(out / "gc_dwell_time.json")
+    b = minimum_dwell_time(gc, [1, 2], lo=0.05, hi=6.0, rtol=1e-3)
+    print("Geromel & Colaneri's two-mode example, both sides (issue 15):")
+    print(b.summary())
+    ok &= b.certificate.verification.ok and b.refutation is not None
+    ok &= _verify_both(b.certificate.certificate, "gc_dwell_time.json", out)
+    if b.refutation is not None:
+        ok &= _verify_both(b.refutation.certificate, "gc_dwell_time_refuted.json", out)
+
+    print("\n-- two-sided period and gain brackets (monodromy certificates on both sides) --")
+    prog.step("period and gain brackets")
+    ok &= _brackets_ch4(top, sig, out)
 
     print(f"\n-- simulations ({t_final:g} s) --")
     prog.step(f"simulations ({t_final:g} s)")
@@ -511,6 +542,16 @@ def run_ch5_example(out_dir: Path, *, t_final: float = 20.0) -> bool:
         print(f"sequence {nm}: rho(Phi) = {d.spectral_radius:.6f}, observer decay "
               f"{d.observer_rate:.3f}, closed loop decay {d.decay_rate:.3f} 1/s")
         ok &= _verify_both(d.certificate, f"ch5_state_{nm}.json", out)
+    print("\n-- two-sided period and gain brackets of the observer error (4.5) --")
+    prog.step("period and gain brackets")
+    from .bracket import bracket_period, bracket_switching_gain
+    from .systems import observer_error_system
+
+    G5 = ch5_thesis_gains()["G"]
+    ok &= _save_bracket(bracket_period(observer_error_system(top, G5, mu), sig,
+                                       period_max=2.0, samples=2000), "ch5_period", out)
+    ok &= _save_bracket(bracket_switching_gain(lambda m: observer_error_system(top, G5, m),
+                                               sig, mu, mu_max=5000.0), "ch5_gain", out)
     print(f"\n-- simulations ({t_final:g} s, w(0) = [1, 0, 1, 0]) --")
     prog.step(f"tracking simulations ({t_final:g} s, 1 ms delay, parameter errors, prior method)")
     res = ch5_tracking(t_final)

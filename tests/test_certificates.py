@@ -111,6 +111,16 @@ def _sw_monodromy(stable):
     return make
 
 
+def _sw_dwell_refuted():
+    """The refuted side of the Geromel-Colaneri minimum dwell time (issue 15): a periodic
+    signal with every dwell >= 2.7077 whose Floquet multiplier is proved > 1 by a margin of
+    only ~1e-6 (kind switching-monodromy-unstable, near the stability boundary)."""
+    from lmicoop.switching import refute_min_dwell
+
+    pc, _sig, _ = refute_min_dwell(_gc(), [1, 2], 2.75)
+    return pc.certificate
+
+
 def _sw_dwell():
     from lmicoop.switching import dwell_time_certificate
     from lmicoop.switching.topology import DwellTimeClass
@@ -166,6 +176,17 @@ def _delay_instability():
 
     sys = DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]])
     return delay_instability_certificate(sys, 6.18).certificate
+
+
+def _ch8_instability_block():
+    """The refuted side of the ch. 8 gain limit (issue 15): the chain's characteristic roots
+    are 4-fold, so the root is enclosed for DG 1's autonomous scalar loop, with the exact
+    equalities A_k[I, not I] = 0 (kind delay-instability, block form: exact mode only)."""
+    from lmicoop.delay.refute import delay_instability_certificate
+    from lmicoop.microgrid import chain_graph, error_system
+
+    sys = error_system(chain_graph(), 3.2, protocol="known")
+    return delay_instability_certificate(sys, 0.5, gain=3.2, block=(0,)).certificate
 
 
 def _hurwitz_segment():
@@ -231,6 +252,7 @@ SUITE = {
     "sw-monodromy-unstable": (_sw_monodromy(False), "switching-monodromy-unstable", ALL_MODES,
                               10),
     "sw-dwell-time": (_sw_dwell, "switching-dwell-time", ALL_MODES, 10),
+    "sw-dwell-refuted": (_sw_dwell_refuted, "switching-monodromy-unstable", ALL_MODES, 6),
     "sw-nonconvergence": (_sw_nonconvergence, "switching-nonconvergence", EXACT_ONLY, 10),
     "sw-averaged-R-hurwitz": (_sw_averaged_R("R_hurwitz_unstable"), "switching-averaged-R",
                               ALL_MODES, 10),
@@ -240,6 +262,7 @@ SUITE = {
     "delay-ex1-gain": (_delay_gain, "delay-max-gain", ALL_MODES, 10),
     "delay-ex1-at-h": (_delay_at_h, "delay-at-h", ALL_MODES, 10),
     "delay-ex1-instability": (_delay_instability, "delay-instability", ALL_MODES, 10),
+    "ch8-instability-block": (_ch8_instability_block, "delay-instability", EXACT_ONLY, 6),
     "ch3-hurwitz-segment": (_hurwitz_segment, "hurwitz-segment", ALL_MODES, 6),
 
 

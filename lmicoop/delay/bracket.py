@@ -248,14 +248,17 @@ def bracket_max_delay(system: DelaySystem, *, method: str = "bessel-legendre",
 def bracket_max_gain(builder, h: float, *, mu_max: float, mu_min: float | None = None,
                      method: str = "bessel-legendre", order: int | None = None,
                      max_order: int = 3, rtol: float | None = None, target_gap: float = 2e-2,
-                     margin: float | None = None, steps=REFUTE_STEPS) -> DelayBracket:
+                     margin: float | None = None, steps=REFUTE_STEPS,
+                     refute=None) -> DelayBracket:
     """Both sides of the gain margin of a family ``mu -> DelaySystem`` at delay scale ``h``.
 
     The refuted side is searched above the spectral method's gain limit
     (:func:`~lmicoop.delay.spectrum.exact_gain_margin`); the certified side is
     :func:`~lmicoop.delay.search.certify_max_gain` with that limit as ``mu_max``
     (``mu_max_is_limit=True``).  See :func:`bracket_max_delay` for the other options
-    (default ``target_gap`` 2 %).
+    (default ``target_gap`` 2 %).  ``refute(mu_star) -> (DelayInstability or None, tried)``
+    replaces the default refutation search (e.g. one that tries autonomous blocks,
+    :func:`lmicoop.microgrid.refute_gain`).
 
     Returns
     -------
@@ -276,7 +279,8 @@ def bracket_max_gain(builder, h: float, *, mu_max: float, mu_min: float | None =
     upper, tried, note = None, [], ""
     limit = mstar < mu_max
     if limit and mstar > 0:
-        upper, tried = instability_above(lambda mu: (builder(mu), h, mu), mstar, steps=steps)
+        upper, tried = (instability_above(lambda mu: (builder(mu), h, mu), mstar, steps=steps)
+                        if refute is None else refute(mstar))
         if upper is None:
             note = (f"the spectral gain limit {mstar:.8g} could not be certified unstable at "
                     f"mu* (1 + d), d in {list(steps)}")

@@ -37,7 +37,7 @@ from ..verification import expr as E
 from .systems import DelaySystem
 
 __all__ = ["DelayInstability", "delay_instability_certificate", "instability_above",
-           "REFUTE_STEPS"]
+           "autonomous_blocks", "REFUTE_STEPS"]
 
 #: relative steps above a spectral crossing tried by :func:`instability_above`
 REFUTE_STEPS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
@@ -95,6 +95,37 @@ def _up(x: float) -> float:
     return float(np.nextafter(x, np.inf))
 
 
+def autonomous_blocks(system: DelaySystem) -> list:
+    """Index sets ``I`` with ``A_k[I, not I] = 0`` for every ``k`` (exactly): the dependency
+    closure of each state, smallest first.  ``x_I`` then obeys its own delay equation, and
+    ``det Delta`` contains the factor ``det Delta_II`` (block-triangular after a permutation),
+    so a root of the block's characteristic equation is a root of the system's."""
+    mats = [np.asarray(system.A0, float), *[np.asarray(a, float) for a in system.Ad]]
+    dep = np.zeros_like(mats[0], dtype=bool)
+    for M in mats:
+        dep |= M != 0
+    out = []
+    for i in range(dep.shape[0]):
+        seen, todo = {i}, [i]
+        while todo:
+            j = todo.pop()
+            for k in np.nonzero(dep[j])[0]:
+                if int(k) not in seen:
+                    seen.add(int(k))
+                    todo.append(int(k))
+        blk = tuple(sorted(seen))
+        if blk not in out:
+            out.append(blk)
+    return sorted(out, key=len)
+
+
+def _sub_system(system: DelaySystem, block) -> DelaySystem:
+    ix = np.ix_(block, block)
+    return DelaySystem(np.asarray(system.A0, float)[ix],
+                       [np.asarray(a, float)[ix] for a in system.Ad], ratios=system.ratios,
+                       name=f"{system.name} [states {list(block)}]")
+
+
 def _pick_root(system: DelaySystem, h: float) -> complex:
     from .spectrum import rightmost_roots
 
@@ -105,7 +136,8 @@ def _pick_root(system: DelaySystem, h: float) -> complex:
 
 def delay_instability_certificate(system: DelaySystem, h: float, *, root: complex | None = None,
                                   gain: float | None = None, margin_fraction: float = 0.5,
-                                  verify_mode: str = "auto") -> DelayInstability:
+                                  verify_mode: str = "auto",
+                                  block: tuple | None = None) -> DelayInstability:
     """Certify that ``system`` is unstable at the constant delay scale ``h``.
 
     Parameters
@@ -121,6 +153,12 @@ def delay_instability_certificate(system: DelaySystem, h: float, *, root: comple
     margin_fraction : float
         The claimed margin is this fraction of the certified ``Re s`` (in ``(0, 1]``).
     verify_mode : {"auto", "exact", "fast"}
+    block : tuple of int, optional
+        An autonomous block ``I`` (:func:`autonomous_blocks`: ``A_k[I, not I] = 0``): the root
+        is enclosed for the block's characteristic matrix ``Delta_II`` (a factor of
+        ``det Delta``), and the certificate adds the exact equalities ``A_k[I, not I] = 0``
+        (decided in exact mode).  This certifies roots that are multiple for the whole system
+        but simple for the block (e.g. a chain of identical scalar loops).
 
     Returns
     -------
@@ -141,6 +179,18 @@ def delay_instability_certificate(system: DelaySystem, h: float, *, root: comple
     h = check_scalar(h, name="h", low=0.0)
     frac = check_scalar(margin_fraction, name="margin_fraction", low=0.0, high=1.0,
                         strict_low=True)
+    full = system
+    if block is not None:
+        n = system.A0.shape[0]
+        block = tuple(sorted({int(i) for i in block}))
+        if not block or block[0] < 0 or block[-1] >= n:
+            raise InputValueError(f"block must list state indices in 0..{n - 1}")
+        rest = [i for i in range(n) if i not in block]
+        for M in (system.A0, *system.Ad):
+            if rest and np.any(np.asarray(M, float)[np.ix_(block, rest)] != 0):
+                raise InputValueError(f"states {list(block)} are not an autonomous block "
+                                      "(A_k[I, not I] != 0)")
+        system = _sub_system(system, block)
     s0 = _pick_root(system, h) if root is None else complex(root)
     if not s0.real > 0:
         raise CertificateError(f"{system.name}: no characteristic root with Re s > 0 at h = "
@@ -161,13 +211,23 @@ def delay_instability_certificate(system: DelaySystem, h: float, *, root: comple
     w = 1e-9 * (1.0 + abs(s))
     box = (_down(rl - min(w, 0.5 * rl)), _up(rh + w), _down(il - w), _up(ih + w))
     margin = _down(frac * rl)
-    names = [f"A{k}" for k in range(len(mats_f))]
-    mats = {nm: np.asarray(a, float) for nm, a in zip(names, mats_f)}
+    full_f = [full.A0, *full.Ad]
+    names = [f"A{k}" for k in range(len(full_f))]
+    mats = {nm: np.asarray(a, float) for nm, a in zip(names, full_f)}
     mats["h"] = np.array([[h]])
     mats["box"] = np.array([[box[0], box[1]], [box[2], box[3]]])
     tau_trees = [E.scale(number_str(float(r)), E.mat("h")) for r in system.ratios]
-    con = Constraint("characteristic_root",
-                     E.delay_char([E.mat(nm) for nm in names], tau_trees, E.mat("box")),
+    a_trees = [E.mat(nm) for nm in names]
+    extra = ()
+    if block is not None:
+        rest = [i for i in range(full.A0.shape[0]) if i not in block]
+        a_trees = [{"op": "select", "arg": t, "rows": list(block), "cols": list(block)}
+                   for t in a_trees]
+        extra = tuple(Constraint(f"autonomous_block_{nm}", {"op": "select", "arg": E.mat(nm),
+                                                             "rows": list(block),
+                                                             "cols": rest}, "norm<=", "0")
+                      for nm in names if rest)
+    con = Constraint("characteristic_root", E.delay_char(a_trees, tau_trees, E.mat("box")),
                      "root", number_str(margin))
     g = "" if gain is None else f" (gain {gain:.10g})"
     claim = Claim(
@@ -180,9 +240,13 @@ def delay_instability_certificate(system: DelaySystem, h: float, *, root: comple
         statement=(f"{system.name}{g} at h = {h:.12g}: det(s I - A0 - sum_k A_k exp(-s r_k h)) "
                    "= 0 for some s in the stored box with Re s >= margin > 0, so "
                    "x(t) = Re(exp(s t) v) is a solution growing like exp(margin t): the system "
-                   "is unstable at this h")[:2000],
-        constraints=(con,))
-    problem = {"system": _system_dict(system), "h": float(h).hex(),
+                   "is unstable at this h"
+                   + ("" if block is None else
+                      f" (the root is one of the block of states {list(block)}: "
+                      "A_k[I, not I] = 0 exactly, so det Delta_II divides det Delta)"))[:2000],
+        constraints=(con, *extra))
+    problem = {"system": _system_dict(full), "h": float(h).hex(),
+               "block": None if block is None else list(block),
                "gain": None if gain is None else float(gain).hex(),
                "root_estimate": [float(s0.real).hex(), float(s0.imag).hex()]}
     provenance = {"generator": "lmicoop.delay.refute",
@@ -195,19 +259,21 @@ def delay_instability_certificate(system: DelaySystem, h: float, *, root: comple
     if not ver.ok:
         raise CertificateError(f"the delay-instability certificate of {system.name!r} at h = "
                                f"{h:.10g} does not verify ({', '.join(ver.failed)})")
-    cm = ver["delay_unstable"].constraints[0].certified_margin
+    cm = next(c for c in ver["delay_unstable"].constraints
+              if c.name == "characteristic_root").certified_margin
     growth = float(Fraction(cm)) if cm is not None else margin
     return DelayInstability(h=float(h), gain=gain, root=s, box=box, growth=_down(growth),
-                            certificate=cert, verification=ver, system_name=system.name)
+                            certificate=cert, verification=ver, system_name=full.name)
 
 
 def instability_above(system_at, x_star: float, *, steps=REFUTE_STEPS, h: float | None = None,
-                      verify_mode: str = "auto"):
+                      verify_mode: str = "auto", block: tuple | None = None):
     """The first ``x = x_star (1 + d)`` (``d`` in ``steps``) at which instability is certified.
 
     ``system_at(x)`` gives ``(system, h, gain)``: for a delay search ``x`` is ``h``, for a gain
     search the gain.  Returns ``(DelayInstability, tried)`` with the list of points tried;
-    the result is None when no point could be certified.
+    the result is None when no point could be certified.  ``block``: an autonomous block
+    (see :func:`delay_instability_certificate`).
     """
     tried = []
     for d in steps:
@@ -216,7 +282,8 @@ def instability_above(system_at, x_star: float, *, steps=REFUTE_STEPS, h: float 
             break
         system, hh, gain = system_at(x)
         try:
-            res = delay_instability_certificate(system, hh, gain=gain, verify_mode=verify_mode)
+            res = delay_instability_certificate(system, hh, gain=gain, verify_mode=verify_mode,
+                                                block=block)
         except CertificateError as exc:
             tried.append({"x": x, "certified": False, "reason": str(exc)[:200]})
             continue

@@ -13,7 +13,7 @@
 Modules: :mod:`~lmicoop.microgrid.params` (8.59), :mod:`~lmicoop.microgrid.comm`
 (graph, delay table), :mod:`~lmicoop.microgrid.linear` (error systems (8.25),
 (8.48)), :mod:`~lmicoop.microgrid.bounds` ((8.43), (8.58)),
-:mod:`~lmicoop.microgrid.certify` (LK certificates, exact limits),
+:mod:`~lmicoop.microgrid.certify` (LK certificates, exact limits, two-sided ``bracket_mu``),
 :mod:`~lmicoop.microgrid.positive` (LP certificates of positive delay systems),
 :mod:`~lmicoop.microgrid.network` (large-signal model (8.2)-(8.19)),
 :mod:`~lmicoop.microgrid.plots`, :mod:`~lmicoop.microgrid.thesis` (the ch. 8 example,
@@ -33,6 +33,7 @@ from .bounds import (
     thesis_bounds_ch8,
 )
 from .certify import (
+    bracket_mu,
     certify_mu,
     certify_tau,
     exact_mu_limit,
@@ -41,6 +42,7 @@ from .certify import (
     lk_certificate_file,
     positive_certificate,
     positive_certificate_file,
+    refute_gain,
     yorke_mu_limit,
 )
 from .comm import DelayTable, chain_graph, check_communication, table_8_1
@@ -64,11 +66,13 @@ from .positive import (
 __all__ = [
     "DGParams", "DelayTable", "FREQUENCY_LAWS", "Line", "LinearTrajectory", "Load",
     "MicrogridModel", "MicrogridParams", "MicrogridTrajectory", "PRINTED", "PROTOCOLS",
-    "PositiveCertificate", "SecondaryControl", "ThesisBoundsCh8", "c0_839", "c1_854",
+    "PositiveCertificate", "SecondaryControl", "ThesisBoundsCh8", "bracket_mu", "c0_839",
+    "c1_854",
     "certify_mu", "certify_positive", "certify_tau", "chain_graph", "check_communication",
     "degrees", "error_system", "exact_mu_limit", "exact_tau_limit", "graph_tie_claim",
     "lk_certificate_file", "lyapunov_P", "mu_bar_843", "mu_bar_858", "positive_certificate",
-    "positive_certificate_file", "positive_claims", "positive_decay_rate", "sigma_H",
+    "positive_certificate_file", "positive_claims", "positive_decay_rate", "refute_gain",
+    "sigma_H",
     "sign_violations", "simulate_linear", "simulate_microgrid", "table_8_1",
     "thesis_bounds_ch8", "thesis_microgrid", "yorke_mu_limit",
 ]

@@ -13,6 +13,8 @@
   asymptotically stable for every delay in ``[0, tau_bar]`` iff
   ``mu d_i tau_bar < 3/2`` (Myshkis 1949; Yorke, J. Differential Equations 7, 1970;
   the constant 3/2 cannot be improved).
+* :func:`bracket_mu` -- both sides of the gain limit (issue 15): the LK certificate and a
+  rigorously enclosed characteristic root with ``Re s > 0`` just above the exact limit.
 * :func:`positive_certificate` -- for the unknown-delay protocol (8.46), the LP
   certificate of :mod:`lmicoop.microgrid.positive` (any ``mu > 0``, any bounded delay).
 * :func:`lk_certificate_file`, :func:`positive_certificate_file` -- the
@@ -38,6 +40,8 @@ from .linear import error_system
 from .positive import PositiveCertificate, certify_positive
 
 __all__ = [
+    "bracket_mu",
+    "refute_gain",
     "certify_mu",
     "certify_tau",
     "exact_mu_limit",
@@ -244,3 +248,103 @@ class BoundsRow:
     ours: str
     exact: str
     note: str = ""
+
+
+def refute_gain(builder, tau_bar: float, mu_star: float):
+    """A rigorously enclosed characteristic root with ``Re s > 0`` at ``mu`` just above
+    ``mu_star`` (constant delays ``tau_bar``): the whole error system first, then its
+    autonomous blocks (:func:`lmicoop.delay.refute.autonomous_blocks`; for the chain (8.60)
+    every characteristic root is 4-fold, the scalar loop of DG 1 gives a simple one).
+    Returns ``(DelayInstability or None, tried)``."""
+    from ..delay.refute import autonomous_blocks, instability_above
+
+    upper, tried = instability_above(lambda mu: (builder(mu), tau_bar, mu), mu_star)
+    if upper is not None:
+        return upper, tried
+    for blk in autonomous_blocks(builder(mu_star))[:4]:
+        if len(blk) == builder(mu_star).A0.shape[0]:
+            continue
+        upper, t2 = instability_above(lambda mu: (builder(mu), tau_bar, mu), mu_star,
+                                      block=blk)
+        tried += [dict(t, block=list(blk)) for t in t2]
+        if upper is not None:
+            return upper, tried
+    return None, tried
+
+
+def bracket_mu(
+    graph: Digraph,
+    tau_bar: float,
+    *,
+    protocol: str = "known",
+    variation: str = "constant",
+    groups="per-link",
+    target_gap: float = 2e-2,
+    max_order: int = 3,
+    lower: dl.DelayBound | None = None,
+) -> dl.DelayBracket:
+    """Both sides of the gain limit ``mu`` at delay bound ``tau_bar`` (issue 15).
+
+    * ``variation="constant"`` (every delay equal to ``tau_bar``):
+      :func:`lmicoop.delay.bracket_max_gain` -- an LK certificate (Bessel-Legendre, order
+      raised up to ``max_order`` until the gap is within ``target_gap``) and a characteristic
+      root with ``Re s > 0`` enclosed rigorously just above the exact limit (kind
+      ``delay-instability``).
+    * ``variation="fast"`` (any ``tau_ij(t) in [0, tau_bar]``): the certified side is
+      :func:`certify_mu` (LK Jensen); the refuted side is the constant-delay instability
+      above :func:`exact_mu_limit` -- constant delays ``tau_bar`` belong to the class, so the
+      class is unstable there.  The sharp time-varying limit (the 3/2 rule of
+      :func:`yorke_mu_limit` for acyclic graphs) lies in between; no certificate refutes it.
+    * ``protocol="unknown"``: the error system is a positive delay system, stable for every
+      ``mu > 0`` and every bounded delay (:func:`positive_certificate`); nothing can be
+      refuted, ``refuted`` is None and the note says so.
+
+    ``lower``: an LK bound already computed for this graph, ``tau_bar``, protocol and
+    variation (e.g. by :func:`certify_mu`); it is used as the certified side as it is (no LK
+    search, no order raising).
+
+    Returns
+    -------
+    DelayBracket
+        ``parameter="gain"``, ``h = tau_bar``; ``certified <= true <= refuted``.
+    """
+    import time
+
+    check_communication(graph)
+    tau_bar = check_scalar(tau_bar, name="tau_bar", low=0.0, strict_low=True)
+    if variation not in ("constant", "fast"):
+        raise InputValueError(f"variation must be 'constant' or 'fast', got {variation!r}")
+
+    def builder(mu):
+        return error_system(graph, mu, protocol=protocol, groups=groups)
+
+    t0 = time.perf_counter()
+    lim = exact_mu_limit(graph, tau_bar, protocol=protocol, groups=groups)
+    if lower is None and protocol == "known" and variation == "constant" and math.isfinite(lim):
+        return dl.bracket_max_gain(builder, tau_bar, mu_max=2.0 * lim, target_gap=target_gap,
+                                   max_order=max_order,
+                                   refute=lambda m: refute_gain(builder, tau_bar, m))
+    lo = lower if lower is not None else certify_mu(
+        graph, tau_bar, protocol=protocol, variation=variation,
+        method="jensen" if variation == "fast" else "bessel-legendre", groups=groups)
+    upper, tried, note = None, [], ""
+    if math.isfinite(lim):
+        upper, tried = refute_gain(builder, tau_bar, lim)
+        note = ("" if variation == "constant" else
+                "refuted with constant delays tau = tau_bar, a member of the class "
+                f"tau_ij(t) in [0, {tau_bar:g}]")
+        y = yorke_mu_limit(graph, tau_bar) if variation == "fast" else None
+        if y is not None:
+            note += (f"; the sharp time-varying limit {y:.6g} (3/2 rule) lies in between and "
+                     "is not refuted by a certificate")
+        if upper is None:
+            note = f"the constant-delay limit {lim:.8g} could not be certified unstable"
+    else:
+        note = ("positive delay system: stable for every mu > 0 and every bounded delay "
+                "(LP certificate, positive_certificate, kind microgrid-positive-delay); "
+                "nothing to refute")
+    return dl.DelayBracket(
+        parameter="gain", certified=lo.value, refuted=None if upper is None else upper.gain,
+        lower=lo, upper=upper, estimate=float(lim), attempts=tuple({"refutation": t}
+                                                                    for t in tried),
+        note=note, time_s=time.perf_counter() - t0, system_name=lo.system_name, h=tau_bar)

@@ -147,6 +147,28 @@ def _print_table(res, tau_bar, mu):
         print("  " + " | ".join(str(c).ljust(k) for c, k in zip(r, w)))
 
 
+def _brackets(g, res, out: Path) -> bool:
+    """The bounds table's LK bounds with their refuted sides (``bracket_mu``, ``lower=``)."""
+    from ..certificate import Certificate
+    from .certify import bracket_mu
+
+    ok = True
+    for key, var, proto in (("lk_known", "fast", "known"),
+                            ("lk_known_const", "constant", "known"),
+                            ("lk_unknown", "fast", "unknown")):
+        b = bracket_mu(g, TAU_BAR, protocol=proto, variation=var, lower=res[key])
+        print(f"{proto}-delay protocol, {var} delays:")
+        print(b.summary())
+        if b.refutation is not None:
+            path = b.refutation.save(out / f"ch8_refuted_{proto}_{var}.json")
+            rep = Certificate.load(path).verify(mode="exact")
+            print(f"  {path.name}: exact {'VERIFIED' if rep.ok else 'FAILED'}")
+            ok = ok and rep.ok and b.certified <= b.refuted
+        else:
+            ok = ok and proto == "unknown"
+    return ok
+
+
 def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
     """Section 8.4 end to end: bounds table, certificates (exact and fast), linearized and
     large-signal simulations with plots.  Prints a report; returns overall success.
@@ -210,6 +232,10 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
             print(f"  ERROR: {key} = {v} is not below the limit {lim}")
             sound = False
     ok = ok and sound
+
+    print("\n-- both sides of the gain limit (issue 15): certified <= true <= refuted --")
+    prog.step("two-sided gain limits (refutation: a characteristic root in Re s > 0)")
+    ok = ok and _brackets(g, res, out)
 
     # ---------------------------------------------------------------- certificates
     print("\n-- certificates (verified without any solver, exact and fast mode) --")

@@ -126,6 +126,8 @@ class DelayBracket(ResultProtocol):
             g = self.gap
             lines.append(f"  {lo} <= true {p} <= {hi}   gap {100 * g:.3g} %"
                          if g is not None else f"  {lo} <= true {p} <= {hi}")
+            if self.note:
+                lines.append(f"  note: {self.note}")
         else:
             lines.append(f"  refuted (unstable)    none: {self.note}")
         if self.estimate is not None:

@@ -19,6 +19,7 @@ Modules: :mod:`~lmicoop.delay.systems` (delay systems; observer error (7.4), pre
 :mod:`~lmicoop.delay.search` (the certified searches ``certify_*``),
 :mod:`~lmicoop.delay.refute` (instability certificates: a verified root with ``Re s > 0``),
 :mod:`~lmicoop.delay.bracket` (two-sided margins ``certified <= true <= refuted``),
+:mod:`~lmicoop.delay.crossing` (the exact margin's crossing ``(omega, h)``, verified),
 :mod:`~lmicoop.delay.synthesis` (delay-aware design: ``mu`` and a phase-advance coupling
 ``exp(S theta)`` chosen for a delay range, ``lc.delay.design``),
 :mod:`~lmicoop.delay.spectrum` (exact delay margins, characteristic roots),
@@ -62,6 +63,7 @@ from .closed_forms import (
     thesis_example_ch7,
 )
 from .cost import choose_spec, estimate_cost
+from .crossing import CrossingEnclosure, margin_crossing
 from .decouple import (
     AgentDecoupling,
     agent_decoupling,
@@ -105,6 +107,7 @@ __all__ = [
     "DelayDesign", "coupled_error_system", "design",
     "BracketReport", "DelayBracket", "DelayInstability", "bracket_max_delay",
     "bracket_max_gain", "delay_instability_certificate", "instability_above",
+    "CrossingEnclosure", "margin_crossing",
     "Crossing", "D_bar_711", "DelayBound", "DelayNetwork", "DelaySystem", "DelayTrajectory",
     "DelayWindows", "METHODS", "WindowBound", "certify_windows", "choose_spec", "estimate_cost",
     "network_links",

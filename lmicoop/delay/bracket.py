@@ -56,6 +56,9 @@ class DelayBracket(ResultProtocol):
     estimate : float or None
         The floating-point margin of the spectral method (not a proof; inf when no loss of
         stability was found).
+    info : dict
+        ``"crossing"``: the :class:`~lmicoop.delay.crossing.CrossingEnclosure` of the exact
+        margin (delay brackets), verified where the crossing is simple.
     attempts : tuple of dict
         Every LK search run (method, order, rtol, value, gap) and the refutation points tried.
     note : str
@@ -130,14 +133,19 @@ class DelayBracket(ResultProtocol):
                 lines.append(f"  note: {self.note}")
         else:
             lines.append(f"  refuted (unstable)    none: {self.note}")
-        if self.estimate is not None:
+        cr = self.info.get("crossing")
+        if cr is not None:
+            lines.append(f"  exact margin          {cr.describe()}")
+        elif self.estimate is not None:
             lines.append(f"  spectral estimate     {p} = {self.estimate:.8g} (floating point, "
                          "not a proof)")
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
         d = super().to_dict()
+        cr = self.info.get("crossing")
         d.update({"parameter": self.parameter, "note": self.note, "h": self.h,
+                  "crossing": None if cr is None else cr.to_dict(),
                   "refutation": None if self.refutation is None else {
                       "kind": self.refutation.kind,
                       "sha256": self.refutation.to_dict()["sha256"]},
@@ -224,7 +232,10 @@ def bracket_max_delay(system: DelaySystem, *, method: str = "bessel-legendre",
     tg = _check_gap(target_gap)
     rt = _rtol(rtol, tg)
     t0 = time.perf_counter()
+    from .crossing import margin_crossing
+
     hstar = exact_delay_margin(system, h_max=h_max)
+    crossing = margin_crossing(system, hstar)
     upper, tried, note = None, [], ""
     if math.isfinite(hstar) and hstar > 0:
         upper, tried = instability_above(lambda h: (system, h, None), hstar, steps=steps)
@@ -244,7 +255,8 @@ def bracket_max_delay(system: DelaySystem, *, method: str = "bessel-legendre",
     return DelayBracket(parameter="h", certified=lo.value,
                         refuted=None if upper is None else upper.h, lower=lo, upper=upper,
                         estimate=float(hstar), attempts=tuple(attempts), note=note,
-                        time_s=time.perf_counter() - t0, system_name=system.name)
+                        time_s=time.perf_counter() - t0, system_name=system.name,
+                        info={} if crossing is None else {"crossing": crossing})
 
 
 def bracket_max_gain(builder, h: float, *, mu_max: float, mu_min: float | None = None,

@@ -306,6 +306,12 @@ def _two_sided(out: Path, stem: str, system_at, exact, rows, unit: str) -> bool:
           f"{100 * (hi - best.value) / best.value:.3g} % (stable: {best.method}{order}; "
           f"unstable: root {res.root.real:.3g}{res.root.imag:+.5g}j, {path.name}: "
           f"{'VERIFIED' if rep.ok else 'FAILED'})")
+    if unit == "h":
+        from .crossing import margin_crossing
+
+        cr = margin_crossing(system_at(exact)[0], exact)
+        if cr is not None:
+            print(f"  exact margin: {cr.describe()}")
     return rep.ok
 
 

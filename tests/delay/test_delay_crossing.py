@@ -43,13 +43,29 @@ def test_bracket_shows_the_verified_margin_between_its_sides():
     assert "exact margin" in br.summary() and br.to_dict()["crossing"]["verified"]
 
 
-def test_multiple_root_falls_back_to_floating_point():
-    """The chain (8.60): every root is 4-fold (H has the single eigenvalue 1), the Jacobian
-    is singular and the crossing is reported as the floating-point value, labelled so."""
+def test_multiple_root_verified_on_an_autonomous_block():
+    """The chain (8.60): every root of the whole system is 4-fold (H has the single
+    eigenvalue 1) and the Krawczyk test fails on it; DG 1's scalar loop (an autonomous
+    block) holds the same crossing as a simple root and is verified."""
     sys = mg.error_system(mg.chain_graph(), 1.0, protocol="known")
+    mats, ratios = _exact(sys)
+    c = margin_crossing(sys)
+    assert enclose_crossing(mats, ratios, c.omega, c.h) is None
+    assert c.verified and c.part == (0,)
+    a, b = c.h_interval
+    assert a <= math.pi / 2 <= b
+
+
+def test_multiple_root_falls_back_to_floating_point():
+    """Ch. 7 observer error (mu = 0.06, common delay): identical agents make the crossing
+    multiple in each decoupled part; the floating-point margin is reported, labelled so."""
+    from lmicoop.delay.closed_forms import thesis_example_ch6
+
+    sys = thesis_example_ch6().observer_error(0.06, delays="common")
     c = margin_crossing(sys)
     assert not c.verified and c.label == "floating point" and c.h_interval is None
-    assert c.h == pytest.approx(math.pi / 2, rel=1e-9) and "multiple" in c.reason
+    assert c.h == pytest.approx(exact_delay_margin(sys)) and "multiple" in c.reason
+    assert "floating point" in c.describe()
 
 
 def test_no_crossing_and_a_poor_guess():

@@ -122,6 +122,48 @@ class BracketReport:
         return "\n".join(out)
 
 
+def two_sided_gap(certified, refuted) -> float | None:
+    """``|refuted - certified| / min(certified, refuted)`` (None when a side is missing)."""
+    if certified is None or refuted is None or min(certified, refuted) <= 0:
+        return None
+    return abs(refuted - certified) / min(certified, refuted)
+
+
+class TwoSided:
+    """Mixin of the two-sided results (issue 15): ``lower`` (the certified side, with a
+    ``.certificate``) and ``upper`` (the refuted side or None), ``certified`` / ``refuted``
+    values; gives ``gap``, ``certificate``, ``refutation``, ``certificates`` and a
+    ``verify`` that re-checks both (:class:`BracketReport`)."""
+
+    @property
+    def gap(self) -> float | None:
+        """``|refuted - certified| / min(certified, refuted)`` (None when a side is missing)."""
+        return two_sided_gap(self.certified, self.refuted)
+
+    @property
+    def certificate(self):
+        """The certificate of the certified (stable) side."""
+        return self.lower.certificate
+
+    @property
+    def refutation(self):
+        """The certificate of the refuted (unstable) side, or None."""
+        return None if self.upper is None else self.upper.certificate
+
+    @property
+    def certificates(self) -> tuple:
+        return tuple(c for c in (self.certificate, self.refutation) if c is not None)
+
+    def verify(self, mode: str = "auto") -> BracketReport:
+        """Re-check both certificates from their stored data (no solver)."""
+        from .errors import CertificateError
+
+        if self.certificate is None:
+            raise CertificateError("nothing was certified: the bracket has no stable side")
+        up = None if self.refutation is None else self.refutation.verify(mode=mode)
+        return BracketReport(self.certificate.verify(mode=mode), up)
+
+
 @dataclass(frozen=True)
 class SummaryTable:
     """A table of headline numbers, our certified value beside the thesis's and the exact one.

@@ -29,7 +29,7 @@ import time
 from dataclasses import dataclass, field
 
 from ..errors import InputValueError
-from ..results import BracketReport, ResultProtocol
+from ..results import BracketReport, ResultProtocol, TwoSided
 from ..validation import check_scalar
 from .bound import DelayBound
 from .refute import REFUTE_STEPS, DelayInstability, instability_above
@@ -39,7 +39,7 @@ __all__ = ["DelayBracket", "BracketReport", "bracket_max_delay", "bracket_max_ga
 
 
 @dataclass(frozen=True, eq=False)
-class DelayBracket(ResultProtocol):
+class DelayBracket(TwoSided, ResultProtocol):
     """``certified <= true <= refuted``: both sides of a delay (or gain) margin, each proved.
 
     Attributes
@@ -81,36 +81,6 @@ class DelayBracket(ResultProtocol):
 
     _SUMMARY = (("certified (stable)", "certified"), ("refuted (unstable)", "refuted"),
                 ("gap", "gap"), ("spectral estimate", "estimate"))
-
-    @property
-    def gap(self) -> float | None:
-        """``(refuted - certified) / certified`` (None when a side is missing)."""
-        if self.certified is None or self.refuted is None or self.certified <= 0:
-            return None
-        return (self.refuted - self.certified) / self.certified
-
-    @property
-    def certificate(self):
-        """The certificate of the certified (stable) side."""
-        return self.lower.certificate
-
-    @property
-    def refutation(self):
-        """The certificate of the refuted (unstable) side, or None."""
-        return None if self.upper is None else self.upper.certificate
-
-    @property
-    def certificates(self) -> tuple:
-        return tuple(c for c in (self.certificate, self.refutation) if c is not None)
-
-    def verify(self, mode: str = "auto") -> BracketReport:
-        """Re-check both certificates from their stored data (no solver)."""
-        from ..errors import CertificateError
-
-        if self.certificate is None:
-            raise CertificateError("nothing was certified: the bracket has no stable side")
-        up = None if self.refutation is None else self.refutation.verify(mode=mode)
-        return BracketReport(self.certificate.verify(mode=mode), up)
 
     def summary(self) -> str:
         """``certified <= true <= refuted`` with the gap and both certificates."""

@@ -46,13 +46,13 @@ import numpy as np
 from scipy.linalg import expm
 
 from ..errors import CertificateError, InputValueError
-from ..results import BracketReport, ResultProtocol
+from ..results import ResultProtocol, TwoSided, two_sided_gap
 from ..validation import check_scalar
 from .systems import SwitchedSystem, _segments, _spectral_radius
 from .topology import PeriodicSignal
 
 __all__ = ["SwitchingBracket", "bracket_period", "bracket_switching_gain", "refute_min_dwell",
-           "refute_max_dwell", "REFUTE_STEPS", "two_sided_gap"]
+           "refute_max_dwell", "REFUTE_STEPS"]
 
 #: relative steps from a certified value (or a float crossing) tried for a refutation
 REFUTE_STEPS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
@@ -62,13 +62,6 @@ _DWELL_MOVES = (1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0)
 _EXCESS = (1e-6, 1e-5, 1e-4, 1e-3)
 #: ``|rho - 1|`` below which a float spectral radius counts as 1 (no certificate either way)
 _MARGINAL = 1e-8
-
-
-def two_sided_gap(certified, refuted) -> float | None:
-    """``|refuted - certified| / min(certified, refuted)`` (None when a side is missing)."""
-    if certified is None or refuted is None or min(certified, refuted) <= 0:
-        return None
-    return abs(refuted - certified) / min(certified, refuted)
 
 
 # ---------------------------------------------------------------------------
@@ -277,7 +270,7 @@ def signal_text(signal: PeriodicSignal, pc) -> str:
 # ---------------------------------------------------------------------------
 
 @dataclass(frozen=True, eq=False)
-class SwitchingBracket(ResultProtocol):
+class SwitchingBracket(TwoSided, ResultProtocol):
     """``certified <= true <= refuted`` for the period or the gain of periodic switching.
 
     Attributes
@@ -314,27 +307,6 @@ class SwitchingBracket(ResultProtocol):
 
     _SUMMARY = (("certified (stable)", "certified"), ("refuted (unstable)", "refuted"),
                 ("gap", "gap"), ("float crossing", "estimate"))
-
-    @property
-    def gap(self) -> float | None:
-        return two_sided_gap(self.certified, self.refuted)
-
-    @property
-    def certificate(self):
-        return self.lower.certificate
-
-    @property
-    def refutation(self):
-        return None if self.upper is None else self.upper.certificate
-
-    @property
-    def certificates(self) -> tuple:
-        return tuple(c for c in (self.certificate, self.refutation) if c is not None)
-
-    def verify(self, mode: str = "auto") -> BracketReport:
-        """Re-check both certificates from their stored data (no solver)."""
-        up = None if self.refutation is None else self.refutation.verify(mode=mode)
-        return BracketReport(self.certificate.verify(mode=mode), up)
 
     def summary(self) -> str:
         up = None

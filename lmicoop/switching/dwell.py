@@ -417,7 +417,7 @@ class DwellBisection:
     @property
     def gap(self) -> float | None:
         """``|refuted - certified| / min(certified, refuted)`` (None without a refuted side)."""
-        from .bracket import two_sided_gap
+        from ..results import two_sided_gap
 
         return two_sided_gap(self.value, self.refuted)
 

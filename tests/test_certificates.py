@@ -189,6 +189,14 @@ def _ch8_instability_block():
     return delay_instability_certificate(sys, 0.5, gain=3.2, block=(0,)).certificate
 
 
+def _matrix_instability():
+    """An eigenvalue 0.1 + 1j of an unstable spiral, enclosed (kind matrix-instability: the
+    delay-free case of delay_char)."""
+    from lmicoop.delay.refute import matrix_instability_certificate
+
+    return matrix_instability_certificate([[0.1, 1.0], [-1.0, 0.1]]).certificate
+
+
 def _hurwitz_segment():
     """Ch. 3, thesis output-feedback loop of agent 1 along (3.27): the exact margin 13.985."""
     from lmicoop.robust.internal_model import internal_model
@@ -263,6 +271,7 @@ SUITE = {
     "delay-ex1-at-h": (_delay_at_h, "delay-at-h", ALL_MODES, 10),
     "delay-ex1-instability": (_delay_instability, "delay-instability", ALL_MODES, 10),
     "ch8-instability-block": (_ch8_instability_block, "delay-instability", EXACT_ONLY, 6),
+    "matrix-instability": (_matrix_instability, "matrix-instability", ALL_MODES, 10),
     "ch3-hurwitz-segment": (_hurwitz_segment, "hurwitz-segment", ALL_MODES, 6),
 
 
@@ -705,7 +714,10 @@ def _special_true_by_floats(con, env, res):
         for _ in range(60):
             D = s * np.eye(n) - mats[0] - sum(A * np.exp(-s * t) for A, t in zip(mats[1:], taus))
             Dp = np.eye(n) + sum(t * A * np.exp(-s * t) for A, t in zip(mats[1:], taus))
-            s = s - 1.0 / np.trace(np.linalg.solve(D, Dp))
+            try:
+                s = s - 1.0 / np.trace(np.linalg.solve(D, Dp))
+            except np.linalg.LinAlgError:  # Newton landed exactly on the root
+                break
         slack = 1e-7 * (1 + abs(s))
         assert rl - slack <= s.real <= rh + slack and il - slack <= s.imag <= ih + slack, s
         assert s.real >= float(parse_number(con.margin)) - slack, (s, con.margin)

@@ -72,7 +72,12 @@ from .decouple import (
 )
 from .lk import METHODS, delay_lmi_program, evaluate_expr
 from .network import DelayNetwork, network_links
-from .refute import DelayInstability, delay_instability_certificate, instability_above
+from .refute import (
+    DelayInstability,
+    delay_instability_certificate,
+    instability_above,
+    matrix_instability_certificate,
+)
 from .search import certify_delay, certify_max_delay, certify_max_gain
 from .simulate import DelayTrajectory, simulate_delay
 from .spectrum import (
@@ -107,7 +112,7 @@ __all__ = [
     "DelayDesign", "coupled_error_system", "design",
     "BracketReport", "DelayBracket", "DelayInstability", "bracket_max_delay",
     "bracket_max_gain", "delay_instability_certificate", "instability_above",
-    "CrossingEnclosure", "margin_crossing",
+    "CrossingEnclosure", "margin_crossing", "matrix_instability_certificate",
     "Crossing", "D_bar_711", "DelayBound", "DelayNetwork", "DelaySystem", "DelayTrajectory",
     "DelayWindows", "METHODS", "WindowBound", "certify_windows", "choose_spec", "estimate_cost",
     "network_links",

@@ -37,7 +37,7 @@ from ..verification import expr as E
 from .systems import DelaySystem
 
 __all__ = ["DelayInstability", "delay_instability_certificate", "instability_above",
-           "autonomous_blocks", "REFUTE_STEPS"]
+           "autonomous_blocks", "matrix_instability_certificate", "REFUTE_STEPS"]
 
 #: relative steps above a spectral crossing tried by :func:`instability_above`
 REFUTE_STEPS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
@@ -126,6 +126,19 @@ def _sub_system(system: DelaySystem, block) -> DelaySystem:
                        name=f"{system.name} [states {list(block)}]")
 
 
+def _box_and_margin(enc, frac: float, what: str):
+    """``(s, box, margin)`` from a Krawczyk enclosure: the stored box (the enclosure widened
+    by ``1e-9 (1 + |s|)``, never across ``Re s = 0``) and the claimed margin."""
+    rl, rh, il, ih = (float(x) for x in enc)
+    if not rl > 0:
+        raise CertificateError(f"{what} is not certified in Re s > 0 (Re s in [{rl:.3g}, "
+                               f"{rh:.3g}])")
+    s = complex(0.5 * (rl + rh), 0.5 * (il + ih))
+    w = 1e-9 * (1.0 + abs(s))
+    box = (_down(rl - min(w, 0.5 * rl)), _up(rh + w), _down(il - w), _up(ih + w))
+    return s, box, _down(frac * rl)
+
+
 def _pick_root(system: DelaySystem, h: float) -> complex:
     from .spectrum import rightmost_roots
 
@@ -203,14 +216,8 @@ def delay_instability_certificate(system: DelaySystem, h: float, *, root: comple
     if enc is None:
         raise CertificateError(f"{system.name}: the Krawczyk test fails at h = {h:.10g} near "
                                f"s = {s0:.6g} (multiple or ill-conditioned root?)")
-    rl, rh, il, ih = (float(x) for x in enc)
-    if not rl > 0:
-        raise CertificateError(f"{system.name}: the enclosed root at h = {h:.10g} is not "
-                               f"certified in Re s > 0 (Re s in [{rl:.3g}, {rh:.3g}])")
-    s = complex(0.5 * (rl + rh), 0.5 * (il + ih))
-    w = 1e-9 * (1.0 + abs(s))
-    box = (_down(rl - min(w, 0.5 * rl)), _up(rh + w), _down(il - w), _up(ih + w))
-    margin = _down(frac * rl)
+    s, box, margin = _box_and_margin(enc, frac, f"{system.name}: the enclosed root at h = "
+                                                f"{h:.10g}")
     full_f = [full.A0, *full.Ad]
     names = [f"A{k}" for k in range(len(full_f))]
     mats = {nm: np.asarray(a, float) for nm, a in zip(names, full_f)}
@@ -290,3 +297,83 @@ def instability_above(system_at, x_star: float, *, steps=REFUTE_STEPS, h: float 
         tried.append({"x": x, "certified": True, "growth": res.growth})
         return res, tried
     return None, tried
+
+
+def matrix_instability_certificate(A, *, name: str = "x' = A x", margin_fraction: float = 0.5,
+                                   verify_mode: str = "auto",
+                                   problem: dict | None = None) -> DelayInstability:
+    """Certify that ``x' = A x`` is unstable: an eigenvalue with ``Re s > 0``, enclosed
+    rigorously (kind ``matrix-instability``).
+
+    The delay-free case of :func:`delay_instability_certificate` (op ``delay_char`` with no
+    delay term: ``det(s I - A) = 0`` for some ``s`` in the stored box with
+    ``Re s >= margin > 0``), decided by the same Krawczyk / exclusion code
+    (:mod:`lmicoop.verification.roots`).  For static, robust or microgrid closed loops at a
+    parameter just beyond a certified one.
+
+    Parameters
+    ----------
+    A : array_like, square
+    name : str
+        Recorded in the title and statement.
+    margin_fraction : float
+        The claimed margin is this fraction of the certified ``Re s``.
+    verify_mode : {"auto", "exact", "fast"}
+    problem : dict, optional
+        Extra data recorded in the certificate's problem section.
+
+    Returns
+    -------
+    DelayInstability
+        ``h = 0``; the certificate has kind ``matrix-instability``.
+
+    Raises
+    ------
+    CertificateError
+        No eigenvalue with ``Re s > 0``, a multiple one (Krawczyk fails), or no verification.
+    """
+    from ..certificate import Certificate
+    from ..validation import check_matrix
+    from ..verification.roots import enclose_delay_root
+
+    A = check_matrix(A, name="A", square=True, allow_empty=False)
+    frac = check_scalar(margin_fraction, name="margin_fraction", low=0.0, high=1.0,
+                        strict_low=True)
+    ev = np.linalg.eigvals(A)
+    s0 = max(ev, key=lambda z: (round(z.real, 12), z.imag))
+    s0 = complex(s0.real, abs(s0.imag))
+    if not s0.real > 0:
+        raise CertificateError(f"{name}: no eigenvalue with Re s > 0 (rightmost {s0:.6g}); "
+                               "nothing to certify as unstable")
+    enc = enclose_delay_root([_exact(A)], [], s0)
+    if enc is None:
+        raise CertificateError(f"{name}: the Krawczyk test fails near s = {s0:.6g} (multiple "
+                               "or ill-conditioned eigenvalue?)")
+    s, box, margin = _box_and_margin(enc, frac, f"{name}: the enclosed eigenvalue")
+    mats = {"A": np.asarray(A, float), "box": np.array([[box[0], box[1]], [box[2], box[3]]])}
+    con = Constraint("eigenvalue", E.delay_char([E.mat("A")], [], E.mat("box")), "root",
+                     number_str(margin))
+    claim = Claim(
+        name="matrix_unstable",
+        reference="eigenvalue enclosure: Krawczyk (1969) / Moore (1977) in ball arithmetic",
+        kind="instability", values={"re_s": s.real, "im_s": s.imag, "growth_rate": margin},
+        statement=(f"{name}: det(s I - A) = 0 for some s in the stored box with Re s >= "
+                   "margin > 0, so x(t) = Re(exp(s t) v) is a solution growing like "
+                   "exp(margin t): the system is unstable")[:2000],
+        constraints=(con,))
+    cert = Certificate.build(
+        kind="matrix-instability", title=f"{name}: unstable (an eigenvalue in Re s > 0)"[:500],
+        matrices=mats, claims=[claim],
+        problem={"n": int(A.shape[0]), "root_estimate": [float(s0.real).hex(),
+                                                         float(s0.imag).hex()],
+                 **(problem or {})},
+        provenance={"generator": "lmicoop.delay.refute.matrix_instability_certificate",
+                    "method": "numpy eigenvalues, Krawczyk enclosure (python-flint acb)"})
+    ver = cert.verify(mode=verify_mode)
+    if not ver.ok:
+        raise CertificateError(f"the matrix-instability certificate of {name!r} does not "
+                               f"verify ({', '.join(ver.failed)})")
+    cm = ver["matrix_unstable"].constraints[0].certified_margin
+    growth = float(Fraction(cm)) if cm is not None else margin
+    return DelayInstability(h=0.0, gain=None, root=s, box=box, growth=_down(growth),
+                            certificate=cert, verification=ver, system_name=name)

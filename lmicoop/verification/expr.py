@@ -496,9 +496,9 @@ def _special_shape(node: dict, op: str, sub_shape, ctx: str, path: str) -> tuple
         scalar(node["hi"], "hi")
         return n, n
     A, tau = node["A"], node["tau"]
-    if not isinstance(A, list) or len(A) < 2 or not isinstance(tau, list) \
-            or len(tau) != len(A) - 1:
-        raise _fail(ctx, path, "'delay_char': A must list A0, A1, ..., AK (K >= 1) and tau "
+    if not isinstance(A, list) or len(A) < 1 or not isinstance(tau, list) \
+            or len(tau) != len(A) - 1:  # K = 0: det(sI - A0), an eigenvalue (matrix-instability)
+        raise _fail(ctx, path, "'delay_char': A must list A0, A1, ..., AK (K >= 0) and tau "
                                "the K delays")
     sizes = {square(a, f"A[{i}]") for i, a in enumerate(A)}
     if len(sizes) != 1:

@@ -181,7 +181,7 @@ def _delay_instability():
 def _ch8_instability_block():
     """The refuted side of the ch. 8 gain limit (issue 15): the chain's characteristic roots
     are 4-fold, so the root is enclosed for DG 1's autonomous scalar loop, with the exact
-    equalities A_k[I, not I] = 0 (kind delay-instability, block form: exact mode only)."""
+    equalities A_k[I, not I] = 0 (kind delay-instability-block: exact mode only)."""
     from lmicoop.delay.refute import delay_instability_certificate
     from lmicoop.microgrid import chain_graph, error_system
 
@@ -270,7 +270,8 @@ SUITE = {
     "delay-ex1-gain": (_delay_gain, "delay-max-gain", ALL_MODES, 10),
     "delay-ex1-at-h": (_delay_at_h, "delay-at-h", ALL_MODES, 10),
     "delay-ex1-instability": (_delay_instability, "delay-instability", ALL_MODES, 10),
-    "ch8-instability-block": (_ch8_instability_block, "delay-instability", EXACT_ONLY, 6),
+    "ch8-instability-block": (_ch8_instability_block, "delay-instability-block", EXACT_ONLY,
+                              6),
     "matrix-instability": (_matrix_instability, "matrix-instability", ALL_MODES, 10),
     "ch3-hurwitz-segment": (_hurwitz_segment, "hurwitz-segment", ALL_MODES, 6),
 

@@ -18,7 +18,8 @@ import pytest
 from lmicoop.cli import EXAMPLES, main
 
 #: kinds whose claims only exact arithmetic decides: expected exit code per verify flag
-EXPECTED = {"switching-nonconvergence": {"--exact": 0, "--fast": 5, "": 0}}
+EXPECTED = {"switching-nonconvergence": {"--exact": 0, "--fast": 5, "": 0},
+            "delay-instability-block": {"--exact": 0, "--fast": 5, "": 0}}
 DEFAULT = {"--exact": 0, "--fast": 0, "": 0}
 #: measured wall time of each example here (2 cores shared): ch2 7 s, ch3 18 s, ch4 26 s,
 #: ch5 27 s, ch6 87 s, ch7 219 s, ch8 119 s

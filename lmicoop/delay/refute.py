@@ -170,8 +170,9 @@ def delay_instability_certificate(system: DelaySystem, h: float, *, root: comple
         An autonomous block ``I`` (:func:`autonomous_blocks`: ``A_k[I, not I] = 0``): the root
         is enclosed for the block's characteristic matrix ``Delta_II`` (a factor of
         ``det Delta``), and the certificate adds the exact equalities ``A_k[I, not I] = 0``
-        (decided in exact mode).  This certifies roots that are multiple for the whole system
-        but simple for the block (e.g. a chain of identical scalar loops).
+        (decided in exact mode only: kind ``delay-instability-block``).  This certifies roots
+        that are multiple for the whole system but simple for the block (e.g. a chain of
+        identical scalar loops).
 
     Returns
     -------
@@ -260,7 +261,8 @@ def delay_instability_certificate(system: DelaySystem, h: float, *, root: comple
                   "method": "spectral collocation + Newton (rightmost_roots), Krawczyk "
                             "enclosure (python-flint acb, lmicoop.verification.roots)"}
     title = f"{system.name}: unstable at h = {h:.10g}{g} (a characteristic root in Re s > 0)"
-    cert = Certificate.build(kind="delay-instability", title=title[:500], matrices=mats,
+    kind = "delay-instability" if block is None else "delay-instability-block"
+    cert = Certificate.build(kind=kind, title=title[:500], matrices=mats,
                              claims=[claim], problem=problem, provenance=provenance)
     ver = cert.verify(mode=verify_mode)
     if not ver.ok:

@@ -289,7 +289,8 @@ def bracket_mu(
       :func:`lmicoop.delay.bracket_max_gain` -- an LK certificate (Bessel-Legendre, order
       raised up to ``max_order`` until the gap is within ``target_gap``) and a characteristic
       root with ``Re s > 0`` enclosed rigorously just above the exact limit (kind
-      ``delay-instability``).
+      ``delay-instability``, or ``delay-instability-block`` on an autonomous block when the
+      root is multiple: :func:`refute_gain`).
     * ``variation="fast"`` (any ``tau_ij(t) in [0, tau_bar]``): the certified side is
       :func:`certify_mu` (LK Jensen); the refuted side is the constant-delay instability
       above :func:`exact_mu_limit` -- constant delays ``tau_bar`` belong to the class, so the

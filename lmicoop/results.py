@@ -98,6 +98,73 @@ class ResultProtocol:
 
 
 @dataclass(frozen=True)
+class BracketReport:
+    """Verification of both sides of a two-sided result (issue 15), each certificate
+    re-checked: ``lower`` the certified (stable) side, ``upper`` the refuted (unstable) side
+    or None, ``beyond`` a proof that no instability exists beyond the certified value (None
+    when there is none).  Used by :class:`lmicoop.delay.DelayBracket` and the switching
+    brackets (:mod:`lmicoop.switching.bracket`)."""
+
+    lower: object
+    upper: object | None
+    beyond: object | None = None
+
+    @property
+    def ok(self) -> bool:
+        return all(r is None or r.ok for r in (self.lower, self.upper, self.beyond))
+
+    def summary(self) -> str:
+        out = ["-- certified side (stable) --", self.lower.summary()]
+        if self.upper is not None:
+            out += ["-- refuted side (unstable) --", self.upper.summary()]
+        if self.beyond is not None:
+            out += ["-- no instability beyond (stable) --", self.beyond.summary()]
+        return "\n".join(out)
+
+
+def two_sided_gap(certified, refuted) -> float | None:
+    """``|refuted - certified| / min(certified, refuted)`` (None when a side is missing)."""
+    if certified is None or refuted is None or min(certified, refuted) <= 0:
+        return None
+    return abs(refuted - certified) / min(certified, refuted)
+
+
+class TwoSided:
+    """Mixin of the two-sided results (issue 15): ``lower`` (the certified side, with a
+    ``.certificate``) and ``upper`` (the refuted side or None), ``certified`` / ``refuted``
+    values; gives ``gap``, ``certificate``, ``refutation``, ``certificates`` and a
+    ``verify`` that re-checks both (:class:`BracketReport`)."""
+
+    @property
+    def gap(self) -> float | None:
+        """``|refuted - certified| / min(certified, refuted)`` (None when a side is missing)."""
+        return two_sided_gap(self.certified, self.refuted)
+
+    @property
+    def certificate(self):
+        """The certificate of the certified (stable) side."""
+        return self.lower.certificate
+
+    @property
+    def refutation(self):
+        """The certificate of the refuted (unstable) side, or None."""
+        return None if self.upper is None else self.upper.certificate
+
+    @property
+    def certificates(self) -> tuple:
+        return tuple(c for c in (self.certificate, self.refutation) if c is not None)
+
+    def verify(self, mode: str = "auto") -> BracketReport:
+        """Re-check both certificates from their stored data (no solver)."""
+        from .errors import CertificateError
+
+        if self.certificate is None:
+            raise CertificateError("nothing was certified: the bracket has no stable side")
+        up = None if self.refutation is None else self.refutation.verify(mode=mode)
+        return BracketReport(self.certificate.verify(mode=mode), up)
+
+
+@dataclass(frozen=True)
 class SummaryTable:
     """A table of headline numbers, our certified value beside the thesis's and the exact one.
 

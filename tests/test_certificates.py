@@ -111,6 +111,16 @@ def _sw_monodromy(stable):
     return make
 
 
+def _sw_dwell_refuted():
+    """The refuted side of the Geromel-Colaneri minimum dwell time (issue 15): a periodic
+    signal with every dwell >= 2.7077 whose Floquet multiplier is proved > 1 by a margin of
+    only ~1e-6 (kind switching-monodromy-unstable, near the stability boundary)."""
+    from lmicoop.switching import refute_min_dwell
+
+    pc, _sig, _ = refute_min_dwell(_gc(), [1, 2], 2.75)
+    return pc.certificate
+
+
 def _sw_dwell():
     from lmicoop.switching import dwell_time_certificate
     from lmicoop.switching.topology import DwellTimeClass
@@ -187,6 +197,25 @@ def _delay_sweep():
     return certify_max_delay_sweep(sys, backoff=1e-2, progress=False).certificate
 
 
+def _ch8_instability_block():
+    """The refuted side of the ch. 8 gain limit (issue 15): the chain's characteristic roots
+    are 4-fold, so the root is enclosed for DG 1's autonomous scalar loop, with the exact
+    equalities A_k[I, not I] = 0 (kind delay-instability-block: exact mode only)."""
+    from lmicoop.delay.refute import delay_instability_certificate
+    from lmicoop.microgrid import chain_graph, error_system
+
+    sys = error_system(chain_graph(), 3.2, protocol="known")
+    return delay_instability_certificate(sys, 0.5, gain=3.2, block=(0,)).certificate
+
+
+def _matrix_instability():
+    """An eigenvalue 0.1 + 1j of an unstable spiral, enclosed (kind matrix-instability: the
+    delay-free case of delay_char)."""
+    from lmicoop.delay.refute import matrix_instability_certificate
+
+    return matrix_instability_certificate([[0.1, 1.0], [-1.0, 0.1]]).certificate
+
+
 def _hurwitz_segment():
     """Ch. 3, thesis output-feedback loop of agent 1 along (3.27): the exact margin 13.985."""
     from lmicoop.robust.internal_model import internal_model
@@ -250,6 +279,7 @@ SUITE = {
     "sw-monodromy-unstable": (_sw_monodromy(False), "switching-monodromy-unstable", ALL_MODES,
                               10),
     "sw-dwell-time": (_sw_dwell, "switching-dwell-time", ALL_MODES, 10),
+    "sw-dwell-refuted": (_sw_dwell_refuted, "switching-monodromy-unstable", ALL_MODES, 6),
     "sw-nonconvergence": (_sw_nonconvergence, "switching-nonconvergence", EXACT_ONLY, 10),
     "sw-averaged-R-hurwitz": (_sw_averaged_R("R_hurwitz_unstable"), "switching-averaged-R",
                               ALL_MODES, 10),
@@ -261,6 +291,9 @@ SUITE = {
     "delay-ex1-instability": (_delay_instability, "delay-instability", ALL_MODES, 10),
     "delay-sweep": (_delay_sweep, "delay-sweep-max-h", ALL_MODES, 6),
     "delay-ex1-decay": (_delay_decay, "delay-decay", ALL_MODES, 10),
+    "ch8-instability-block": (_ch8_instability_block, "delay-instability-block", EXACT_ONLY,
+                              6),
+    "matrix-instability": (_matrix_instability, "matrix-instability", ALL_MODES, 10),
     "ch3-hurwitz-segment": (_hurwitz_segment, "hurwitz-segment", ALL_MODES, 6),
 
 
@@ -703,7 +736,10 @@ def _special_true_by_floats(con, env, res):
         for _ in range(60):
             D = s * np.eye(n) - mats[0] - sum(A * np.exp(-s * t) for A, t in zip(mats[1:], taus))
             Dp = np.eye(n) + sum(t * A * np.exp(-s * t) for A, t in zip(mats[1:], taus))
-            s = s - 1.0 / np.trace(np.linalg.solve(D, Dp))
+            try:
+                s = s - 1.0 / np.trace(np.linalg.solve(D, Dp))
+            except np.linalg.LinAlgError:  # Newton landed exactly on the root
+                break
         slack = 1e-7 * (1 + abs(s))
         assert rl - slack <= s.real <= rh + slack and il - slack <= s.imag <= ih + slack, s
         assert s.real >= float(parse_number(con.margin)) - slack, (s, con.margin)

@@ -19,6 +19,7 @@ Modules: :mod:`~lmicoop.delay.systems` (delay systems; observer error (7.4), pre
 :mod:`~lmicoop.delay.search` (the certified searches ``certify_*``),
 :mod:`~lmicoop.delay.refute` (instability certificates: a verified root with ``Re s > 0``),
 :mod:`~lmicoop.delay.bracket` (two-sided margins ``certified <= true <= refuted``),
+:mod:`~lmicoop.delay.crossing` (the exact margin's crossing ``(omega, h)``, verified),
 :mod:`~lmicoop.delay.synthesis` (delay-aware design: ``mu`` and a phase-advance coupling
 ``exp(S theta)`` chosen for a delay range, ``lc.delay.design``),
 :mod:`~lmicoop.delay.decay` (certified decay rates at constant delays, kind
@@ -65,6 +66,7 @@ from .closed_forms import (
     thesis_example_ch7,
 )
 from .cost import choose_spec, estimate_cost
+from .crossing import CrossingEnclosure, margin_crossing
 from .decay import (
     DecayRate,
     DelayAtRate,
@@ -83,7 +85,12 @@ from .decouple import (
 )
 from .lk import METHODS, delay_lmi_program, evaluate_expr
 from .network import DelayNetwork, network_links
-from .refute import DelayInstability, delay_instability_certificate, instability_above
+from .refute import (
+    DelayInstability,
+    delay_instability_certificate,
+    instability_above,
+    matrix_instability_certificate,
+)
 from .search import certify_delay, certify_max_delay, certify_max_gain
 from .simulate import DelayTrajectory, simulate_delay
 from .spectrum import (
@@ -123,6 +130,7 @@ __all__ = [
     "TradeoffFront", "tradeoff", "tradeoff_from_file",
     "BracketReport", "DelayBracket", "DelayInstability", "bracket_max_delay",
     "bracket_max_gain", "delay_instability_certificate", "instability_above",
+    "CrossingEnclosure", "margin_crossing", "matrix_instability_certificate",
     "Crossing", "D_bar_711", "DelayBound", "DelayNetwork", "DelaySystem", "DelayTrajectory",
     "DelayWindows", "METHODS", "WindowBound", "certify_windows", "choose_spec", "estimate_cost",
     "network_links",

@@ -29,7 +29,7 @@ import time
 from dataclasses import dataclass, field
 
 from ..errors import InputValueError
-from ..results import ResultProtocol
+from ..results import BracketReport, ResultProtocol, TwoSided
 from ..validation import check_scalar
 from .bound import DelayBound
 from .refute import REFUTE_STEPS, DelayInstability, instability_above
@@ -38,26 +38,8 @@ from .systems import DelaySystem
 __all__ = ["DelayBracket", "BracketReport", "bracket_max_delay", "bracket_max_gain"]
 
 
-@dataclass(frozen=True)
-class BracketReport:
-    """Verification of both sides of a :class:`DelayBracket` (each certificate re-checked)."""
-
-    lower: object
-    upper: object | None
-
-    @property
-    def ok(self) -> bool:
-        return self.lower.ok and (self.upper is None or self.upper.ok)
-
-    def summary(self) -> str:
-        out = ["-- certified side (stable) --", self.lower.summary()]
-        if self.upper is not None:
-            out += ["-- refuted side (unstable) --", self.upper.summary()]
-        return "\n".join(out)
-
-
 @dataclass(frozen=True, eq=False)
-class DelayBracket(ResultProtocol):
+class DelayBracket(TwoSided, ResultProtocol):
     """``certified <= true <= refuted``: both sides of a delay (or gain) margin, each proved.
 
     Attributes
@@ -74,6 +56,9 @@ class DelayBracket(ResultProtocol):
     estimate : float or None
         The floating-point margin of the spectral method (not a proof; inf when no loss of
         stability was found).
+    info : dict
+        ``"crossing"``: the :class:`~lmicoop.delay.crossing.CrossingEnclosure` of the exact
+        margin (delay brackets), verified where the crossing is simple.
     attempts : tuple of dict
         Every LK search run (method, order, rtol, value, gap) and the refutation points tried.
     note : str
@@ -97,36 +82,6 @@ class DelayBracket(ResultProtocol):
     _SUMMARY = (("certified (stable)", "certified"), ("refuted (unstable)", "refuted"),
                 ("gap", "gap"), ("spectral estimate", "estimate"))
 
-    @property
-    def gap(self) -> float | None:
-        """``(refuted - certified) / certified`` (None when a side is missing)."""
-        if self.certified is None or self.refuted is None or self.certified <= 0:
-            return None
-        return (self.refuted - self.certified) / self.certified
-
-    @property
-    def certificate(self):
-        """The certificate of the certified (stable) side."""
-        return self.lower.certificate
-
-    @property
-    def refutation(self):
-        """The certificate of the refuted (unstable) side, or None."""
-        return None if self.upper is None else self.upper.certificate
-
-    @property
-    def certificates(self) -> tuple:
-        return tuple(c for c in (self.certificate, self.refutation) if c is not None)
-
-    def verify(self, mode: str = "auto") -> BracketReport:
-        """Re-check both certificates from their stored data (no solver)."""
-        from ..errors import CertificateError
-
-        if self.certificate is None:
-            raise CertificateError("nothing was certified: the bracket has no stable side")
-        up = None if self.refutation is None else self.refutation.verify(mode=mode)
-        return BracketReport(self.certificate.verify(mode=mode), up)
-
     def summary(self) -> str:
         """``certified <= true <= refuted`` with the gap and both certificates."""
         p = "h" if self.parameter == "h" else "mu"
@@ -144,16 +99,23 @@ class DelayBracket(ResultProtocol):
             g = self.gap
             lines.append(f"  {lo} <= true {p} <= {hi}   gap {100 * g:.3g} %"
                          if g is not None else f"  {lo} <= true {p} <= {hi}")
+            if self.note:
+                lines.append(f"  note: {self.note}")
         else:
             lines.append(f"  refuted (unstable)    none: {self.note}")
-        if self.estimate is not None:
+        cr = self.info.get("crossing")
+        if cr is not None:
+            lines.append(f"  exact margin          {cr.describe()}")
+        elif self.estimate is not None:
             lines.append(f"  spectral estimate     {p} = {self.estimate:.8g} (floating point, "
                          "not a proof)")
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
         d = super().to_dict()
+        cr = self.info.get("crossing")
         d.update({"parameter": self.parameter, "note": self.note, "h": self.h,
+                  "crossing": None if cr is None else cr.to_dict(),
                   "refutation": None if self.refutation is None else {
                       "kind": self.refutation.kind,
                       "sha256": self.refutation.to_dict()["sha256"]},
@@ -214,9 +176,11 @@ def bracket_max_delay(system: DelaySystem, *, method: str = "bessel-legendre",
     Parameters
     ----------
     system : DelaySystem
-    method : {"bessel-legendre", "wirtinger", "jensen", "auto"}
+    method : {"bessel-legendre", "wirtinger", "jensen", "auto", "frequency-sweep"}
         LK method of the certified side; Bessel–Legendre orders are raised from ``order``
-        (default 2) to ``max_order`` until ``gap <= target_gap``.
+        (default 2) to ``max_order`` until ``gap <= target_gap``.  ``"frequency-sweep"``:
+        the rigorous sweep of :mod:`lmicoop.delay.sweep` (any size; back-off
+        ``target_gap / 2``).
     rtol : float, optional
         Bracket of the LK search (default ``min(target_gap / 3, 1e-3)``).
     target_gap : float
@@ -240,7 +204,10 @@ def bracket_max_delay(system: DelaySystem, *, method: str = "bessel-legendre",
     tg = _check_gap(target_gap)
     rt = _rtol(rtol, tg)
     t0 = time.perf_counter()
+    from .crossing import margin_crossing
+
     hstar = exact_delay_margin(system, h_max=h_max)
+    crossing = margin_crossing(system, hstar)
     upper, tried, note = None, [], ""
     if math.isfinite(hstar) and hstar > 0:
         upper, tried = instability_above(lambda h: (system, h, None), hstar, steps=steps)
@@ -252,28 +219,40 @@ def bracket_max_delay(system: DelaySystem, *, method: str = "bessel-legendre",
                 f"{'for any h' if h_max is None else f'up to h = {h_max:g}'}: stability may be "
                 "delay-independent; nothing refuted")
     attempts = [{"refutation": t} for t in tried]
-    lo = _climb_orders(
-        lambda N: certify_max_delay(system, variation="constant", method=method, order=N,
-                                    rtol=rt, margin=margin,
-                                    h_max=None if math.isfinite(hstar) else h_max),
-        upper, None if upper is None else upper.h, method, order, max_order, rt, tg, attempts)
+
+    def certify(N):
+        if method == "frequency-sweep":  # constant delays at any size, gap ~ the back-off
+            from .sweep import certify_max_delay_sweep
+
+            return certify_max_delay_sweep(system, backoff=tg / 2, progress=False,
+                                           h_max=100.0 if h_max is None else h_max)
+        return certify_max_delay(system, variation="constant", method=method, order=N,
+                                 rtol=rt, margin=margin,
+                                 h_max=None if math.isfinite(hstar) else h_max)
+
+    lo = _climb_orders(certify, upper, None if upper is None else upper.h, method, order,
+                       max_order, rt, tg, attempts)
     return DelayBracket(parameter="h", certified=lo.value,
                         refuted=None if upper is None else upper.h, lower=lo, upper=upper,
                         estimate=float(hstar), attempts=tuple(attempts), note=note,
-                        time_s=time.perf_counter() - t0, system_name=system.name)
+                        time_s=time.perf_counter() - t0, system_name=system.name,
+                        info={} if crossing is None else {"crossing": crossing})
 
 
 def bracket_max_gain(builder, h: float, *, mu_max: float, mu_min: float | None = None,
                      method: str = "bessel-legendre", order: int | None = None,
                      max_order: int = 3, rtol: float | None = None, target_gap: float = 2e-2,
-                     margin: float | None = None, steps=REFUTE_STEPS) -> DelayBracket:
+                     margin: float | None = None, steps=REFUTE_STEPS,
+                     refute=None) -> DelayBracket:
     """Both sides of the gain margin of a family ``mu -> DelaySystem`` at delay scale ``h``.
 
     The refuted side is searched above the spectral method's gain limit
     (:func:`~lmicoop.delay.spectrum.exact_gain_margin`); the certified side is
     :func:`~lmicoop.delay.search.certify_max_gain` with that limit as ``mu_max``
     (``mu_max_is_limit=True``).  See :func:`bracket_max_delay` for the other options
-    (default ``target_gap`` 2 %).
+    (default ``target_gap`` 2 %).  ``refute(mu_star) -> (DelayInstability or None, tried)``
+    replaces the default refutation search (e.g. one that tries autonomous blocks,
+    :func:`lmicoop.microgrid.refute_gain`).
 
     Returns
     -------
@@ -294,7 +273,8 @@ def bracket_max_gain(builder, h: float, *, mu_max: float, mu_min: float | None =
     upper, tried, note = None, [], ""
     limit = mstar < mu_max
     if limit and mstar > 0:
-        upper, tried = instability_above(lambda mu: (builder(mu), h, mu), mstar, steps=steps)
+        upper, tried = (instability_above(lambda mu: (builder(mu), h, mu), mstar, steps=steps)
+                        if refute is None else refute(mstar))
         if upper is None:
             note = (f"the spectral gain limit {mstar:.8g} could not be certified unstable at "
                     f"mu* (1 + d), d in {list(steps)}")

@@ -164,3 +164,12 @@ def test_certify_max_delay_dispatches_to_the_sweep(ex1):
         certify_max_delay(EX1, method="frequency-sweep", variation="fast")
     with pytest.raises(lc.InputValueError, match="no h_lo"):
         certify_max_delay(EX1, method="frequency-sweep", h_lo=1.0)
+
+
+def test_bracket_with_the_sweep_meets_the_gap():
+    from lmicoop.delay import bracket_max_delay
+
+    br = bracket_max_delay(_hetero3(), method="frequency-sweep")
+    assert br.certified < br.refuted and br.gap <= 1e-3
+    assert br.lower.certificate.kind == "delay-sweep-max-h"
+    assert br.upper.certificate.kind == "delay-instability"

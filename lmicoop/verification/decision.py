@@ -282,29 +282,31 @@ def _pow2(k: int) -> Fraction:
     return Fraction(1 << k) if k >= 0 else Fraction(1, 1 << (-k))
 
 
-def _sqrt_up(q: Fraction) -> Fraction:
-    """Rational upper bound of sqrt(q) (relative excess < 2^-60)."""
-    if q <= 0:
-        return Fraction(0)
+def _isqrt_scaled(q: Fraction) -> tuple[int, int, bool]:
+    """``(r, d, exact)`` with ``r = floor(sqrt(q) d)`` for ``q > 0`` and a power-of-two
+    multiple ``d`` of q's denominator that keeps about 65 significant bits."""
     a, b = q.numerator, q.denominator
     x = a * b
     t = max(0, (130 - x.bit_length()) // 2 + 1)
     x <<= 2 * t
     r = math.isqrt(x)
-    if r * r != x:
-        r += 1
-    return Fraction(r, b << t)
+    return r, b << t, r * r == x
+
+
+def _sqrt_up(q: Fraction) -> Fraction:
+    """Rational upper bound of sqrt(q) (relative excess < 2^-60)."""
+    if q <= 0:
+        return Fraction(0)
+    r, d, exact = _isqrt_scaled(q)
+    return Fraction(r if exact else r + 1, d)
 
 
 def _sqrt_down(q: Fraction) -> Fraction:
     """Rational lower bound of sqrt(q)."""
     if q <= 0:
         return Fraction(0)
-    a, b = q.numerator, q.denominator
-    x = a * b
-    t = max(0, (130 - x.bit_length()) // 2 + 1)
-    r = math.isqrt(x << (2 * t))
-    return Fraction(r, b << t)
+    r, d, _exact = _isqrt_scaled(q)
+    return Fraction(r, d)
 
 
 def _frac(x: float) -> Fraction:

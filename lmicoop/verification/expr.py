@@ -189,16 +189,19 @@ def matmul(*args: dict) -> dict:
     return {"op": "matmul", "args": list(args)}
 
 
-def scale(q: Fraction | int | str, a: dict) -> dict:
-    """Node for ``q * a``; ``q`` a Fraction, int or number string (kept exact)."""
+def _number_string(q: Fraction | int | float | str) -> str:
+    """The exact number string of ``q`` (a number string is validated and kept as is)."""
     if isinstance(q, str):
         parse_number(q)
-        factor = q
-    elif isinstance(q, float):
-        factor = _nb.format_float(q)
-    else:
-        factor = format_fraction(q)
-    return {"op": "scale", "factor": factor, "arg": a}
+        return q
+    if isinstance(q, float):
+        return _nb.format_float(q)
+    return format_fraction(q)
+
+
+def scale(q: Fraction | int | str, a: dict) -> dict:
+    """Node for ``q * a``; ``q`` a Fraction, int or number string (kept exact)."""
+    return {"op": "scale", "factor": _number_string(q), "arg": a}
 
 
 def T(a: dict) -> dict:  # noqa: N802 - mathematical notation
@@ -228,14 +231,7 @@ def block(rows: Sequence[Sequence[dict]]) -> dict:
 
 def expm(a: dict, t: Fraction | int | str = 1) -> dict:
     """[switching] Node for the matrix exponential ``expm(t a)`` (``t`` kept exact)."""
-    if isinstance(t, str):
-        parse_number(t)
-        ts = t
-    elif isinstance(t, float):
-        ts = _nb.format_float(t)
-    else:
-        ts = format_fraction(t)
-    return {"op": "expm", "arg": a, "t": ts}
+    return {"op": "expm", "arg": a, "t": _number_string(t)}
 
 
 def delay_char(A: Sequence[dict], tau: Sequence[dict], box: dict) -> dict:
@@ -288,6 +284,16 @@ def _fmt_path(path: str) -> str:
 
 def _fail(ctx: str, path: str, msg: str) -> CertificateFormatError:
     return CertificateFormatError(f"{ctx}: node {_fmt_path(path)}: {msg}")
+
+
+def _check_number_field(node: dict, key: str, ctx: str, path: str) -> None:
+    """``node[key]`` must be a valid number string (``scale``'s factor, ``expm``'s t)."""
+    if not isinstance(node[key], str):
+        raise _fail(ctx, path, f"'{key}' must be a number string")
+    try:
+        parse_number(node[key])
+    except CertificateFormatError as exc:
+        raise _fail(ctx, path, f"{key}: {exc}") from None
 
 
 def _join(path: str, part: str) -> str:
@@ -390,12 +396,7 @@ def _shape(
             raise _fail(ctx, path, f"'expm' needs a square argument, got ({r}, {c})")
         if r > MAX_EXPM_DIM:
             raise _fail(ctx, path, f"'expm' argument of order {r} exceeds {MAX_EXPM_DIM}")
-        if not isinstance(node["t"], str):
-            raise _fail(ctx, path, "'t' must be a number string")
-        try:
-            parse_number(node["t"])
-        except CertificateFormatError as exc:
-            raise _fail(ctx, path, f"t: {exc}") from None
+        _check_number_field(node, "t", ctx, path)
         return r, c
     if op in ("neg", "T", "sym"):
         r, c = sub_shape(node["arg"], "arg")
@@ -405,13 +406,7 @@ def _shape(
             raise _fail(ctx, path, f"'sym' needs a square argument, got ({r}, {c})")
         return r, c
     if op == "scale":
-        f = node["factor"]
-        if not isinstance(f, str):
-            raise _fail(ctx, path, "'factor' must be a number string")
-        try:
-            parse_number(f)
-        except CertificateFormatError as exc:
-            raise _fail(ctx, path, f"factor: {exc}") from None
+        _check_number_field(node, "factor", ctx, path)
         return sub_shape(node["arg"], "arg")
     if op in ("add", "sub"):
         args = _node_list(node, ctx, path)

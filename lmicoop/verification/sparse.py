@@ -71,7 +71,7 @@ from lmicoop.verification import expr_float as _exf
 from lmicoop.verification import numbers as _nb
 
 from .exact_matrix import ExactMatrix
-from .numbers import parse_number, parse_ratio
+from .numbers import parse_ratio
 
 __all__ = [
     "EXTRA_OPS", "ALL_OPS", "SparseExact", "encode_sparse", "decode_sparse", "infer_shape_sparse",
@@ -349,13 +349,7 @@ def infer_shape_sparse(tree: Any, shapes: Mapping[str, tuple[int, int]], *,
                 return r, r
             return r, c
         if op == "scale":
-            f = node["factor"]
-            if not isinstance(f, str):
-                raise _fail(context, path, "'factor' must be a number string")
-            try:
-                parse_number(f)
-            except CertificateFormatError as exc:
-                raise _fail(context, path, f"factor: {exc}") from None
+            _ex._check_number_field(node, "factor", context, path)
             return sub(node["arg"], "arg")
         if op in ("add", "sub"):
             shs = args_of(1 if op == "add" else 2, None if op == "add" else 2)

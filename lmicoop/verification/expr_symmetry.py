@@ -64,20 +64,23 @@ def _sym_sum(args: list, names: frozenset[str]) -> bool:
 
 
 def _sym(node: Any, names: frozenset[str]) -> bool:
+    """Sound test that value(node) is symmetric; dense and sparse trees (validated) alike.
+
+    The sparse-only ops (``diag``, ``permute``, ``blkdiag_index``, ``range``) never reach
+    here from a dense tree, whose shape check rejects them.
+    """
     op = node["op"]
-    if op in ("eye", "sym"):
+    if op in ("eye", "sym", "diag"):
         return True
     if op == "zeros":
         return node["rows"] == node["cols"]
     if op == "mat":
         return node["name"] in names
-    if op in ("neg", "T", "scale"):
+    if op in ("neg", "T", "scale", "permute"):
         return _sym(node["arg"], names)
     if op == "add":
         return _sym_sum(node["args"], names)
-    if op in ("sub", "blkdiag"):
-        return all(_sym(a, names) for a in node["args"])
-    if op == "kron":
+    if op in ("sub", "blkdiag", "kron", "blkdiag_index"):
         return all(_sym(a, names) for a in node["args"])
     if op == "matmul":
         args = node["args"]
@@ -86,6 +89,8 @@ def _sym(node: Any, names: frozenset[str]) -> bool:
             if not _is_transpose_of(args[i], args[k - 1 - i], names):
                 return False
         return k % 2 == 0 or _sym(args[k // 2], names)
+    if op in ("range", "select"):  # a principal submatrix
+        return node["rows"] == node["cols"] and _sym(node["arg"], names)
     if op == "block":
         rows = node["rows"]
         if len(rows) != len(rows[0]):
@@ -107,7 +112,8 @@ def structurally_symmetric(
 
     True is returned only when symmetry follows from the structure: ``sym``,
     ``eye``, square ``zeros``, exactly symmetric named matrices, sums / scalar
-    multiples / Kronecker products / block-diagonals of symmetric terms,
+    multiples / Kronecker products / block-diagonals of symmetric terms, principal
+    submatrices (``select`` with equal row and column indices) of symmetric terms,
     palindromic products ``X1 ... Xk`` with ``X_{k+1-i} = X_i^T`` and a
     symmetric middle factor, and block matrices with symmetric diagonal
     blocks and transposed off-diagonal pairs.  Named matrices are checked

@@ -18,7 +18,7 @@ from .decision import Decision, _decision
 from .exact_matrix import ExactMatrix
 from .numbers import parse_number
 from .sparse import EXACT_SPARSE_LIMIT, EXTRA_OPS, _int_vectors, _shapes, infer_shape_sparse
-from .sparse_exact import _ExactTooBig, _names, eval_exact_sparse, structurally_symmetric_sparse
+from .sparse_exact import _ExactTooBig, eval_exact_sparse, structurally_symmetric_sparse
 from .sparse_float import eval_float_sparse
 from .sparse_psd import decide_norm_sparse, decide_sparse
 
@@ -71,7 +71,7 @@ def decide_constraint_sparse(con, env: Mapping, mode: str = "auto", *,
     iv = _int_vectors(env)
     rows, cols = infer_shape_sparse(con.expr, _shapes(env), context=ctx, int_vectors=iv)
     use = mode if mode != "auto" else ("exact" if rows <= exact_auto_limit else "fast")
-    all_dense = all(isinstance(env[n], ExactMatrix) for n in _names(con.expr) if n in env)
+    all_dense = all(isinstance(env[n], ExactMatrix) for n in _ex.matrix_names(con.expr) if n in env)
     small = rows <= _SMALL and cols <= _SMALL
     if con.sense == "norm<=":
         if small and all_dense and _standard_tree(con.expr):

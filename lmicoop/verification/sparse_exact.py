@@ -22,6 +22,7 @@ from lmicoop.verification import expr as _ex
 from lmicoop.verification import numbers as _nb
 
 from .exact_matrix import ExactMatrix
+from .expr_symmetry import _sym
 from .numbers import parse_number
 from .sparse import (
     _U_REL,
@@ -310,103 +311,10 @@ def eval_exact_sparse(tree: Any, env: Mapping, *, context: str = "expression",
     return _ExactEval(env, limit).ev(tree)
 
 
-# --------------------------------------------------------------------------
-# structural symmetry (sound, not complete)
-# --------------------------------------------------------------------------
-
-
-def _transposes(a, b, names, depth=0) -> bool:
-    if depth > _ex.MAX_DEPTH:
-        return False
-    if a.get("op") == "T" and a.get("arg") == b:
-        return True
-    if b.get("op") == "T" and b.get("arg") == a:
-        return True
-    if a == b and _symm(a, names):
-        return True
-    oa, ob = a.get("op"), b.get("op")
-    if oa == ob == "matmul" and len(a["args"]) == len(b["args"]):
-        k = len(a["args"])
-        return all(_transposes(a["args"][i], b["args"][k - 1 - i], names, depth + 1)
-                   for i in range(k))
-    if oa == ob == "neg":
-        return _transposes(a["arg"], b["arg"], names, depth + 1)
-    return False
-
-
-def _symm(node, names) -> bool:  # noqa: C901
-    op = node["op"]
-    if op in ("eye", "sym", "diag"):
-        return True
-    if op == "zeros":
-        return node["rows"] == node["cols"]
-    if op == "mat":
-        return node["name"] in names
-    if op in ("neg", "T", "scale", "permute"):
-        return _symm(node["arg"], names)
-    if op == "laplacian":
-        return False
-    if op == "add":
-        rest = [a for a in node["args"] if not _symm(a, names)]
-        while rest:
-            a = rest.pop()
-            for i, b in enumerate(rest):
-                if _transposes(a, b, names):
-                    del rest[i]
-                    break
-            else:
-                return False
-        return True
-    if op in ("sub", "blkdiag", "kron", "blkdiag_index"):
-        return all(_symm(a, names) for a in node["args"])
-    if op == "matmul":
-        args = node["args"]
-        k = len(args)
-        for i in range(k // 2):
-            if not _transposes(args[i], args[k - 1 - i], names):
-                return False
-        return k % 2 == 0 or _symm(args[k // 2], names)
-    if op == "range":
-        return node["rows"] == node["cols"] and _symm(node["arg"], names)
-    if op == "select":
-        return node["rows"] == node["cols"] and _symm(node["arg"], names)
-    if op == "block":
-        rows = node["rows"]
-        if len(rows) != len(rows[0]):
-            return False
-        for i in range(len(rows)):
-            if not _symm(rows[i][i], names):
-                return False
-            for j in range(i + 1, len(rows)):
-                if not _transposes(rows[i][j], rows[j][i], names):
-                    return False
-        return True
-    return False
-
-
-def _names(tree) -> set:
-    out, stack = set(), [tree]
-    while stack:
-        n = stack.pop()
-        if not isinstance(n, dict):
-            continue
-        if n.get("op") == "mat":
-            out.add(n.get("name"))
-        if "arg" in n:
-            stack.append(n["arg"])
-        if isinstance(n.get("args"), list):
-            stack.extend(n["args"])
-        if n.get("op") == "block":
-            for r in n["rows"]:
-                stack.extend(r)
-    return out
-
-
 def structurally_symmetric_sparse(tree: Any, env: Mapping) -> bool:
-    """Sound test that the exact value of ``tree`` is symmetric (see expr's rules)."""
-    names = set()
-    for n in _names(tree):
-        M = env.get(n)
-        if M is not None and M.shape[0] == M.shape[1] and M.is_symmetric():
-            names.add(n)
-    return _symm(tree, frozenset(names))
+    """Sound test that the exact value of ``tree`` is symmetric: the rules of
+    :func:`lmicoop.verification.expr_symmetry.structurally_symmetric`, over dense and
+    sparse stored matrices."""
+    names = frozenset(n for n in _ex.matrix_names(tree) if (M := env.get(n)) is not None
+                      and M.shape[0] == M.shape[1] and M.is_symmetric())
+    return _sym(tree, names)

@@ -321,9 +321,11 @@ def test_structurally_symmetric_cases(backend):
         X.sub(X.scale("2", P), X.eye(2)),
         X.neg(X.T(P)),
         X.zeros(3, 3),
+        {"op": "select", "arg": S3, "rows": [0, 2], "cols": [0, 2]},  # principal submatrix
     ]
     no = [
         A,
+        {"op": "select", "arg": S3, "rows": [0, 2], "cols": [2, 0]},
         X.add(X.matmul(X.T(A), P), X.matmul(A, P)),
         X.matmul(A, P, A),
         X.block([[P, B], [X.zeros(3, 2), S3]]),

@@ -101,26 +101,32 @@ def _needed_shift(dg: np.ndarray, bnorm: Fraction) -> Fraction | None:
     return _kappa(n) * (trp + n * Uf) * (1 + Fraction(1, 2**40)) + n * Uf + _U_OVER * amax + bnorm
 
 
-def _inverse_iteration(U: np.ndarray, iters: int = 12) -> float:
-    """Estimate lambda_min(U^T U) by inverse iteration with Rayleigh quotients (heuristic)."""
-    n = U.shape[0]
-    rng = np.random.default_rng(12345)
-    x = rng.standard_normal(n)
+def _inverse_iteration(solve, n: int, *, iters: int, rtol: float) -> float:
+    """Estimate lambda_min(M) of a positive definite ``M`` by inverse iteration with Rayleigh
+    quotients (heuristic; a proof never rests on it); ``solve(x) = M^{-1} x``."""
+    x = np.random.default_rng(12345).standard_normal(n)
     x /= np.linalg.norm(x)
     rq_old = 0.0
     rq = 0.0
     for _ in range(iters):
-        y = sla.solve_triangular(U, x, lower=False, trans="T", check_finite=False)
-        z = sla.solve_triangular(U, y, lower=False, check_finite=False)
+        z = solve(x)
         rq = float(x @ z)
         nz = float(np.linalg.norm(z))
         if not (math.isfinite(nz) and nz > 0 and rq > 0):
             return 0.0
         x = z / nz
-        if abs(rq - rq_old) <= 1e-3 * rq:
+        if abs(rq - rq_old) <= rtol * rq:
             break
         rq_old = rq
     return 1.0 / rq if rq > 0 else 0.0
+
+
+def _chol_solve(U: np.ndarray):
+    """``x -> (U^T U)^{-1} x`` for an upper triangular Cholesky factor ``U``."""
+    def solve(x):
+        y = sla.solve_triangular(U, x, lower=False, trans="T", check_finite=False)
+        return sla.solve_triangular(U, y, lower=False, check_finite=False)
+    return solve
 
 
 def _prove_fast(
@@ -139,7 +145,7 @@ def _prove_fast(
     beta, U = res
     if not improve:
         return beta, f"shift {c0:.3g}", math.nan
-    mu = _inverse_iteration(U)
+    mu = _inverse_iteration(_chol_solve(U), U.shape[0], iters=12, rtol=1e-3)
     est = c0 + mu
     for frac in (0.9, 0.6, 0.3):
         c1 = c0 + frac * mu

@@ -16,13 +16,14 @@ from fractions import Fraction
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import lapack
+from scipy.linalg import cho_solve_banded, lapack
 
 from lmicoop.errors import CertificateFormatError
 from lmicoop.verification import expr_float as _exf
 
 from .decision import Decision, _decision, decimal_floor, fp_environment_ok
 from .numbers import parse_number
+from .rump import _inverse_iteration
 from .sparse import _ETAQ, _UQ, DENSE_FALLBACK, MAX_BAND_FLOPS, U
 from .sparse_float import _infl, _row_nnz_max
 
@@ -115,31 +116,7 @@ def _chol_bound(ab: np.ndarray, s: float):
     return lower, c
 
 
-def _inverse_iteration_band(c: np.ndarray, iters: int = 15) -> float:
-    from scipy.linalg import cho_solve_banded
-
-    n = c.shape[1]
-    rng = np.random.default_rng(12345)
-    x = rng.standard_normal(n)
-    x /= np.linalg.norm(x)
-    rq = 0.0
-    old = 0.0
-    for _ in range(iters):
-        z = cho_solve_banded((c, True), x, check_finite=False)
-        rq = float(x @ z)
-        nz = float(np.linalg.norm(z))
-        if not (math.isfinite(nz) and nz > 0 and rq > 0):
-            return 0.0
-        x = z / nz
-        if abs(rq - old) <= 1e-4 * rq:
-            break
-        old = rq
-    return 1.0 / rq if rq > 0 else 0.0
-
-
 def _inverse_vector_band(c: np.ndarray, iters: int = 30):
-    from scipy.linalg import cho_solve_banded
-
     n = c.shape[1]
     x = np.random.default_rng(7).standard_normal(n)
     for _ in range(iters):
@@ -269,7 +246,8 @@ def decide_sparse(V: sp.spmatrix, E: sp.spmatrix, sense: str, margin=0, *,
         best = lower - bnorm
         note = f"shift {s0:.3g}"
         if improve_margin:
-            mu = _inverse_iteration_band(c)
+            mu = _inverse_iteration(lambda x: cho_solve_banded((c, True), x, check_finite=False),
+                                    c.shape[1], iters=15, rtol=1e-4)
             est = s0 + mu
             for frac in (0.9, 0.6):
                 s1 = s0 + frac * mu

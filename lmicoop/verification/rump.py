@@ -334,25 +334,20 @@ def _decide_fast(
     if bE is None:
         return _decision("unknown", None, "rump-isspd", "", "error bound too large", sense, m)
     bnorm = bE + Fraction(float(np.max(extra)))
+
+    def refuted(Gl, lam, method: str, why: str, est) -> Decision:
+        lb = _lower_bound_fast(W, dg, bnorm, Gl, lam)
+        return _decision("refuted", None if lb is None else m + lb, method, "", why, sense, m,
+                         est)
+
     # cheap rigorous refutation by a diagonal entry: G_ii <= dg_i + E_ii + extra_i
     eii = np.zeros(n) if Es is None else np.diagonal(Es)
     with np.errstate(all="ignore"):
         cand = np.nonzero(dg + eii + extra < 0)[0]
     for i in cand[:5].tolist():
         if Fraction(float(dg[i])) + Fraction(float(eii[i])) + Fraction(float(extra[i])) < 0:
-            Gl, _ = _materialize(W, Es, extra)
-            lb = _lower_bound_fast(W, dg, bnorm, Gl, None)
-            cm = None if lb is None else m + lb
-            return _decision(
-                "refuted",
-                cm,
-                "float-diagonal-refute",
-                "",
-                f"diagonal entry {i} of G = H - mI is provably < 0",
-                sense,
-                m,
-                float(dg[i]) + mf,
-            )
+            return refuted(_materialize(W, Es, extra)[0], None, "float-diagonal-refute",
+                           f"diagonal entry {i} of G = H - mI is provably < 0", float(dg[i]) + mf)
     res = _prove_fast(W, dg, bnorm, improve)
     method = "rump-isspd"
     if res is None:
@@ -388,18 +383,9 @@ def _decide_fast(
     wit, lam = _float_witness(Gl, B)
     est = None if lam is None else lam + mf
     if wit is not None:
-        lb = _lower_bound_fast(W, dg, bnorm, Gl, lam)
-        cm = None if lb is None else m + lb
-        return _decision(
-            "refuted",
-            cm,
-            "float-witness-refute",
-            "",
-            f"float eigenvector v with rigorous v^T G v / v^T v <= {float(wit):.3e} < 0",
-            sense,
-            m,
-            est,
-        )
+        return refuted(Gl, lam, "float-witness-refute",
+                       f"float eigenvector v with rigorous v^T G v / v^T v <= {float(wit):.3e} < 0",
+                       est)
     if not strict:
         lb = _lower_bound_fast(W, dg, bnorm, Gl, lam)
         if lb is not None and lb < 0:

@@ -73,50 +73,43 @@ def decide_constraint_sparse(con, env: Mapping, mode: str = "auto", *,
     use = mode if mode != "auto" else ("exact" if rows <= exact_auto_limit else "fast")
     all_dense = all(isinstance(env[n], ExactMatrix) for n in _ex.matrix_names(con.expr) if n in env)
     small = rows <= _SMALL and cols <= _SMALL
-    if con.sense == "norm<=":
-        if small and all_dense and _standard_tree(con.expr):
-            sub = {k: v for k, v in env.items() if isinstance(v, ExactMatrix)}
+    norm = con.sense == "norm<="
+    symmetric = not norm and (rows == cols == 1 or structurally_symmetric_sparse(con.expr, env))
+
+    def dense(F, how: str) -> Decision:
+        """The dense deciders, on an ExactMatrix (exact) or a float pair (fast; ``symmetric``
+        is read for a float pair only)."""
+        if norm:
+            return definiteness.decide_norm_bound(F, margin, mode=how)
+        return definiteness.decide(F, con.sense, margin, mode=how, symmetric=symmetric)
+
+    if small and all_dense and _standard_tree(con.expr):
+        sub = {k: v for k, v in env.items() if isinstance(v, ExactMatrix)}
+        if norm:
             return definiteness.decide_norm_constraint(con.expr, sub, margin, mode=use,
                                                        context=ctx), use
         if use == "exact":
-            try:
-                X = eval_exact_sparse(con.expr, env, context=ctx)
-            except _ExactTooBig as exc:
-                return _too_big(con, margin, exc), use
-            if small:
-                return definiteness.decide_norm_bound(X.to_exact_matrix(), margin,
-                                                      mode="exact"), use
-            V, E = X.to_float_pair()
-        else:
-            V, E = eval_float_sparse(con.expr, env, context=ctx)
-        return decide_norm_sparse(V, E, margin), use
-    symmetric = rows == cols == 1 or structurally_symmetric_sparse(con.expr, env)
-    if small and all_dense and _standard_tree(con.expr):
-        sub = {k: v for k, v in env.items() if isinstance(v, ExactMatrix)}
-        if use == "exact":
-            F = _ex.eval_exact(con.expr, sub, context=ctx)
-            return definiteness.decide(F, con.sense, margin, mode="exact"), use
-        V, E = _exf.eval_float(con.expr, sub, context=ctx)
-        return definiteness.decide((V, E), con.sense, margin, mode="fast",
-                                   symmetric=symmetric), use
+            return dense(_ex.eval_exact(con.expr, sub, context=ctx), "exact"), use
+        return dense(_exf.eval_float(con.expr, sub, context=ctx), "fast"), use
     if use == "exact":
         try:
             X = eval_exact_sparse(con.expr, env, context=ctx)
         except _ExactTooBig as exc:
             return _too_big(con, margin, exc), use
         if small:
-            return definiteness.decide(X.to_exact_matrix(), con.sense, margin,
-                                       mode="exact"), use
+            return dense(X.to_exact_matrix(), "exact"), use
         V, E = X.to_float_pair()
-        d = decide_sparse(V, E, con.sense, margin, symmetric=symmetric)
-        return Decision(d.status, d.certified_margin, d.margin_decimal,
-                        "exact-eval+" + d.method, d.tolerance, d.detail, d.sense,
-                        d.claimed_margin, d.estimate), use
-    V, E = eval_float_sparse(con.expr, env, context=ctx)
-    if small:
-        return definiteness.decide((V.toarray(), E.toarray()), con.sense, margin, mode="fast",
-                                   symmetric=symmetric), use
-    return decide_sparse(V, E, con.sense, margin, symmetric=symmetric), use
+    else:
+        V, E = eval_float_sparse(con.expr, env, context=ctx)
+        if small and not norm:
+            return dense((V.toarray(), E.toarray()), "fast"), use
+    if norm:
+        return decide_norm_sparse(V, E, margin), use
+    d = decide_sparse(V, E, con.sense, margin, symmetric=symmetric)
+    if use == "exact":
+        d = Decision(d.status, d.certified_margin, d.margin_decimal, "exact-eval+" + d.method,
+                     d.tolerance, d.detail, d.sense, d.claimed_margin, d.estimate)
+    return d, use
 
 
 def _too_big(con, margin, exc) -> Decision:

@@ -153,6 +153,32 @@ def _margin(x: float) -> str:
 EPS = 2.0**-60
 
 
+#: the claims of :func:`positive_claims`: name -> (kind, statement)
+_CLAIMS = {
+    "positive_structure": (
+        "sign",
+        "A0 is Metzler and every delayed matrix A_k is entrywise nonnegative, up to eps = 2^-60: "
+        "every off-diagonal entry of A0 and every entry of A_k is >= -eps, so the comparison "
+        "system with matrices A0 + 2 eps 1 1^T, A_k + 2 eps 1 1^T (which dominate |x|' "
+        "entrywise) is a positive delay system with delay-free matrix "
+        "M~ = A0 + sum_k A_k + 2 eps (K+1) 1 1^T"),
+    "copositive_lk": (
+        "lp",
+        "v > 0 and v^T M~ < 0 componentwise: the linear copositive Lyapunov-Krasovskii "
+        "functional V = v^T y(t) + sum_k int_{t-tau_k}^t v^T A~_k y(s) ds of the comparison "
+        "system decreases for every constant delay, so the Metzler matrix M~ is Hurwitz; with "
+        "positive_structure, x' = A0 x + sum_k A_k x(t - tau_k(t)) is asymptotically stable "
+        "for every bounded delay (constant or time-varying, no rate bound)"),
+    "max_separable": (
+        "lp",
+        "w > 0 and M~ w < 0 componentwise: with positive_structure, |x_i(t)| <= w_i "
+        "sup_theta ||phi(theta)||_w (||x||_w = max_i |x_i|/w_i) for all t and every "
+        "measurable delay tau_k(t) in [0, tau_bar], any tau_bar, and x(t) -> 0 exponentially "
+        "(the box |y| <= c w is invariant for the positive comparison system, which bounds "
+        "|x|)"),
+}
+
+
 def _sign_constraint(name: str, A: np.ndarray, i: int, j: int) -> Constraint:
     """``A[i, j] >= -EPS`` as the strict 1x1 constraint ``A[i, j] + EPS >= (A[i, j] + EPS)/2``."""
     a = float(A[i, j])
@@ -199,36 +225,9 @@ def positive_claims(system: DelaySystem, v: np.ndarray, w: np.ndarray) -> list[C
     cw += [Constraint(f"Mw_{i}_neg", _sel(_t("matmul", args=[Mt, _mat("w")]), i, 0), "<",
                       _margin(-Mw[i])) for i in range(n)]
     eps = {"eps": number_str(EPS)}
-    return [
-        Claim(
-            name="positive_structure", reference=REFERENCE, kind="sign", values=eps,
-            statement=("A0 is Metzler and every delayed matrix A_k is entrywise nonnegative, up "
-                       "to eps = 2^-60: every off-diagonal entry of A0 and every entry of A_k is "
-                       ">= -eps, so the comparison system with matrices A0 + 2 eps 1 1^T, "
-                       "A_k + 2 eps 1 1^T (which dominate |x|' entrywise) is a positive delay "
-                       "system with delay-free matrix M~ = A0 + sum_k A_k + 2 eps (K+1) 1 1^T"),
-            constraints=tuple(sign),
-        ),
-        Claim(
-            name="copositive_lk", reference=REFERENCE, kind="lp", values=eps,
-            statement=("v > 0 and v^T M~ < 0 componentwise: the linear copositive "
-                       "Lyapunov-Krasovskii functional V = v^T y(t) + sum_k int_{t-tau_k}^t "
-                       "v^T A~_k y(s) ds of the comparison system decreases for every constant "
-                       "delay, so the Metzler matrix M~ is Hurwitz; with positive_structure, "
-                       "x' = A0 x + sum_k A_k x(t - tau_k(t)) is asymptotically stable for every "
-                       "bounded delay (constant or time-varying, no rate bound)"),
-            constraints=tuple(cv),
-        ),
-        Claim(
-            name="max_separable", reference=REFERENCE, kind="lp", values=eps,
-            statement=("w > 0 and M~ w < 0 componentwise: with positive_structure, "
-                       "|x_i(t)| <= w_i sup_theta ||phi(theta)||_w (||x||_w = max_i |x_i|/w_i) for "
-                       "all t and every measurable delay tau_k(t) in [0, tau_bar], any tau_bar, "
-                       "and x(t) -> 0 exponentially (the box |y| <= c w is invariant for the "
-                       "positive comparison system, which bounds |x|)"),
-            constraints=tuple(cw),
-        ),
-    ]
+    return [Claim(name=name, reference=REFERENCE, kind=kind, values=eps, statement=statement,
+                  constraints=tuple(cons))
+            for (name, (kind, statement)), cons in zip(_CLAIMS.items(), (sign, cv, cw))]
 
 
 def certify_positive(system: DelaySystem) -> PositiveCertificate:

@@ -38,6 +38,28 @@ def _plt():
     return plt
 
 
+def _save_figure(fig, path, *, dpi: int = 110) -> Path:
+    """Lay out, save and close ``fig`` (every figure of every room goes out through here)."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    _plt().close(fig)
+    return Path(path)
+
+
+def _finish(fig, ax, path, *, ylabel: str, title: str, xlabel: str = "t [s]",
+            legend: dict | None = None, grid: str = "major", title_size=None) -> Path:
+    """Label ``ax`` (``xlabel``, ``ylabel``, ``title``), draw its grid (``"major"`` or
+    ``"both"`` for log scales) and legend (``legend``: its keywords; None: no legend), then
+    :func:`_save_figure`."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, **({} if title_size is None else {"fontsize": title_size}))
+    ax.grid(True, which=grid, alpha=0.3)
+    if legend is not None:
+        ax.legend(**legend)
+    return _save_figure(fig, path)
+
+
 def plot_regulated_errors(traj, path, *, title: str = "Regulated errors e_i (cf. Fig. 2.2)",
                           ylabel: str = "e_i(t) = C_i x_i + D_i u_i + F_i w (problem units)"):
     """``e_i(t)`` of every agent on a linear scale (one colour and dash pattern per agent)."""
@@ -48,15 +70,7 @@ def plot_regulated_errors(traj, path, *, title: str = "Regulated errors e_i (cf.
         for k in range(e.shape[2]):
             lab = f"e_{i + 1}" + (f"[{k + 1}]" if e.shape[2] > 1 else "")
             ax.plot(traj.t, e[:, i, k], label=lab, **agent_style(i, e.shape[1]))
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend(ncol=2, fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _finish(fig, ax, path, ylabel=ylabel, title=title, legend={"ncol": 2, "fontsize": 8})
 
 
 def plot_estimates(traj, path, *, components=(0, 2),
@@ -81,10 +95,7 @@ def plot_estimates(traj, path, *, components=(0, 2),
         ax.legend(ncol=3, fontsize=7)
     axes[0].set_title(title)
     axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save_figure(fig, path)
 
 
 def plot_error_envelope(traj, path, *, title: str = "|e(t)| and the certified envelope"):
@@ -102,15 +113,8 @@ def plot_error_envelope(traj, path, *, title: str = "|e(t)| and the certified en
             traj.e[:, i].reshape(len(traj.t), -1)), axis=1), 1e-300), color=agent_color(i),
             lw=0.8, alpha=0.8, label=f"|e_{i + 1}|")
     ax.set_ylim(bottom=max(1e-14, float(np.min(np.maximum(en, 1e-300))) / 10))
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("|e(t)| (Euclidean norm, log scale)")
-    ax.set_title(title)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _finish(fig, ax, path, ylabel="|e(t)| (Euclidean norm, log scale)", title=title,
+                   legend={"fontsize": 8}, grid="both")
 
 
 def save_all(traj, out_dir, prefix: str = "") -> list:

@@ -210,12 +210,9 @@ _E_LABEL = "e_i(t) = x1_i - (w1 + w3) (problem units)"
 
 
 def _plot(path, t, curves, labels, ylabel, title, extra=None):
-    import matplotlib
+    from ..plots import _finish, _plt, agent_style
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ..plots import agent_style
+    plt = _plt()
 
     fig, ax = plt.subplots(figsize=(7.0, 3.6))
     curves = list(curves)
@@ -224,15 +221,8 @@ def _plot(path, t, curves, labels, ylabel, title, extra=None):
     if extra is not None:
         for y, lab, style in extra:
             ax.plot(t, y, style, lw=1.2, label=lab)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, path, ylabel=ylabel, title=title, title_size=9,
+                   legend={"fontsize": 8})
 
 
 # ---------------------------------------------------------------------------

@@ -2,29 +2,12 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
-from ..plots import agent_color, agent_style
+from ..plots import _plt, agent_color, agent_style
+from ..plots import _save_figure as _save
 
 __all__ = ["plot_linear", "plot_nonlinear", "plot_delays", "plot_sharing_comparison"]
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path):
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    _plt().close(fig)
-    return Path(path)
 
 
 def plot_linear(trajs: dict, path, *, ylabel: str, title: str):

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..plots import _finish, _plt, agent_color, agent_style
+
 __all__ = [
     "THESIS_RESIDUALS",
     "CH3_FIXED",
@@ -137,33 +139,15 @@ def best_norm(rows) -> tuple[str, float]:
     return best, err
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_errors(traj, path, *, title: str):
     """``e_i(t)`` of every agent (cf. Figs. 3.1-3.2)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 3.8))
-    from ..plots import agent_style
-
     n = traj.e.shape[1]
     for i in range(n):
         ax.plot(traj.t, traj.e[:, i, 0], label=f"e_{i + 1}", **agent_style(i, n))
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("e_i(t) (problem units)")
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend(ncol=4, fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _finish(fig, ax, path, ylabel="e_i(t) (problem units)", title=title,
+                   legend={"ncol": 4, "fontsize": 8})
 
 
 def plot_residual(match, design, path):
@@ -172,7 +156,6 @@ def plot_residual(match, design, path):
     tr = match.trajectory
     T = design.residuals[0].period
     m = tr.t >= tr.t[-1] - 2 * T
-    from ..plots import agent_color
 
     fig, ax = plt.subplots(figsize=(7, 3.8))
     for k, res in enumerate(design.residuals):
@@ -180,21 +163,14 @@ def plot_residual(match, design, path):
                 label=f"e_{k + 1} simulated")
         ax.plot(tr.t[m], tr.w[m] @ res.R[0], "--", color=agent_color(k), lw=1.1,
                 label=f"R_{k + 1} w(t)")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("residual e_i(t) (problem units)")
-    ax.set_title("Residual error (3.26) with uncertain C, D, F: simulation vs R_i w(t)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(ncol=4, fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _finish(fig, ax, path, ylabel="residual e_i(t) (problem units)",
+                   title="Residual error (3.26) with uncertain C, D, F: simulation vs R_i w(t)",
+                   legend={"ncol": 4, "fontsize": 7})
 
 
 def plot_margins(design, path, *, title: str):
     """Spectral abscissa along the vertex rays, certified eps and exact limit per agent."""
     plt = _plt()
-    from ..plots import agent_color
 
     fig, ax = plt.subplots(figsize=(7, 3.8))
     for r in design.robustness:
@@ -207,15 +183,8 @@ def plot_margins(design, path, *, title: str):
             if lim.found:
                 ax.plot([lim.t_star], [0.0], "o", color=c)
     ax.axhline(0.0, color="k", lw=0.8)
-    ax.set_xlabel("eps (scale of the perturbation direction)")
-    ax.set_ylabel("max Re lambda(A_c) [1/s]")
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _finish(fig, ax, path, xlabel="eps (scale of the perturbation direction)",
+                   ylabel="max Re lambda(A_c) [1/s]", title=title, legend={"fontsize": 7})
 
 
 def _f(x, nd=4) -> str:

@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..plots import _finish, _plt, agent_style
+
 __all__ = [
     "ch4_topology",
     "ch4_signal",
@@ -239,48 +241,23 @@ def averaging_counterexamples() -> dict:
 # plots (matplotlib, no display)
 # ---------------------------------------------------------------------------
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _plot_errors(traj, path, title, *, percent_of: float | None = None):
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    from ..plots import agent_style
-
     e = traj.e
     for i in range(e.shape[1]):
         y = e[:, i, 0] * (100.0 / percent_of if percent_of else 1.0)
         ax.plot(traj.t, y, label=f"e_{i + 1}", **agent_style(i, e.shape[1]))
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("e_i(t) [% of the reference amplitude]" if percent_of
-                  else "e_i(t) (problem units)")
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _finish(fig, ax, path, ylabel="e_i(t) [% of the reference amplitude]" if percent_of
+                   else "e_i(t) (problem units)", title=title, legend={"fontsize": 8})
 
 
 def _plot_V1(traj, path, title):
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 3.6))
     ax.semilogy(traj.t, np.maximum(traj.V1, 1e-300), color="k", lw=1.2)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("V1 = |eta~(t)|^2 (log scale)")
-    ax.set_title(title)
-    ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _finish(fig, ax, path, ylabel="V1 = |eta~(t)|^2 (log scale)", title=title,
+                   grid="both")
 
 
 def _fmt_eigs(ev) -> str:

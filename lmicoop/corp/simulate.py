@@ -57,19 +57,18 @@ class EnvelopeCheck:
 
 
 @dataclass(frozen=True)
-class Trajectory:
-    """Simulated closed loop.
+class _LoopTrajectory:
+    """What every simulated leader-follower loop records (the rooms' trajectories extend it).
 
     Attributes
     ----------
     t : (T,) times
     w : (T, q) leader state
-    x : (T, N, n) agent states (agents with equal n; else a list per agent in ``x_list``)
+    x : agent states, (T, N, n) for agents of equal order
     e : (T, N, p) regulated errors ``e_i``
-    eta_error : (T, N, q) ``eta_i - w``
     eta : (T, N, q) observer states
-    envelope : (T,) certified bound on ``|e(t)|`` (stacked over agents)
-    check : EnvelopeCheck
+    eta_error : (T, N, q) ``eta_i - w``
+    feedback : {"state", "output"}
     """
 
     t: np.ndarray
@@ -78,9 +77,58 @@ class Trajectory:
     e: np.ndarray
     eta: np.ndarray
     eta_error: np.ndarray
+    feedback: str
+
+    def final_ratio(self, fraction: float = 0.1) -> float:
+        """``max |e|`` over the last ``fraction`` of the horizon / ``max |e|`` overall."""
+        en = np.linalg.norm(self.e.reshape(len(self.t), -1), axis=1)
+        k = max(1, int(len(self.t) * (1 - fraction)))
+        top = float(np.max(en)) or 1.0
+        return float(np.max(en[k:])) / top
+
+    def tail_max(self, fraction: float = 0.25) -> np.ndarray:
+        """Per agent ``max |e_i|`` over the last ``fraction`` of the horizon."""
+        k = max(1, int(len(self.t) * (1 - fraction)))
+        return np.max(np.abs(self.e[k:].reshape(len(self.t) - k, self.e.shape[1], -1)),
+                      axis=(0, 2))
+
+
+@dataclass(frozen=True)
+class Trajectory(_LoopTrajectory):
+    """Simulated closed loop: the fields of every loop trajectory (``t, w, x, e, eta,
+    eta_error, feedback``; ``x`` is ``(T, N, n)`` for agents of equal ``n``, else
+    ``(T, sum n_i)``), and
+
+    Attributes
+    ----------
+    envelope : (T,) certified bound on ``|e(t)|`` (stacked over agents)
+    check : EnvelopeCheck
+    """
+
     envelope: np.ndarray
     check: EnvelopeCheck
-    feedback: str
+
+
+def _initial_states(rng: np.random.Generator):
+    """``ic(value, size, name)``: a given initial state (checked) or a standard normal draw."""
+    def ic(val, size, name):
+        if val is None:
+            return rng.standard_normal(size)
+        v = np.asarray(val, dtype=float).ravel()
+        if v.size != size or not np.all(np.isfinite(v)):
+            raise InputValueError(f"{name} must be {size} finite numbers")
+        return v
+    return ic
+
+
+def _propagate(Z: np.ndarray, z0: np.ndarray, dt: float, steps: int):
+    """Exact samples ``z(k dt) = expm(Z dt)^k z0`` of ``z' = Z z``: ``(t, rows)``."""
+    Phi = expm(Z * dt)
+    Zs = np.empty((steps + 1, Z.shape[0]))
+    Zs[0] = z0
+    for k in range(steps):
+        Zs[k + 1] = Phi @ Zs[k]
+    return np.arange(steps + 1) * dt, Zs
 
 
 def _from_design(design) -> ClosedLoopData:
@@ -220,28 +268,14 @@ def simulate(source, *, t_final: float = 30.0, dt: float = 0.01, w0=None, x0=Non
     Z, Ce, (W, xs, es, hs) = closed_loop_system(data)
     q, N = data.S.shape[0], len(data.agents)
     nx = sum(a["A"].shape[0] for a in data.agents)
-    rng = np.random.default_rng(seed)
+    _ic = _initial_states(np.random.default_rng(seed))
     z0 = np.zeros(Z.shape[0])
-
-    def _ic(val, size, name):
-        if val is None:
-            return rng.standard_normal(size)
-        v = np.asarray(val, dtype=float).ravel()
-        if v.size != size or not np.all(np.isfinite(v)):
-            raise InputValueError(f"{name} must be {size} finite numbers")
-        return v
-
     z0[W] = np.ones(q) if w0 is None else _ic(w0, q, "w0")
     z0[q:q + nx] = _ic(x0, nx, "x0")
     z0[q + nx:q + nx + N * q] = _ic(eta0, N * q, "eta0")
     if hs is not None:
         z0[q + nx + N * q:] = _ic(xhat0, nx, "xhat0")
-    Phi = expm(Z * dt)
-    Zs = np.empty((steps + 1, Z.shape[0]))
-    Zs[0] = z0
-    for k in range(steps):
-        Zs[k + 1] = Phi @ Zs[k]
-    t = np.arange(steps + 1) * dt
+    t, Zs = _propagate(Z, z0, dt, steps)
     e_all = Zs @ Ce.T
     w = Zs[:, W]
     eta = np.stack([Zs[:, s] for s in es], axis=1)

@@ -18,9 +18,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
-from ..corp.simulate import add_observer_rows
+from ..corp.simulate import _initial_states, _LoopTrajectory, _propagate, add_observer_rows
 from ..corp.stabilize import spectral_abscissa
 from ..errors import InputValueError
 from ..validation import check_scalar
@@ -31,30 +30,19 @@ __all__ = ["RobustTrajectory", "ResidualMatch", "simulate_robust", "residual_mat
 
 
 @dataclass(frozen=True)
-class RobustTrajectory:
-    """Simulated robust closed loop.
+class RobustTrajectory(_LoopTrajectory):
+    """Simulated robust closed loop: the fields of every loop trajectory (``t, w, x, e, eta,
+    eta_error, feedback``), where ``e`` holds the true regulated errors
+    ``e_i = C*_i x_i + D*_i u_i + F*_i w`` and ``x`` is ``(T, sum n_i)``, and
 
     Attributes
     ----------
-    t : (T,) times
-    w : (T, q) leader state
-    e : (T, N, p) true regulated errors ``e_i = C*_i x_i + D*_i u_i + F*_i w``
     e_hat : (T, N, p) the controllers' estimates ``e^_i`` (3.6) / (3.19)
-    eta : (T, N, q) observer states; ``eta_error = eta - w``
-    x : (T, sum n_i) agent states
-    feedback : {"state", "output"}
     perturbation : tuple of dict
         The perturbation applied to each agent (``{}`` = nominal).
     """
 
-    t: np.ndarray
-    w: np.ndarray
-    e: np.ndarray
     e_hat: np.ndarray
-    eta: np.ndarray
-    eta_error: np.ndarray
-    x: np.ndarray
-    feedback: str
     perturbation: tuple
 
 
@@ -191,16 +179,7 @@ def simulate_robust(design, *, perturbation="given", scale: float = 1.0, t_final
     Z, Ce, Ch, (W, xs, es, cs) = robust_loop_matrix(design, pert)
     prob = design.problem
     q, N = prob.q, prob.N
-    rng = np.random.default_rng(seed)
-
-    def ic(val, size, name):
-        if val is None:
-            return rng.standard_normal(size)
-        v = np.asarray(val, dtype=float).ravel()
-        if v.size != size or not np.all(np.isfinite(v)):
-            raise InputValueError(f"{name} must be {size} finite numbers")
-        return v
-
+    ic = _initial_states(np.random.default_rng(seed))
     nx = xs[-1].stop - q
     ncs = cs[-1].stop - cs[0].start
     z0 = np.zeros(Z.shape[0])
@@ -208,12 +187,7 @@ def simulate_robust(design, *, perturbation="given", scale: float = 1.0, t_final
     z0[q:q + nx] = ic(x0, nx, "x0")
     z0[q + nx:q + nx + N * q] = ic(eta0, N * q, "eta0")
     z0[cs[0].start:] = ic(c0, ncs, "c0")
-    Phi = expm(Z * dt)
-    Zs = np.empty((steps + 1, Z.shape[0]))
-    Zs[0] = z0
-    for k in range(steps):
-        Zs[k + 1] = Phi @ Zs[k]
-    t = np.arange(steps + 1) * dt
+    t, Zs = _propagate(Z, z0, dt, steps)
     ps = [a.p for a in prob.agents]
     e_all, h_all = Zs @ Ce.T, Zs @ Ch.T
     same_p = len(set(ps)) == 1

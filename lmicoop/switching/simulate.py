@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
+from ..corp.simulate import _LoopTrajectory
 from ..errors import InputValueError
 from ..validation import check_scalar
 
@@ -45,46 +46,23 @@ def loop_from_design(design) -> SwitchedLoop:
 
 
 @dataclass(frozen=True)
-class SwitchedTrajectory:
-    """Simulated switched closed loop.
+class SwitchedTrajectory(_LoopTrajectory):
+    """Simulated switched closed loop: the fields of every loop trajectory (``t, w, x, e, eta,
+    eta_error, feedback``; agents of equal order) with :meth:`final_ratio` and
+    :meth:`tail_max`, and
 
     Attributes
     ----------
-    t : (T,) times
-    w : (T, q) leader state
-    x : (T, N, n) agent states (agents of equal order)
-    e : (T, N, p) regulated errors
-    eta, eta_error : (T, N, q) observer states and ``eta_i - w``
     xhat : (T, N, n) local state estimates (output feedback) or None
     V1 : (T,) ``|eta~|^2`` (Fig. 4.3)
     modes : list of the mode active at each sample
-    feedback, observer : str
+    observer : str
     """
 
-    t: np.ndarray
-    w: np.ndarray
-    x: np.ndarray
-    e: np.ndarray
-    eta: np.ndarray
-    eta_error: np.ndarray
     xhat: np.ndarray | None
     V1: np.ndarray
     modes: list
-    feedback: str
     observer: str
-
-    def final_ratio(self, fraction: float = 0.1) -> float:
-        """``max |e|`` over the last ``fraction`` of the horizon / ``max |e|`` overall."""
-        en = np.linalg.norm(self.e.reshape(len(self.t), -1), axis=1)
-        k = max(1, int(len(self.t) * (1 - fraction)))
-        top = float(np.max(en)) or 1.0
-        return float(np.max(en[k:])) / top
-
-    def tail_max(self, fraction: float = 0.25) -> np.ndarray:
-        """Per agent ``max |e_i|`` over the last ``fraction`` of the horizon."""
-        k = max(1, int(len(self.t) * (1 - fraction)))
-        return np.max(np.abs(self.e[k:].reshape(len(self.t) - k, self.e.shape[1], -1)),
-                      axis=(0, 2))
 
 
 def _layout(top, feedback):
@@ -261,7 +239,8 @@ def simulate_switched(
     w, X, Eo, Et, XH = _outputs(loop, Z, plant)
     err = Et - w[:, None, :]
     V1 = np.sum(err.reshape(len(t), -1) ** 2, axis=1)
-    return SwitchedTrajectory(t, w, X, Eo, Et, err, XH, V1, modes, loop.feedback, observer)
+    return SwitchedTrajectory(t=t, w=w, x=X, e=Eo, eta=Et, eta_error=err, feedback=loop.feedback,
+                              xhat=XH, V1=V1, modes=modes, observer=observer)
 
 
 def _propagate_exact(loop, segs, z0, dt, t_final, observer, plant):

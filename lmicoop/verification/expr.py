@@ -328,6 +328,32 @@ def _node_list(node: dict, ctx: str, path: str) -> list:
     return args
 
 
+def _node_op(node: Any, ops: Mapping[str, frozenset], ctx: str, path: str, depth: int,
+             count: int, max_nodes: int) -> str:
+    """The op of the ``count``-th node of a tree after the checks every node passes (node
+    count, depth, an object with a known op and exactly that op's keys)."""
+    if count > max_nodes:
+        raise _fail(ctx, path, f"expression has more than {max_nodes} nodes")
+    if depth > MAX_DEPTH:
+        raise _fail(ctx, path, f"expression deeper than {MAX_DEPTH}")
+    if not isinstance(node, dict):
+        raise _fail(ctx, path, f"expected an object, got {type(node).__name__}")
+    op = node.get("op")
+    if not isinstance(op, str) or op not in ops:
+        raise _fail(ctx, path, f"unknown op {op!r}"[:120])
+    keys = set(node.keys())
+    if keys != ops[op]:
+        extra = sorted(map(str, keys - ops[op]))
+        missing = sorted(ops[op] - keys)
+        msg = []
+        if missing:
+            msg.append("missing " + ", ".join(repr(k) for k in missing))
+        if extra:
+            msg.append("unexpected " + ", ".join(repr(k[:40]) for k in extra))
+        raise _fail(ctx, path, f"'{op}': " + "; ".join(msg))
+    return op
+
+
 def _shape(
     node: Any,
     shapes: Mapping[str, tuple[int, int]],
@@ -337,25 +363,7 @@ def _shape(
     counter: _Counter,
 ) -> tuple[int, int]:
     counter.n += 1
-    if counter.n > MAX_NODES:
-        raise _fail(ctx, path, f"expression has more than {MAX_NODES} nodes")
-    if depth > MAX_DEPTH:
-        raise _fail(ctx, path, f"expression deeper than {MAX_DEPTH}")
-    if not isinstance(node, dict):
-        raise _fail(ctx, path, f"expected an object, got {type(node).__name__}")
-    op = node.get("op")
-    if not isinstance(op, str) or op not in OPS:
-        raise _fail(ctx, path, f"unknown op {op!r}"[:120])
-    keys = set(node.keys())
-    if keys != OPS[op]:
-        extra = sorted(map(str, keys - OPS[op]))
-        missing = sorted(OPS[op] - keys)
-        msg = []
-        if missing:
-            msg.append("missing " + ", ".join(repr(k) for k in missing))
-        if extra:
-            msg.append("unexpected " + ", ".join(repr(k[:40]) for k in extra))
-        raise _fail(ctx, path, f"'{op}': " + "; ".join(msg))
+    op = _node_op(node, OPS, ctx, path, depth, counter.n, MAX_NODES)
 
     def sub_shape(child: Any, part: str) -> tuple[int, int]:
         return _shape(child, shapes, ctx, _join(path, part), depth + 1, counter)

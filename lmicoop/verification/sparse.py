@@ -300,17 +300,7 @@ def infer_shape_sparse(tree: Any, shapes: Mapping[str, tuple[int, int]], *,
 
     def walk(node, path, depth):
         counter[0] += 1
-        if counter[0] > MAX_SPARSE_NODES:
-            raise _fail(context, path, f"expression has more than {MAX_SPARSE_NODES} nodes")
-        if depth > _ex.MAX_DEPTH:
-            raise _fail(context, path, f"expression deeper than {_ex.MAX_DEPTH}")
-        if not isinstance(node, dict):
-            raise _fail(context, path, f"expected an object, got {type(node).__name__}")
-        op = node.get("op")
-        if not isinstance(op, str) or op not in ALL_OPS:
-            raise _fail(context, path, f"unknown op {op!r}"[:120])
-        if set(node.keys()) != ALL_OPS[op]:
-            raise _fail(context, path, f"'{op}': keys must be {sorted(ALL_OPS[op])}")
+        op = _ex._node_op(node, ALL_OPS, context, path, depth, counter[0], MAX_SPARSE_NODES)
 
         def sub(child, part):
             p = f"{path}.{part}" if path and not part.startswith("[") else f"{path}{part}"

@@ -248,22 +248,7 @@ def segment(A: dict, D: dict, lo: dict, hi: dict) -> dict:
 
 def contains_expm(tree: Any) -> bool:
     """[switching] True when the (validated) tree has an ``expm`` node."""
-    stack = [tree]
-    while stack:
-        node = stack.pop()
-        if not isinstance(node, dict):
-            continue
-        if node.get("op") == "expm":
-            return True
-        if "arg" in node:
-            stack.append(node["arg"])
-        if isinstance(node.get("args"), list):
-            stack.extend(node["args"])
-        if isinstance(node.get("rows"), list) and node.get("op") == "block":
-            for r in node["rows"]:
-                if isinstance(r, list):
-                    stack.extend(r)
-    return False
+    return any(node.get("op") == "expm" for node in _nodes(tree))
 
 
 # --------------------------------------------------------------------------
@@ -544,16 +529,15 @@ def infer_shape(
     return _shape(tree, shapes, context, "", 0, _Counter())
 
 
-def matrix_names(tree: Any) -> set[str]:
-    """Names of all matrices referenced by a (validated) tree."""
-    out: set[str] = set()
+def _nodes(tree: Any):
+    """Every node of a (validated) tree, depth first: arguments, block entries and the
+    matrices of the special ops."""
     stack = [tree]
     while stack:
         node = stack.pop()
         if not isinstance(node, dict):
             continue
-        if node.get("op") == "mat":
-            out.add(node.get("name"))
+        yield node
         if "arg" in node:
             stack.append(node["arg"])
         if isinstance(node.get("args"), list):
@@ -566,7 +550,11 @@ def matrix_names(tree: Any) -> set[str]:
             for key in ("A", "tau", "D", "box", "lo", "hi"):
                 v = node.get(key)
                 stack.extend(v if isinstance(v, list) else [v])
-    return out
+
+
+def matrix_names(tree: Any) -> set[str]:
+    """Names of all matrices referenced by a (validated) tree."""
+    return {node.get("name") for node in _nodes(tree) if node.get("op") == "mat"}
 
 
 def _shapes_of(env: Mapping[str, ExactMatrix]) -> dict[str, tuple[int, int]]:

@@ -31,6 +31,7 @@ from lmicoop import delay as dl  # noqa: E402
 from lmicoop import sdp  # noqa: E402
 from lmicoop.delay import lk as D  # noqa: E402
 from lmicoop.delay import search, solve  # noqa: E402
+from lmicoop.delay.thesis import _fmt  # noqa: E402
 
 # ---------------------------------------------------------------------------
 # the previous implementation's pieces (for the side-by-side timing)
@@ -92,14 +93,6 @@ def old_implementation():
 # ---------------------------------------------------------------------------
 # tables
 # ---------------------------------------------------------------------------
-
-
-def _fmt(x, nd=5):
-    if x is None:
-        return "none"
-    if isinstance(x, float) and not np.isfinite(x):
-        return "inf"
-    return f"{x:.{nd}g}"
 
 
 def _check_time(b):

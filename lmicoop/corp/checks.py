@@ -395,18 +395,31 @@ def _check_spanning_tree(problem: CORP) -> CheckItem:
                      reason)
 
 
-def _check_output_detectable(problem: CORP) -> CheckItem:
+def _pbh_failures(pairs, side: str, missing: str = "") -> list[str]:
+    """``"<who> at eigenvalue ... of A"`` for every ``(who, A, X)`` whose unstable eigenvalues
+    fail the PBH test (decided failures, :func:`pbh_defects`); ``X`` None:
+    ``"<who> has no measured output <missing>"``."""
     bad = []
-    for i, ag in enumerate(problem.agents, start=1):
-        if ag.Cx is None:
-            bad.append(f"agent {i} has no measured output Cx")
+    for who, A, X in pairs:
+        if X is None:
+            bad.append(f"{who} has no measured output {missing}")
             continue
-        d = pbh_defects(ag.A, ag.Cx, side="output", unstable_only=True)
+        d = pbh_defects(A, X, side=side, unstable_only=True)
         if d:
-            bad.append(f"agent {i} at eigenvalue {', '.join(_fmt(v) for v in d)} of A")
-    ok = not bad
-    reason = "" if ok else "(A_i, Cx_i) not detectable: " + "; ".join(bad)
-    return CheckItem("(A_i, Cx_i) detectable", "Assumption 2.5.1", ok, reason)
+            bad.append(f"{who} at eigenvalue {', '.join(_fmt(v) for v in d)} of A")
+    return bad
+
+
+def _failures_item(name: str, ref: str, bad: list, label: str) -> CheckItem:
+    """A check that holds when ``bad`` is empty; else its reason is ``label: bad; ...``."""
+    return CheckItem(name, ref, not bad, f"{label}: " + "; ".join(bad) if bad else "")
+
+
+def _check_output_detectable(problem: CORP) -> CheckItem:
+    bad = _pbh_failures([(f"agent {i}", ag.A, ag.Cx) for i, ag in
+                         enumerate(problem.agents, start=1)], "output", "Cx")
+    return _failures_item("(A_i, Cx_i) detectable", "Assumption 2.5.1", bad,
+                          "(A_i, Cx_i) not detectable")
 
 
 def check(problem: CORP, *, feedback: str = "state") -> CheckReport:

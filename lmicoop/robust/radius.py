@@ -17,7 +17,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .. import sdp
-from ..corp.checks import CheckItem, CheckReport, check, pbh_defects
+from ..corp.checks import CheckItem, CheckReport, _failures_item, _pbh_failures, check
 from ..corp.stabilize import spectral_abscissa
 from ..model.problems import CORP
 from .internal_model import exosystem_spectrum_on_axis, internal_model, internal_model_checks
@@ -238,11 +238,8 @@ def check_robust(problem: CORP, *, feedback: str = "state", ims=None) -> CheckRe
                  "spanning tree rooted at the leader"):
         items.append(base[name])
     if feedback == "output":
-        bad = []
-        for i, ag in enumerate(problem.agents, start=1):
-            d = pbh_defects(ag.A, ag.C, side="output", unstable_only=True)
-            if d:
-                bad.append(f"agent {i} at eigenvalue(s) {', '.join(f'{z:.4g}' for z in d)}")
-        items.append(CheckItem("(A_i, C_i) detectable", "Assumption 3.5.1", not bad,
-                               "" if not bad else "(A_i, C_i) not detectable: " + "; ".join(bad)))
+        bad = _pbh_failures([(f"agent {i}", ag.A, ag.C) for i, ag in
+                             enumerate(problem.agents, start=1)], "output")
+        items.append(_failures_item("(A_i, C_i) detectable", "Assumption 3.5.1", bad,
+                                    "(A_i, C_i) not detectable"))
     return CheckReport(tuple(items))

@@ -22,9 +22,10 @@ from ..corp.checks import (
     CheckReport,
     _check_exosystem,
     _distinct,
+    _failures_item,
     _fmt,
+    _pbh_failures,
     _rank_deficient,
-    pbh_defects,
 )
 from ..errors import DimensionError, InputValueError
 from ..model.graphs import Digraph
@@ -246,14 +247,10 @@ def check_large(problem: LargeCORP, *, feedback: str = "state") -> CheckReport:
     p = problem
     items = [_check_exosystem(p)]
     # 2.3.2
-    bad = []
-    for t in _types_used(p):
-        ag = p.types[t]
-        d = pbh_defects(ag.A, ag.B, side="input", unstable_only=True)
-        if d:
-            bad.append(f"{_who(p, t)} at eigenvalue {', '.join(_fmt(v) for v in d)} of A")
-    items.append(CheckItem("(A_i, B_i) stabilizable", "Assumption 2.3.2", not bad,
-                           "" if not bad else "(A_i, B_i) not stabilizable: " + "; ".join(bad)))
+    bad = _pbh_failures([(_who(p, t), p.types[t].A, p.types[t].B) for t in _types_used(p)],
+                        "input")
+    items.append(_failures_item("(A_i, B_i) stabilizable", "Assumption 2.3.2", bad,
+                                "(A_i, B_i) not stabilizable"))
     # 2.3.3
     bad = []
     eigs = _distinct(np.linalg.eigvals(p.S))
@@ -320,15 +317,8 @@ def check_large(problem: LargeCORP, *, feedback: str = "state") -> CheckReport:
                            f"the leader cannot reach agent(s) {un[:10]}"
                            f"{' ...' if len(un) > 10 else ''}: no spanning tree rooted at 0"))
     if feedback == "output":
-        bad = []
-        for t in _types_used(p):
-            ag = p.types[t]
-            if ag.Cx is None:
-                bad.append(f"{_who(p, t)} has no measured output Cx")
-                continue
-            d = pbh_defects(ag.A, ag.Cx, side="output", unstable_only=True)
-            if d:
-                bad.append(f"{_who(p, t)} at eigenvalue {', '.join(_fmt(v) for v in d)} of A")
-        items.append(CheckItem("(A_i, Cx_i) detectable", "Assumption 2.5.1", not bad,
-                               "" if not bad else "(A_i, Cx_i) not detectable: " + "; ".join(bad)))
+        bad = _pbh_failures([(_who(p, t), p.types[t].A, p.types[t].Cx)
+                             for t in _types_used(p)], "output", "Cx")
+        items.append(_failures_item("(A_i, Cx_i) detectable", "Assumption 2.5.1", bad,
+                                    "(A_i, Cx_i) not detectable"))
     return CheckReport(tuple(items))

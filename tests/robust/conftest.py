@@ -16,35 +16,24 @@ def prob3():
     return ch3_problem()
 
 
-@pytest.fixture(scope="session")
-def thesis_state(prob3):
-    return design_robust_corp(prob3, "state", ch3_uncertainty(prob3),
-                              gains=ch3_thesis_gains("state"))
+def _design_fixture(name: str, feedback: str, uncertainty, thesis_gains: bool):
+    """A session fixture ``name``: the design of ``prob3`` with ``uncertainty(prob3)`` and the
+    thesis's gains (``thesis_gains``) or designed ones."""
+    @pytest.fixture(scope="session", name=name)
+    def design(prob3):
+        gains = {"gains": ch3_thesis_gains(feedback)} if thesis_gains else {}
+        return design_robust_corp(prob3, feedback, uncertainty(prob3), **gains)
+
+    return design
 
 
-@pytest.fixture(scope="session")
-def thesis_state_sym(prob3):
-    return design_robust_corp(prob3, "state", ch3_uncertainty(prob3, symmetric=True),
-                              gains=ch3_thesis_gains("state"))
+def _symmetric_uncertainty(prob):
+    return ch3_uncertainty(prob, symmetric=True)
 
 
-@pytest.fixture(scope="session")
-def thesis_output(prob3):
-    return design_robust_corp(prob3, "output", ch3_uncertainty(prob3),
-                              gains=ch3_thesis_gains("output"))
-
-
-@pytest.fixture(scope="session")
-def thesis_output_cdf(prob3):
-    return design_robust_corp(prob3, "output", ch3_cdf_uncertainty(prob3),
-                              gains=ch3_thesis_gains("output"))
-
-
-@pytest.fixture(scope="session")
-def designed_state(prob3):
-    return design_robust_corp(prob3, "state", ch3_uncertainty(prob3))
-
-
-@pytest.fixture(scope="session")
-def designed_output(prob3):
-    return design_robust_corp(prob3, "output", ch3_uncertainty(prob3))
+thesis_state = _design_fixture("thesis_state", "state", ch3_uncertainty, True)
+thesis_state_sym = _design_fixture("thesis_state_sym", "state", _symmetric_uncertainty, True)
+thesis_output = _design_fixture("thesis_output", "output", ch3_uncertainty, True)
+thesis_output_cdf = _design_fixture("thesis_output_cdf", "output", ch3_cdf_uncertainty, True)
+designed_state = _design_fixture("designed_state", "state", ch3_uncertainty, False)
+designed_output = _design_fixture("designed_output", "output", ch3_uncertainty, False)

@@ -319,12 +319,28 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
              "Sigma": sp.diags(zeta).tocsr(), "ones_a": sp.csr_matrix(np.ones((la, 1)))}
     claims = []
     block_rates = []   # (scalar-name of rate, ...)
-    kappa_K_cons, alphaK_names = [], []
-    sK = []
+    # per gain K (A + B K1) and H (A + H Cx): sqrt(beta/gamma), rate names, (gamma, beta) names
+    sq, alpha_names, kappa_cons = {"K": [], "H": []}, {"K": [], "H": []}, {"K": [], "H": []}
     cK_cons = []
     cE_cons = []
     cK_vals, cE_vals = [], []
-    kH_cons, alphaH_names, sH = [], [], []
+
+    def hurwitz_gain(L: str, gain: str, sfx: str, Acl, tree, ref: str, statement: str) -> None:
+        """Claim ``{gain}{sfx}_stabilizes``: ``Acl`` is Hurwitz with rate ``alpha{L}{sfx}``
+        (``frac`` times its decay), Lyapunov matrix ``X{L}{sfx}``; its data for kappa."""
+        a = frac * -spectral_abscissa(Acl)
+        X = lyapunov_evidence(Acl, a)
+        mats[f"X{L}{sfx}"], mats[f"alpha{L}{sfx}"] = X, one(a)
+        cl, gam, bet = hurwitz_block_claim(
+            f"{gain}{sfx}_stabilizes", ref, statement, f"X{L}{sfx}", tree, X, Acl, a,
+            f"gamma{L}{sfx}", f"beta{L}{sfx}", f"alpha{L}{sfx}")
+        mats[f"gamma{L}{sfx}"], mats[f"beta{L}{sfx}"] = one(gam), one(bet)
+        claims.append(cl)
+        sq[L].append(math.sqrt(bet / gam))
+        alpha_names[L].append(f"alpha{L}{sfx}")
+        block_rates.append((f"alpha{L}{sfx}", a))
+        kappa_cons[L].append((f"gamma{L}{sfx}", f"beta{L}{sfx}"))
+
     for t in used:
         ag = p.types[t]
         g = gains[t]
@@ -333,24 +349,11 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
         if ag.measures_leader:
             mats[f"Cw{sfx}"] = ag.Cw
             mats[f"G{sfx}"] = g["G"]
-        Acl = ag.A + ag.B @ g["K1"]
-        ab = -spectral_abscissa(Acl)
-        aK = frac * ab
-        Xk = lyapunov_evidence(Acl, aK)
-        mats[f"XK{sfx}"] = Xk
-        mats[f"alphaK{sfx}"] = one(aK)
-        tree = E.add(mat(f"A{sfx}"), E.matmul(mat(f"B{sfx}"), mat(f"K1{sfx}")))
-        cl, gam, bet = hurwitz_block_claim(
-            f"K1{sfx}_stabilizes", "Remark 2.4.3 / eq. (2.8)",
-            f"A_t + B_t K1_t of agent type {t} is Hurwitz with decay rate alphaK{sfx} "
-            f"(Lyapunov matrix XK{sfx})", f"XK{sfx}", tree, Xk, Acl, aK, f"gammaK{sfx}",
-            f"betaK{sfx}", f"alphaK{sfx}")
-        mats[f"gammaK{sfx}"], mats[f"betaK{sfx}"] = one(gam), one(bet)
-        claims.append(cl)
-        sK.append(math.sqrt(bet / gam))
-        alphaK_names.append(f"alphaK{sfx}")
-        block_rates.append((f"alphaK{sfx}", aK))
-        kappa_K_cons.append((f"gammaK{sfx}", f"betaK{sfx}"))
+        hurwitz_gain("K", "K1", sfx, ag.A + ag.B @ g["K1"],
+                     E.add(mat(f"A{sfx}"), E.matmul(mat(f"B{sfx}"), mat(f"K1{sfx}"))),
+                     "Remark 2.4.3 / eq. (2.8)",
+                     f"A_t + B_t K1_t of agent type {t} is Hurwitz with decay rate alphaK{sfx} "
+                     f"(Lyapunov matrix XK{sfx})")
         if feedback == "state":
             Ct = E.matmul(mat(f"B{sfx}"), mat(f"K2{sfx}"))
             con, c = norm_claim_parts("cK", Ct, ag.B @ g["K2"])
@@ -362,21 +365,11 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
         cK_vals.append(c)
         if feedback == "output":
             mats[f"Cx{sfx}"], mats[f"H{sfx}"] = ag.Cx, g["H"]
-            Ao = ag.A + g["H"] @ ag.Cx
-            aH = frac * -spectral_abscissa(Ao)
-            Xh = lyapunov_evidence(Ao, aH)
-            mats[f"XH{sfx}"], mats[f"alphaH{sfx}"] = Xh, one(aH)
-            tree = E.add(mat(f"A{sfx}"), E.matmul(mat(f"H{sfx}"), mat(f"Cx{sfx}")))
-            cl, gam, bet = hurwitz_block_claim(
-                f"H{sfx}_stabilizes", "Section 2.5, eq. (2.24)",
-                f"A_t + H_t Cx_t of agent type {t} is Hurwitz with decay rate alphaH{sfx}",
-                f"XH{sfx}", tree, Xh, Ao, aH, f"gammaH{sfx}", f"betaH{sfx}", f"alphaH{sfx}")
-            mats[f"gammaH{sfx}"], mats[f"betaH{sfx}"] = one(gam), one(bet)
-            claims.append(cl)
-            sH.append(math.sqrt(bet / gam))
-            alphaH_names.append(f"alphaH{sfx}")
-            block_rates.append((f"alphaH{sfx}", aH))
-            kH_cons.append((f"gammaH{sfx}", f"betaH{sfx}"))
+            hurwitz_gain("H", "H", sfx, ag.A + g["H"] @ ag.Cx,
+                         E.add(mat(f"A{sfx}"), E.matmul(mat(f"H{sfx}"), mat(f"Cx{sfx}"))),
+                         "Section 2.5, eq. (2.24)",
+                         f"A_t + H_t Cx_t of agent type {t} is Hurwitz with decay rate "
+                         f"alphaH{sfx}")
             con, c = norm_claim_parts("cE", mat(f"E{sfx}"), ag.E)
             cE_cons.append((t, con))
             cE_vals.append(c)
@@ -456,7 +449,7 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
         )))
     # cascade -----------------------------------------------------------------------
     alpha = min(r for _, r in block_rates) * (1 - 1e-9)
-    kappa_K = max(sK) * (1 + 1e-7)
+    kappa_K = max(sq["K"]) * (1 + 1e-7)
     c_K = max(cK_vals)
     kappa_a = math.sqrt(1.5 * whi / (0.5 * wlo)) * (1 + 1e-7)
     levels = (1 if feedback == "state" else 2) + (1 if lp else 0)
@@ -479,7 +472,7 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
     for nm, _ in block_rates:
         ge(f"rate_{nm}", E.sub(mat(nm), mat("alpha")))
     cons.append(Constraint("delta_pos", mat("delta"), ">", number_str(0.5 * dstore)))
-    for gname, bname in kappa_K_cons:
+    for gname, bname in kappa_cons["K"]:
         kappa_ge(f"kappa_K_{gname}", "kappa_K", gname, bname)
     kappa_ge("kappa_a", "kappa_a", "gamma_a", "beta_a")
     for t, con in cK_cons:
@@ -517,10 +510,10 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
         kappa_M = kappa_a
         k_bottom, r_bottom = "kappa_a", ["alpha_a"]
     if feedback == "output":
-        kappa_H = max(sH) * (1 + 1e-7)
+        kappa_H = max(sq["H"]) * (1 + 1e-7)
         c_E = max(cE_vals)
         mats.update({"kappa_H": one(kappa_H), "c_E": one(c_E)})
-        for gname, bname in kH_cons:
+        for gname, bname in kappa_cons["H"]:
             kappa_ge(f"kappa_H_{gname}", "kappa_H", gname, bname)
         for t, con in cE_cons:
             cons.append(Constraint(f"{con.name}_{t}", rename(con.expr, "cE", "c_E"), ">",
@@ -528,14 +521,14 @@ def design_corp_large(problem, feedback: str = "state", **options) -> LargeDesig
         level += 1
         kappa_O = kcomb(kappa_H, kappa_M if lp else kappa_a, c_E)
         mats["kappa_O"] = one(kappa_O)
-        rO = combine(level, "kappa_H", k_bottom, "c_E", "kappa_O", alphaH_names + r_bottom)
+        rO = combine(level, "kappa_H", k_bottom, "c_E", "kappa_O", alpha_names["H"] + r_bottom)
         k_bottom, r_bottom, kb_val = "kappa_O", [rO], kappa_O
     else:
         kb_val = kappa_M
     level += 1
     kappa = kcomb(kappa_K, kb_val, c_K)
     mats["kappa"] = one(kappa)
-    r_env = combine(level, "kappa_K", k_bottom, "c_K", "kappa", alphaK_names + r_bottom)
+    r_env = combine(level, "kappa_K", k_bottom, "c_K", "kappa", alpha_names["K"] + r_bottom)
     alpha_env = rates[level]
     claims.append(Claim(
         name="closed_loop_cascade",

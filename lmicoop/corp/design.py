@@ -115,6 +115,29 @@ class Design(ResultProtocol):
                 f"verified={self.verification.ok})")
 
 
+def _local_gains(agents, reg, given: dict, feedback: str, k_gain, h_gain, rnd=None) -> list:
+    """Each agent's ``K1``, ``K2`` (eq. (2.9), from the regulator solution ``reg[i]``) and,
+    for output feedback, ``H``: a gain in ``given`` is kept, a missing one designed with
+    ``k_gain(agent, who)`` / ``h_gain(agent, who)`` (then rounded by ``rnd``, if given)."""
+    K1s = given.get("K1", [None] * len(agents))
+    Hs = given.get("H", [None] * len(agents))
+
+    def designed(M):
+        return M if rnd is None else rnd(M)
+
+    gains = []
+    for i, ag in enumerate(agents, start=1):
+        K1 = K1s[i - 1]
+        if K1 is None:
+            K1 = designed(k_gain(ag, f"agent {i}"))
+        g = {"K1": np.asarray(K1, float), "K2": feedforward_gain(reg[i - 1], K1)}
+        if feedback == "output":
+            H = Hs[i - 1]
+            g["H"] = np.asarray(designed(h_gain(ag, f"agent {i}")) if H is None else H, float)
+        gains.append(g)
+    return gains
+
+
 def _given_gains(problem: CORP, gains: dict, feedback: str) -> dict:
     check_options(gains, {"K1", "G", "H", "P"}, where="gains")
     N = problem.N
@@ -265,24 +288,12 @@ def design_corp(problem: CORP, feedback: str = "state", **options) -> Design:
         dH = 1.5 * base if decay_H is None else decay_H
     k_gain, h_gain = ((state_feedback_gain, observer_gain) if method == "lmi"
                       else (lqr_gain, observer_gain_lqr))
-    K1s = given.get("K1", [None] * problem.N)
-    Hs = given.get("H", [None] * problem.N)
-    gains = []
-    for i, ag in enumerate(problem.agents, start=1):
-        K1 = K1s[i - 1]
-        if K1 is None:
-            K1 = k_gain(ag.A, ag.B, decay=dK, who=f"agent {i}")
-            if rounding:
-                K1 = rnd(K1)
-        g = {"K1": np.asarray(K1), "K2": feedforward_gain(reg[i - 1], K1), "H": None}
-        if feedback == "output":
-            H = Hs[i - 1]
-            if H is None:
-                H = h_gain(ag.A, ag.Cx, decay=dH, who=f"agent {i}")
-                if rounding:
-                    H = rnd(H)
-            g["H"] = np.asarray(H)
-        gains.append(g)
+    gains = _local_gains(problem.agents, reg, given, feedback,
+                         lambda ag, who: k_gain(ag.A, ag.B, decay=dK, who=who),
+                         lambda ag, who: h_gain(ag.A, ag.Cx, decay=dH, who=who),
+                         rnd if rounding else None)
+    for g in gains:
+        g.setdefault("H", None)
     for g, Gi in zip(gains, G):
         g["G"] = np.asarray(Gi)
     # 3. Lyapunov matrices: P of Lemma 2.4.3 (informative), P_R for R, Xc for the loop

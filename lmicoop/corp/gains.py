@@ -27,18 +27,21 @@ def per_agent(value, N: int, name: str) -> list:
     return [M] * N
 
 
-def observer_gains(problem: CORP, G) -> list:
+def observer_gains(problem: CORP, G, *, rows=None) -> list:
     """Distributed-observer gains ``G_i`` (``q x p_i``, eq. (2.4)), one per agent.
 
     ``None``, an empty matrix or 0 stand for an agent without leader measurement.
     A ``p_i x q`` matrix is rejected with a hint: the thesis prints ``G_i`` transposed.
+    ``rows``: the ``p_i`` (default: the rows of each agent's ``Cw``; a switching topology
+    gives its own, its measurements change with the mode).
     """
     N, q = problem.N, problem.q
     if not isinstance(G, list | tuple) or len(G) != N:
         raise InputValueError(f"gains['G'] must be a list with one entry per agent ({N})")
+    if rows is None:
+        rows = [ag.Cw.shape[0] for ag in problem.agents]
     out = []
-    for i, (ag, Gi) in enumerate(zip(problem.agents, G), start=1):
-        pi = ag.Cw.shape[0]
+    for i, (pi, Gi) in enumerate(zip(rows, G), start=1):
         if Gi is None or np.size(Gi) == 0 or (np.isscalar(Gi) and Gi == 0):
             out.append(np.zeros((q, pi)))
             continue

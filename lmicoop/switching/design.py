@@ -21,9 +21,9 @@ from scipy.linalg import block_diag
 
 from .. import sdp
 from ..claims import Claim, Constraint, number_str
-from ..errors import AssumptionError, CertificateError, DimensionError, InputValueError
+from ..errors import AssumptionError, CertificateError, InputValueError
 from ..results import ResultProtocol
-from ..validation import Option, check_matrix, parse_options
+from ..validation import Option, parse_options
 from ..verification import expr as E
 from .averaged import (
     _averaged_claims,
@@ -297,8 +297,9 @@ def design_switching(topology: SwitchingTopology, signal: PeriodicSignal, feedba
     CertificateError (the switched loop is not stable for the given mu / period, or the own
     certificate fails)
     """
-    from ..corp.design import _given_gains
-    from ..corp.regulator import feedforward_gain, solve_regulator
+    from ..corp.design import _given_gains, _local_gains
+    from ..corp.gains import observer_gains
+    from ..corp.regulator import solve_regulator
     from ..corp.stabilize import observer_gain, state_feedback_gain
     from ..model.problems import CORP
 
@@ -329,38 +330,12 @@ def design_switching(topology: SwitchingTopology, signal: PeriodicSignal, feedba
     given = _given_gains(static, raw, feedback)
     reg = tuple(solve_regulator(ag, topology.S, who=f"agent {i}")
                 for i, ag in enumerate(topology.agents, start=1))
-    K1s = given.get("K1", [None] * topology.N)
-    Hs = given.get("H", [None] * topology.N)
-    gains = []
-    for i, ag in enumerate(topology.agents, start=1):
-        K1 = K1s[i - 1]
-        if K1 is None:
-            K1 = state_feedback_gain(ag.A, ag.B, decay=decay_K, who=f"agent {i}")
-        g = {"K1": np.asarray(K1, float), "K2": feedforward_gain(reg[i - 1], K1)}
-        if feedback == "output":
-            H = Hs[i - 1]
-            if H is None:
-                H = observer_gain(ag.A, ag.Cx, decay=decay_H, who=f"agent {i}")
-            g["H"] = np.asarray(H, float)
-        gains.append(g)
+    gains = _local_gains(topology.agents, reg, given, feedback,
+                         lambda ag, who: state_feedback_gain(ag.A, ag.B, decay=decay_K, who=who),
+                         lambda ag, who: observer_gain(ag.A, ag.Cx, decay=decay_H, who=who))
     info = {}
-    q = topology.q
     if Gin is not None:
-        if not isinstance(Gin, list | tuple) or len(Gin) != topology.N:
-            raise InputValueError(f"gains['G'] must be a list with one entry per agent "
-                                  f"({topology.N})")
-        G = []
-        for i, Gi in enumerate(Gin, start=1):
-            p = topology.p(i)
-            if Gi is None or np.size(Gi) == 0 or (np.isscalar(Gi) and Gi == 0):
-                G.append(np.zeros((q, p)))
-                continue
-            Gi = check_matrix(Gi, name=f"G of agent {i}")
-            if Gi.shape != (q, p):
-                hint = " (the thesis prints G transposed: pass G.T)" if Gi.shape == (p, q) else ""
-                raise DimensionError(f"G of agent {i} must be {q}x{p}, got "
-                                     f"{Gi.shape[0]}x{Gi.shape[1]}{hint}")
-            G.append(np.asarray(Gi))
+        G = observer_gains(static, Gin, rows=[topology.p(i) for i in range(1, topology.N + 1)])
         P = given.get("P")
         if P is None:
             P = _fit_P(topology, signal, G, mu)
@@ -435,7 +410,7 @@ def design_switching(topology: SwitchingTopology, signal: PeriodicSignal, feedba
         kind=f"corp-switching-periodic-{feedback}",
         title=f"{topology.name}: {feedback} feedback CORP under periodic switching (thesis ch. 4)",
         matrices=mats, claims=claims,
-        problem={"name": topology.name, "N": topology.N, "q": q, "feedback": feedback,
+        problem={"name": topology.name, "N": topology.N, "q": topology.q, "feedback": feedback,
                  "sequence": [str(k) for k, _ in segs],
                  "durations": [number_str(d) for _, d in segs],
                  "modes": [str(k) for k in topology.labels],

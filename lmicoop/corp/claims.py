@@ -156,26 +156,21 @@ def corp_claims(problem, gains, P, reg, mu, feedback, Acl, decay_fraction=0.5, *
         if ag.measures_leader:
             mats[f"Cw_{i}"] = ag.Cw
             mats[f"G_{i}"] = g["G"]
-        # K1 stabilizes
-        Acl_i = ag.A + ag.B @ g["K1"]
-        Xl = lyapunov_evidence(Acl_i)
-        mats[f"XK_{i}"] = Xl
-        tree = E.add(E.mat(f"A_{i}"), E.matmul(E.mat(f"B_{i}"), E.mat(f"K1_{i}")))
-        claims.append(hurwitz_claim(
-            f"K1_{i}_stabilizes", "Remark 2.4.3 / eq. (2.8)",
-            f"A_{i} + B_{i} K1_{i} is Hurwitz (Lyapunov matrix XK_{i})", f"XK_{i}", tree,
-            Acl_i, Xl))
+        # K1 stabilizes A + B K1 (2.8); H (output feedback) stabilizes A + H Cx (2.24):
+        # (gain, factors of the product, its value, matrices stored first, reference)
+        gain_blocks = [("K1", ("B", "K1"), ag.A + ag.B @ g["K1"], {}, "Remark 2.4.3 / eq. (2.8)")]
         if feedback == "output":
-            mats[f"Cx_{i}"] = ag.Cx
-            mats[f"H_{i}"] = g["H"]
-            Ao = ag.A + g["H"] @ ag.Cx
-            Xo = lyapunov_evidence(Ao)
-            mats[f"XH_{i}"] = Xo
-            tree = E.add(E.mat(f"A_{i}"), E.matmul(E.mat(f"H_{i}"), E.mat(f"Cx_{i}")))
+            gain_blocks.append(("H", ("H", "Cx"), ag.A + g["H"] @ ag.Cx,
+                                {"Cx": ag.Cx, "H": g["H"]}, "Section 2.5, eq. (2.24)"))
+        for gain, (left, right), Ab, stored, ref in gain_blocks:
+            mats.update({f"{k}_{i}": v for k, v in stored.items()})
+            xn = f"X{gain[0]}_{i}"
+            mats[xn] = Xb = lyapunov_evidence(Ab)
+            tree = E.add(E.mat(f"A_{i}"), E.matmul(E.mat(f"{left}_{i}"), E.mat(f"{right}_{i}")))
             claims.append(hurwitz_claim(
-                f"H_{i}_stabilizes", "Section 2.5, eq. (2.24)",
-                f"A_{i} + H_{i} Cx_{i} is Hurwitz (Lyapunov matrix XH_{i})", f"XH_{i}", tree,
-                Ao, Xo))
+                f"{gain}_{i}_stabilizes", ref,
+                f"A_{i} + {left}_{i} {right}_{i} is Hurwitz (Lyapunov matrix {xn})", xn, tree,
+                Ab, Xb))
         # regulator equations and K2
         claims.append(regulator_claim(f"_{i}", ag, g, rs, S, "eqs. (2.3), (2.9)"))
     # Lemma 2.4.3 per-agent (non-strict, informative)

@@ -45,7 +45,13 @@ from ..validation import check_scalar
 from ..verification import expr as E
 from .bound import DelayBound, _jsonable, _system_dict
 from .lk import _program_for, _spec
-from .search import _check_rtol, _require_delay_free_stable, _search, search_ends
+from .search import (
+    _check_rtol,
+    _require_delay_free_stable,
+    _search,
+    _search_options,
+    search_ends,
+)
 from .solve import (
     CHECK_MODE,
     SAFETY,
@@ -273,19 +279,11 @@ def certify_max_delay_decoupled(
     system: DelaySystem,
     q: int,
     *,
-    variation: str = "constant",
-    rate: float | None = None,
-    method: str = "auto",
-    order: int | None = None,
-    h_max: float | None = None,
-    h_lo: float | None = None,
-    rtol: float = 1e-3,
-    max_steps: int = 40,
-    margin: float | None = None,
     decoupling: AgentDecoupling | None = None,
     critical: int = 2,
     verify_mode: str = "auto",
     block_margins: list | None = None,
+    **search,
 ) -> DelayBound:
     """Largest verified delay scale ``h`` of a network that decouples exactly.
 
@@ -306,9 +304,11 @@ def certify_max_delay_decoupled(
         common delay.
     q : int
         States per agent.
-    variation, rate, method, order, h_max, h_lo, rtol, max_steps, margin
-        As in :func:`lmicoop.delay.certify_max_delay`; the default ``h_max`` is the
-        exact margin :func:`decoupled_delay_margin`.
+    **search
+        The search keywords of :func:`lmicoop.delay.certify_max_delay` (``variation``,
+        ``rate``, ``method``, ``order``, ``h_max``, ``h_lo``, ``rtol``, ``max_steps``,
+        ``margin``), as there; the default ``h_max`` is the exact margin
+        :func:`decoupled_delay_margin`.
     decoupling : AgentDecoupling, optional
         A precomputed :func:`agent_decoupling`.
     critical : int
@@ -332,6 +332,8 @@ def certify_max_delay_decoupled(
     """
     from ..scale.certificate import StructuredCertificate
 
+    variation, rate, method, order, h_max, h_lo, rtol, max_steps, margin = _search_options(
+        search, where="certify_max_delay_decoupled")
     if not isinstance(system, DelaySystem):
         raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
     spec = _spec(variation, rate, method, order)

@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import sdp
 from ..errors import AssumptionError, InputValueError, LmicoopError
-from ..validation import check_options, check_scalar
+from ..validation import Option, check_options, check_scalar, parse_options
 from .bound import DelayBound, _make_bound
 from .cost import TIME_BUDGET, choose_spec
 from .lk import _program_for, _spec
@@ -175,6 +175,26 @@ def _method_spec(system, variation, rate, method, order, time_budget, prog, info
         prog(f"method auto -> {choice['chosen']} ({choice['reason']})")
         return spec
     return _spec(variation, rate, method, order)
+
+
+#: the search keywords of :func:`certify_max_delay` that the network variants
+#: (:func:`~lmicoop.delay.structured.certify_max_delay_structured`,
+#: :func:`~lmicoop.delay.decouple.certify_max_delay_decoupled`) take as ``**search``: name ->
+#: default (the values are validated where they are used, as in :func:`certify_max_delay`)
+_SEARCH_OPTIONS = {
+    "variation": Option("constant"), "rate": Option(None), "method": Option("auto"),
+    "order": Option(None), "h_max": Option(None), "h_lo": Option(None), "rtol": Option(1e-3),
+    "max_steps": Option(40), "margin": Option(None),
+}
+
+
+def _search_options(search: dict, *, where: str, **defaults) -> tuple:
+    """The search keywords ``search`` of a network variant, in :data:`_SEARCH_OPTIONS` order
+    (unknown names rejected; ``defaults`` overrides of the defaults)."""
+    spec = {k: Option(defaults[k]) if k in defaults else opt
+            for k, opt in _SEARCH_OPTIONS.items()}
+    o = parse_options(search, spec, where=where)
+    return tuple(o[k] for k in _SEARCH_OPTIONS)
 
 
 def search_ends(h_max, h_lo, floor: float) -> tuple[float, float, bool]:

@@ -30,6 +30,7 @@ from .search import (
     _default_h_max,
     _require_delay_free_stable,
     _search,
+    _search_options,
     search_ends,
 )
 from .solve import _margin_for, _PartSolver, _SolverCache, _test_point, ipm_memory_estimate
@@ -134,15 +135,7 @@ def certify_max_delay_structured(
     q: int,
     *,
     solver: str = "auto",
-    variation: str = "constant",
-    rate: float | None = None,
-    method: str = "jensen",
-    order: int | None = None,
-    h_max: float | None = None,
-    h_lo: float | None = None,
-    rtol: float = 1e-2,
-    max_steps: int = 40,
-    margin: float | None = None,
+    **search,
 ) -> DelayBound:
     """Largest verified ``h`` with agent-block-diagonal LK matrices (heterogeneous networks).
 
@@ -160,9 +153,13 @@ def certify_max_delay_structured(
     solver : {"auto", "SCS", "CLARABEL"}
         ``"auto"``: Clarabel while :func:`lmicoop.delay.solve.ipm_memory_estimate` is
         within the memory limit (it was faster where both fit), SCS beyond.
-    variation, rate, method, order, h_max, h_lo, rtol, max_steps, margin
-        As in :func:`lmicoop.delay.certify_max_delay` (``method`` defaults to Jensen).
+    **search
+        The search keywords of :func:`lmicoop.delay.certify_max_delay` (``variation``,
+        ``rate``, ``method``, ``order``, ``h_max``, ``h_lo``, ``rtol``, ``max_steps``,
+        ``margin``), as there except the defaults ``method="jensen"``, ``rtol=1e-2``.
     """
+    variation, rate, method, order, h_max, h_lo, rtol, max_steps, margin = _search_options(
+        search, where="certify_max_delay_structured", method="jensen", rtol=1e-2)
     if not isinstance(system, DelaySystem):
         raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
     if isinstance(q, bool) or not isinstance(q, int | np.integer) or q < 1:

@@ -42,6 +42,8 @@ def test_structured_bad_input(hetero3):
         certify_max_delay_structured(hetero3, 5)
     with pytest.raises(InputValueError, match="solver"):
         certify_max_delay_structured(hetero3, 4, solver="MOSEK")
+    with pytest.raises(InputValueError, match="h_maxx"):  # a search keyword misspelt
+        certify_max_delay_structured(hetero3, 4, h_maxx=1.0)
 
 
 def test_memory_guard_refuses_with_a_message(hetero3, monkeypatch):

@@ -170,13 +170,10 @@ def claims_from_dicts(items, *, source: str = "certificate") -> tuple:
 
 
 @dataclass(frozen=True)
-class Certificate:
-    """A certificate: named exact matrices, claims, problem data and provenance.
-
-    Build one with :meth:`build` (from numpy arrays) or :meth:`load` (from JSON).
-    ``matrices`` maps names to the encoded form ``{"shape": [r, c], "data": [...]}``
-    so what is verified is exactly what is stored.
-    """
+class _CertificateFields:
+    """What every certificate format stores (:class:`Certificate`, the structured
+    certificates of :mod:`lmicoop.scale.certificate`); ``hash_ok`` is set on loading:
+    whether the stored hash matched the content."""
 
     kind: str
     title: str
@@ -185,8 +182,18 @@ class Certificate:
     problem: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
     sha256: str = ""
-    #: set by :meth:`load`: whether the stored hash matched the content.
     hash_ok: bool = True
+
+
+@dataclass(frozen=True)
+class Certificate(_CertificateFields):
+    """A certificate: named exact matrices, claims, problem data and provenance.
+
+    Build one with :meth:`build` (from numpy arrays) or :meth:`load` (from JSON).
+    ``matrices`` maps names to the encoded form ``{"shape": [r, c], "data": [...]}``
+    so what is verified is exactly what is stored; ``hash_ok`` (set by :meth:`load`): whether
+    the stored hash matched the content.
+    """
 
     # construction -------------------------------------------------------------
     @classmethod

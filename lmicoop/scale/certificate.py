@@ -18,24 +18,23 @@ the standard exact/fast deciders, large sparse ones to the banded-Cholesky decid
 
 from __future__ import annotations
 
-import copy
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from ..certificate import (
     Certificate,
+    _CertificateFields,
     _schema,
     _versions,
     canonical_hash,
     claims_from_dicts,
     parse_json_strict,
     read_limited,
-    write_atomic,
 )
-from ..claims import SPECIAL_SENSES, Claim, sense_rule
+from ..claims import SPECIAL_SENSES, sense_rule
 from ..errors import CertificateFormatError, InputValueError
 
 __all__ = ["StructuredCertificate", "STRUCTURED_VERSION", "load_certificate"]
@@ -75,22 +74,22 @@ def _check_top(data: dict, source: str) -> None:
 
 
 @dataclass(frozen=True)
-class StructuredCertificate:
+class StructuredCertificate(_CertificateFields):
     """Claims over dense (small) and sparse (network) matrices, with provenance.
 
     Build with :meth:`build`, read with :meth:`load`; :meth:`verify` re-checks every
     claim without a solver and returns a :class:`lmicoop.VerificationReport`.
     """
 
-    kind: str
-    title: str
-    matrices: dict
-    sparse_matrices: dict
-    claims: tuple
-    problem: dict = field(default_factory=dict)
-    provenance: dict = field(default_factory=dict)
-    sha256: str = ""
-    hash_ok: bool = True
+    sparse_matrices: dict = field(default_factory=dict)
+
+    # what does not depend on the format: Certificate's own methods (they use the shared
+    # fields, _content and from_dict only)
+    to_dict = Certificate.to_dict
+    save = Certificate.save
+    load = Certificate.__dict__["load"]
+    from_json = Certificate.__dict__["from_json"]
+    claim = Certificate.claim
 
     # construction -------------------------------------------------------------
     @classmethod
@@ -107,13 +106,14 @@ class StructuredCertificate:
             enc[name] = encode_matrix(arr)
         senc = {name: encode_sparse(M) for name, M in sparse_matrices.items()}
         prov = {"versions": _versions(), **(provenance or {})}
-        cert = cls(kind, title, enc, senc, tuple(claims), dict(problem or {}), prov)
+        fields = {"kind": kind, "title": title, "matrices": enc, "sparse_matrices": senc,
+                  "claims": tuple(claims), "problem": dict(problem or {}), "provenance": prov}
+        cert = cls(**fields)
         cert.validate_structure()
         d = cert._content()
         d["sha256"] = canonical_hash(d)
         _check_top(d, f"structured certificate {kind!r}")
-        return cls(kind, title, enc, senc, tuple(claims), dict(problem or {}), prov,
-                   sha256=d["sha256"])
+        return cls(**fields, sha256=d["sha256"])
 
     def _content(self) -> dict:
         return {
@@ -127,28 +127,8 @@ class StructuredCertificate:
             "provenance": self.provenance,
         }
 
-    def to_dict(self) -> dict:
-        d = copy.deepcopy(self._content())
-        d["sha256"] = self.sha256 if (self.sha256 and not self.hash_ok) else canonical_hash(d)
-        return d
-
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), separators=(",", ":"), allow_nan=False) + "\n"
-
-    def save(self, path) -> Path:
-        """Write atomically (temporary file in the same folder, then ``os.replace``)."""
-        return write_atomic(path, self.to_json())
-
-    # loading --------------------------------------------------------------------
-    @classmethod
-    def load(cls, path) -> StructuredCertificate:
-        raw = read_limited(path)
-        return cls.from_json(raw, source=str(path))
-
-    @classmethod
-    def from_json(cls, raw, *, source="certificate") -> StructuredCertificate:
-        data = parse_json_strict(raw, source=source)
-        return cls.from_dict(data, source=source)
 
     @classmethod
     def from_dict(cls, data, *, source="certificate") -> StructuredCertificate:
@@ -160,12 +140,11 @@ class StructuredCertificate:
                 f"(structured certificates have {STRUCTURED_VERSION!r})")
         _check_top(data, source)
         claims = claims_from_dicts(data["claims"], source=source)
-        cert = cls(data["kind"], data["title"], data["matrices"], data["sparse_matrices"],
-                   claims, data["problem"], data["provenance"], data["sha256"])
+        cert = cls(kind=data["kind"], title=data["title"], matrices=data["matrices"],
+                   sparse_matrices=data["sparse_matrices"], claims=claims,
+                   problem=data["problem"], provenance=data["provenance"], sha256=data["sha256"])
         cert.validate_structure(source=source)
-        ok = canonical_hash(data) == data["sha256"]
-        return cls(cert.kind, cert.title, cert.matrices, cert.sparse_matrices, cert.claims,
-                   cert.problem, cert.provenance, data["sha256"], hash_ok=ok)
+        return replace(cert, hash_ok=canonical_hash(data) == data["sha256"])
 
     # structure ------------------------------------------------------------------
     def environment(self) -> dict:
@@ -224,12 +203,6 @@ class StructuredCertificate:
         if name in self.sparse_matrices:
             return decode_sparse(self.sparse_matrices[name], name).to_csr()
         raise CertificateFormatError(f"certificate has no matrix {name!r}")
-
-    def claim(self, name: str) -> Claim:
-        for c in self.claims:
-            if c.name == name:
-                return c
-        raise KeyError(name)
 
     def value(self, claim: str, key: str) -> float:
         from ..verification.numbers import fraction_to_float, parse_number

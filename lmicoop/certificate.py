@@ -23,6 +23,7 @@ import tempfile
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -183,6 +184,21 @@ class _CertificateFields:
     provenance: dict = field(default_factory=dict)
     sha256: str = ""
     hash_ok: bool = True
+    #: the format's ``certificate_version`` and its matrix fields, in JSON order
+    _VERSION: ClassVar[str] = CERTIFICATE_VERSION
+    _MATRIX_FIELDS: ClassVar[tuple] = ("matrices",)
+
+    def _content(self) -> dict:
+        """The JSON object the hash covers (everything but ``sha256``)."""
+        return {
+            "certificate_version": self._VERSION,
+            "kind": self.kind,
+            "title": self.title,
+            **{name: getattr(self, name) for name in self._MATRIX_FIELDS},
+            "claims": [c.to_dict() for c in self.claims],
+            "problem": self.problem,
+            "provenance": self.provenance,
+        }
 
 
 @dataclass(frozen=True)
@@ -231,17 +247,6 @@ class Certificate(_CertificateFields):
         schema_check(as_json, source=f"certificate {kind!r}")
         return cls(kind=kind, title=title, matrices=enc, claims=tuple(claims),
                    problem=dict(problem or {}), provenance=prov, sha256=d["sha256"])
-
-    def _content(self) -> dict:
-        return {
-            "certificate_version": CERTIFICATE_VERSION,
-            "kind": self.kind,
-            "title": self.title,
-            "matrices": self.matrices,
-            "claims": [c.to_dict() for c in self.claims],
-            "problem": self.problem,
-            "provenance": self.provenance,
-        }
 
     def to_dict(self) -> dict:
         """JSON-ready dict (a deep copy) including ``sha256``.

@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -82,6 +83,8 @@ class StructuredCertificate(_CertificateFields):
     """
 
     sparse_matrices: dict = field(default_factory=dict)
+    _VERSION: ClassVar[str] = STRUCTURED_VERSION
+    _MATRIX_FIELDS: ClassVar[tuple] = ("matrices", "sparse_matrices")
 
     # what does not depend on the format: Certificate's own methods (they use the shared
     # fields, _content and from_dict only)
@@ -114,18 +117,6 @@ class StructuredCertificate(_CertificateFields):
         d["sha256"] = canonical_hash(d)
         _check_top(d, f"structured certificate {kind!r}")
         return cls(**fields, sha256=d["sha256"])
-
-    def _content(self) -> dict:
-        return {
-            "certificate_version": STRUCTURED_VERSION,
-            "kind": self.kind,
-            "title": self.title,
-            "matrices": self.matrices,
-            "sparse_matrices": self.sparse_matrices,
-            "claims": [c.to_dict() for c in self.claims],
-            "problem": self.problem,
-            "provenance": self.provenance,
-        }
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), separators=(",", ":"), allow_nan=False) + "\n"

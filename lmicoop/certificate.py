@@ -27,7 +27,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .claims import Claim, Constraint, sense_rule
+from .claims import Claim, Constraint, _by_name, sense_rule
 from .errors import CertificateFormatError
 
 __all__ = ["Certificate", "CERTIFICATE_VERSION", "MAX_FILE_BYTES", "canonical_hash",
@@ -363,10 +363,7 @@ class Certificate(_CertificateFields):
         return decode_matrix(self.matrices[name], name).to_float()
 
     def claim(self, name: str) -> Claim:
-        for c in self.claims:
-            if c.name == name:
-                return c
-        raise KeyError(name)
+        return _by_name(self.claims, name)
 
     def verify(self, *, mode: str = "auto"):
         """Re-check every claim from the stored data alone (no solver); see

@@ -159,3 +159,12 @@ class Claim:
             "values": dict(self.values),
             "constraints": [c.to_dict() for c in self.constraints],
         }
+
+
+def _by_name(items, name: str):
+    """The item of ``items`` (claims, check items, claim results) whose ``name`` is ``name``;
+    :class:`KeyError` if there is none."""
+    for it in items:
+        if it.name == name:
+            return it
+    raise KeyError(name)

@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from fractions import Fraction
 
+from .claims import _by_name
 from .errors import CertificateFormatError, InputValueError, VerificationError
 
 __all__ = ["verify", "verify_file", "VerificationReport", "ClaimResult", "ConstraintResult",
@@ -118,10 +119,7 @@ class VerificationReport:
         return EXIT_OK
 
     def __getitem__(self, name: str) -> ClaimResult:
-        for c in self.claims:
-            if c.name == name:
-                return c
-        raise KeyError(name)
+        return _by_name(self.claims, name)
 
     def summary(self) -> str:
         """Readable report: required claims, then informative claims (which never affect

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..claims import _by_name
 from ..model.problems import CORP
 
 __all__ = ["CheckItem", "CheckReport", "check", "pbh_defects", "RANK_TOL"]
@@ -54,10 +55,7 @@ class CheckReport:
         return [it for it in self.items if not it.ok]
 
     def __getitem__(self, name: str) -> CheckItem:
-        for it in self.items:
-            if it.name == name:
-                return it
-        raise KeyError(name)
+        return _by_name(self.items, name)
 
     def first_failure(self) -> str:
         """One-line message of the first failing item ('' if all pass)."""

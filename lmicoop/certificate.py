@@ -23,10 +23,11 @@ import tempfile
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
-from .claims import Claim, Constraint, sense_rule
+from .claims import Claim, Constraint, _by_name, sense_rule
 from .errors import CertificateFormatError
 
 __all__ = ["Certificate", "CERTIFICATE_VERSION", "MAX_FILE_BYTES", "canonical_hash",
@@ -170,13 +171,10 @@ def claims_from_dicts(items, *, source: str = "certificate") -> tuple:
 
 
 @dataclass(frozen=True)
-class Certificate:
-    """A certificate: named exact matrices, claims, problem data and provenance.
-
-    Build one with :meth:`build` (from numpy arrays) or :meth:`load` (from JSON).
-    ``matrices`` maps names to the encoded form ``{"shape": [r, c], "data": [...]}``
-    so what is verified is exactly what is stored.
-    """
+class _CertificateFields:
+    """What every certificate format stores (:class:`Certificate`, the structured
+    certificates of :mod:`lmicoop.scale.certificate`); ``hash_ok`` is set on loading:
+    whether the stored hash matched the content."""
 
     kind: str
     title: str
@@ -185,8 +183,33 @@ class Certificate:
     problem: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
     sha256: str = ""
-    #: set by :meth:`load`: whether the stored hash matched the content.
     hash_ok: bool = True
+    #: the format's ``certificate_version`` and its matrix fields, in JSON order
+    _VERSION: ClassVar[str] = CERTIFICATE_VERSION
+    _MATRIX_FIELDS: ClassVar[tuple] = ("matrices",)
+
+    def _content(self) -> dict:
+        """The JSON object the hash covers (everything but ``sha256``)."""
+        return {
+            "certificate_version": self._VERSION,
+            "kind": self.kind,
+            "title": self.title,
+            **{name: getattr(self, name) for name in self._MATRIX_FIELDS},
+            "claims": [c.to_dict() for c in self.claims],
+            "problem": self.problem,
+            "provenance": self.provenance,
+        }
+
+
+@dataclass(frozen=True)
+class Certificate(_CertificateFields):
+    """A certificate: named exact matrices, claims, problem data and provenance.
+
+    Build one with :meth:`build` (from numpy arrays) or :meth:`load` (from JSON).
+    ``matrices`` maps names to the encoded form ``{"shape": [r, c], "data": [...]}``
+    so what is verified is exactly what is stored; ``hash_ok`` (set by :meth:`load`): whether
+    the stored hash matched the content.
+    """
 
     # construction -------------------------------------------------------------
     @classmethod
@@ -224,17 +247,6 @@ class Certificate:
         schema_check(as_json, source=f"certificate {kind!r}")
         return cls(kind=kind, title=title, matrices=enc, claims=tuple(claims),
                    problem=dict(problem or {}), provenance=prov, sha256=d["sha256"])
-
-    def _content(self) -> dict:
-        return {
-            "certificate_version": CERTIFICATE_VERSION,
-            "kind": self.kind,
-            "title": self.title,
-            "matrices": self.matrices,
-            "claims": [c.to_dict() for c in self.claims],
-            "problem": self.problem,
-            "provenance": self.provenance,
-        }
 
     def to_dict(self) -> dict:
         """JSON-ready dict (a deep copy) including ``sha256``.
@@ -351,10 +363,7 @@ class Certificate:
         return decode_matrix(self.matrices[name], name).to_float()
 
     def claim(self, name: str) -> Claim:
-        for c in self.claims:
-            if c.name == name:
-                return c
-        raise KeyError(name)
+        return _by_name(self.claims, name)
 
     def verify(self, *, mode: str = "auto"):
         """Re-check every claim from the stored data alone (no solver); see

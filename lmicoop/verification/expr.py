@@ -193,16 +193,19 @@ def matmul(*args: dict) -> dict:
     return {"op": "matmul", "args": list(args)}
 
 
-def scale(q: Fraction | int | str, a: dict) -> dict:
-    """Node for ``q * a``; ``q`` a Fraction, int or number string (kept exact)."""
+def _number_string(q: Fraction | int | float | str) -> str:
+    """The exact number string of ``q`` (a number string is validated and kept as is)."""
     if isinstance(q, str):
         parse_number(q)
-        factor = q
-    elif isinstance(q, float):
-        factor = _nb.format_float(q)
-    else:
-        factor = format_fraction(q)
-    return {"op": "scale", "factor": factor, "arg": a}
+        return q
+    if isinstance(q, float):
+        return _nb.format_float(q)
+    return format_fraction(q)
+
+
+def scale(q: Fraction | int | str, a: dict) -> dict:
+    """Node for ``q * a``; ``q`` a Fraction, int or number string (kept exact)."""
+    return {"op": "scale", "factor": _number_string(q), "arg": a}
 
 
 def T(a: dict) -> dict:  # noqa: N802 - mathematical notation
@@ -232,14 +235,7 @@ def block(rows: Sequence[Sequence[dict]]) -> dict:
 
 def expm(a: dict, t: Fraction | int | str = 1) -> dict:
     """[switching] Node for the matrix exponential ``expm(t a)`` (``t`` kept exact)."""
-    if isinstance(t, str):
-        parse_number(t)
-        ts = t
-    elif isinstance(t, float):
-        ts = _nb.format_float(t)
-    else:
-        ts = format_fraction(t)
-    return {"op": "expm", "arg": a, "t": ts}
+    return {"op": "expm", "arg": a, "t": _number_string(t)}
 
 
 def delay_char(A: Sequence[dict], tau: Sequence[dict], box: dict) -> dict:
@@ -265,22 +261,7 @@ def segment(A: dict, D: dict, lo: dict, hi: dict) -> dict:
 
 def contains_expm(tree: Any) -> bool:
     """[switching] True when the (validated) tree has an ``expm`` node."""
-    stack = [tree]
-    while stack:
-        node = stack.pop()
-        if not isinstance(node, dict):
-            continue
-        if node.get("op") == "expm":
-            return True
-        if "arg" in node:
-            stack.append(node["arg"])
-        if isinstance(node.get("args"), list):
-            stack.extend(node["args"])
-        if isinstance(node.get("rows"), list) and node.get("op") == "block":
-            for r in node["rows"]:
-                if isinstance(r, list):
-                    stack.extend(r)
-    return False
+    return any(node.get("op") == "expm" for node in _nodes(tree))
 
 
 # --------------------------------------------------------------------------
@@ -301,6 +282,16 @@ def _fmt_path(path: str) -> str:
 
 def _fail(ctx: str, path: str, msg: str) -> CertificateFormatError:
     return CertificateFormatError(f"{ctx}: node {_fmt_path(path)}: {msg}")
+
+
+def _check_number_field(node: dict, key: str, ctx: str, path: str) -> None:
+    """``node[key]`` must be a valid number string (``scale``'s factor, ``expm``'s t)."""
+    if not isinstance(node[key], str):
+        raise _fail(ctx, path, f"'{key}' must be a number string")
+    try:
+        parse_number(node[key])
+    except CertificateFormatError as exc:
+        raise _fail(ctx, path, f"{key}: {exc}") from None
 
 
 def _join(path: str, part: str) -> str:
@@ -335,6 +326,32 @@ def _node_list(node: dict, ctx: str, path: str) -> list:
     return args
 
 
+def _node_op(node: Any, ops: Mapping[str, frozenset], ctx: str, path: str, depth: int,
+             count: int, max_nodes: int) -> str:
+    """The op of the ``count``-th node of a tree after the checks every node passes (node
+    count, depth, an object with a known op and exactly that op's keys)."""
+    if count > max_nodes:
+        raise _fail(ctx, path, f"expression has more than {max_nodes} nodes")
+    if depth > MAX_DEPTH:
+        raise _fail(ctx, path, f"expression deeper than {MAX_DEPTH}")
+    if not isinstance(node, dict):
+        raise _fail(ctx, path, f"expected an object, got {type(node).__name__}")
+    op = node.get("op")
+    if not isinstance(op, str) or op not in ops:
+        raise _fail(ctx, path, f"unknown op {op!r}"[:120])
+    keys = set(node.keys())
+    if keys != ops[op]:
+        extra = sorted(map(str, keys - ops[op]))
+        missing = sorted(ops[op] - keys)
+        msg = []
+        if missing:
+            msg.append("missing " + ", ".join(repr(k) for k in missing))
+        if extra:
+            msg.append("unexpected " + ", ".join(repr(k[:40]) for k in extra))
+        raise _fail(ctx, path, f"'{op}': " + "; ".join(msg))
+    return op
+
+
 def _shape(
     node: Any,
     shapes: Mapping[str, tuple[int, int]],
@@ -344,25 +361,7 @@ def _shape(
     counter: _Counter,
 ) -> tuple[int, int]:
     counter.n += 1
-    if counter.n > MAX_NODES:
-        raise _fail(ctx, path, f"expression has more than {MAX_NODES} nodes")
-    if depth > MAX_DEPTH:
-        raise _fail(ctx, path, f"expression deeper than {MAX_DEPTH}")
-    if not isinstance(node, dict):
-        raise _fail(ctx, path, f"expected an object, got {type(node).__name__}")
-    op = node.get("op")
-    if not isinstance(op, str) or op not in OPS:
-        raise _fail(ctx, path, f"unknown op {op!r}"[:120])
-    keys = set(node.keys())
-    if keys != OPS[op]:
-        extra = sorted(map(str, keys - OPS[op]))
-        missing = sorted(OPS[op] - keys)
-        msg = []
-        if missing:
-            msg.append("missing " + ", ".join(repr(k) for k in missing))
-        if extra:
-            msg.append("unexpected " + ", ".join(repr(k[:40]) for k in extra))
-        raise _fail(ctx, path, f"'{op}': " + "; ".join(msg))
+    op = _node_op(node, OPS, ctx, path, depth, counter.n, MAX_NODES)
 
     def sub_shape(child: Any, part: str) -> tuple[int, int]:
         return _shape(child, shapes, ctx, _join(path, part), depth + 1, counter)
@@ -403,12 +402,7 @@ def _shape(
             raise _fail(ctx, path, f"'expm' needs a square argument, got ({r}, {c})")
         if r > MAX_EXPM_DIM:
             raise _fail(ctx, path, f"'expm' argument of order {r} exceeds {MAX_EXPM_DIM}")
-        if not isinstance(node["t"], str):
-            raise _fail(ctx, path, "'t' must be a number string")
-        try:
-            parse_number(node["t"])
-        except CertificateFormatError as exc:
-            raise _fail(ctx, path, f"t: {exc}") from None
+        _check_number_field(node, "t", ctx, path)
         return r, c
     if op in ("neg", "T", "sym"):
         r, c = sub_shape(node["arg"], "arg")
@@ -418,13 +412,7 @@ def _shape(
             raise _fail(ctx, path, f"'sym' needs a square argument, got ({r}, {c})")
         return r, c
     if op == "scale":
-        f = node["factor"]
-        if not isinstance(f, str):
-            raise _fail(ctx, path, "'factor' must be a number string")
-        try:
-            parse_number(f)
-        except CertificateFormatError as exc:
-            raise _fail(ctx, path, f"factor: {exc}") from None
+        _check_number_field(node, "factor", ctx, path)
         return sub_shape(node["arg"], "arg")
     if op in ("add", "sub"):
         args = _node_list(node, ctx, path)
@@ -574,16 +562,15 @@ def infer_shape(
     return _shape(tree, shapes, context, "", 0, _Counter())
 
 
-def matrix_names(tree: Any) -> set[str]:
-    """Names of all matrices referenced by a (validated) tree."""
-    out: set[str] = set()
+def _nodes(tree: Any):
+    """Every node of a (validated) tree, depth first: arguments, block entries and the
+    matrices of the special ops."""
     stack = [tree]
     while stack:
         node = stack.pop()
         if not isinstance(node, dict):
             continue
-        if node.get("op") == "mat":
-            out.add(node.get("name"))
+        yield node
         if "arg" in node:
             stack.append(node["arg"])
         if isinstance(node.get("args"), list):
@@ -596,7 +583,11 @@ def matrix_names(tree: Any) -> set[str]:
             for key in ("A", "tau", "D", "box", "lo", "hi", "ratios", "h", "wmax", "boxes"):
                 v = node.get(key)
                 stack.extend(v if isinstance(v, list) else [v])
-    return out
+
+
+def matrix_names(tree: Any) -> set[str]:
+    """Names of all matrices referenced by a (validated) tree."""
+    return {node.get("name") for node in _nodes(tree) if node.get("op") == "mat"}
 
 
 def _shapes_of(env: Mapping[str, ExactMatrix]) -> dict[str, tuple[int, int]]:

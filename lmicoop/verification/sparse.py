@@ -71,7 +71,7 @@ from lmicoop.verification import expr_float as _exf
 from lmicoop.verification import numbers as _nb
 
 from .exact_matrix import ExactMatrix
-from .numbers import parse_number, parse_ratio
+from .numbers import parse_ratio
 
 __all__ = [
     "EXTRA_OPS", "ALL_OPS", "SparseExact", "encode_sparse", "decode_sparse", "infer_shape_sparse",
@@ -300,17 +300,7 @@ def infer_shape_sparse(tree: Any, shapes: Mapping[str, tuple[int, int]], *,
 
     def walk(node, path, depth):
         counter[0] += 1
-        if counter[0] > MAX_SPARSE_NODES:
-            raise _fail(context, path, f"expression has more than {MAX_SPARSE_NODES} nodes")
-        if depth > _ex.MAX_DEPTH:
-            raise _fail(context, path, f"expression deeper than {_ex.MAX_DEPTH}")
-        if not isinstance(node, dict):
-            raise _fail(context, path, f"expected an object, got {type(node).__name__}")
-        op = node.get("op")
-        if not isinstance(op, str) or op not in ALL_OPS:
-            raise _fail(context, path, f"unknown op {op!r}"[:120])
-        if set(node.keys()) != ALL_OPS[op]:
-            raise _fail(context, path, f"'{op}': keys must be {sorted(ALL_OPS[op])}")
+        op = _ex._node_op(node, ALL_OPS, context, path, depth, counter[0], MAX_SPARSE_NODES)
 
         def sub(child, part):
             p = f"{path}.{part}" if path and not part.startswith("[") else f"{path}{part}"
@@ -349,13 +339,7 @@ def infer_shape_sparse(tree: Any, shapes: Mapping[str, tuple[int, int]], *,
                 return r, r
             return r, c
         if op == "scale":
-            f = node["factor"]
-            if not isinstance(f, str):
-                raise _fail(context, path, "'factor' must be a number string")
-            try:
-                parse_number(f)
-            except CertificateFormatError as exc:
-                raise _fail(context, path, f"factor: {exc}") from None
+            _ex._check_number_field(node, "factor", context, path)
             return sub(node["arg"], "arg")
         if op in ("add", "sub"):
             shs = args_of(1 if op == "add" else 2, None if op == "add" else 2)

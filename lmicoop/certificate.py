@@ -207,7 +207,9 @@ class Certificate:
 
         enc = {}
         for name, M in matrices.items():
-            arr = np.asarray(M, dtype=float)
+            arr = np.asarray(M)
+            if arr.dtype != np.int8:  # int8: small-integer tables (subdivision trees) as ints
+                arr = arr.astype(float)
             if arr.ndim != 2:
                 arr = arr.reshape(1, -1) if arr.ndim < 2 else arr
             enc[name] = encode_matrix(arr)

@@ -19,6 +19,9 @@ sense        meaning proved by :mod:`lmicoop.verify`
              (margin 0; exact guardian-map decision, :mod:`lmicoop.verification.segment`)
 ``"segment-unstable"``  (op ``segment``) ``A + t D`` not Hurwitz for some ``t in [lo, hi]``
              (margin 0; exact)
+``"interval-stable"``   (op ``delay_interval``) for every constant delay scale ``h in [lo, hi]``
+             every characteristic root has ``Re s < -margin`` (``margin >= 0``, the decay
+             rate; :mod:`lmicoop.verification.delay_interval`)
 ===========  ==========================================================
 
 Claims are built by the synthesis modules and never talk about solver variables.
@@ -35,12 +38,12 @@ __all__ = ["Constraint", "Claim", "SENSES", "SPECIAL_SENSES", "number_str", "sen
 
 #: [two-sided] senses decided by a dedicated decider, each with its top-level op
 SPECIAL_SENSES = {"root": "delay_char", "segment-hurwitz": "segment",
-                  "segment-unstable": "segment"}
+                  "segment-unstable": "segment", "interval-stable": "delay_interval"}
 
 SENSES = ("<", ">", "<=", ">=", "norm<=", *SPECIAL_SENSES)
 
 _NEED = {"<": "> 0", ">": "> 0", "<=": "= 0", ">=": "= 0", "norm<=": ">= 0", "root": "> 0",
-         "segment-hurwitz": "= 0", "segment-unstable": "= 0"}
+         "segment-hurwitz": "= 0", "segment-unstable": "= 0", "interval-stable": ">= 0"}
 
 
 def sense_rule(sense: str, margin, expr) -> str | None:
@@ -51,7 +54,8 @@ def sense_rule(sense: str, margin, expr) -> str | None:
     tree and a ``delay_char`` tree is only ever a ``"root"`` constraint; likewise
     ``segment``).  Used on load of both certificate formats.
     """
-    ok = {">": margin > 0, "<": margin > 0, "root": margin > 0, "norm<=": margin >= 0}
+    ok = {">": margin > 0, "<": margin > 0, "root": margin > 0, "norm<=": margin >= 0,
+          "interval-stable": margin >= 0}
     if not ok.get(sense, margin == 0):
         return f"sense {sense!r} needs a margin {_NEED[sense]}, got {margin}"
     op = expr.get("op") if isinstance(expr, dict) else None

@@ -177,6 +177,10 @@ def _decide_constraint(con, env, mode: str):
         from .verification.roots import decide_root_constraint
 
         return decide_root_constraint(con, env, margin), use
+    if con.sense == "interval-stable":  # [interval] every constant delay of an interval
+        from .verification.delay_interval import decide_interval_constraint
+
+        return decide_interval_constraint(con, env, margin), use
     if con.sense in ("segment-hurwitz", "segment-unstable"):  # [two-sided] guardian map
         from .verification.segment import decide_segment_constraint
 

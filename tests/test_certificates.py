@@ -168,6 +168,13 @@ def _delay_instability():
     return delay_instability_certificate(sys, 6.18).certificate
 
 
+def _delay_interval():
+    """PIETOOLS B, stable exactly on (0.100168, 1.717858): every constant h in [0.12, 1.70]."""
+    from lmicoop.delay import benchmarks, certify_interval
+
+    return certify_interval(benchmarks.example_B(), 0.12, 1.70).certificate
+
+
 def _hurwitz_segment():
     """Ch. 3, thesis output-feedback loop of agent 1 along (3.27): the exact margin 13.985."""
     from lmicoop.robust.internal_model import internal_model
@@ -241,6 +248,7 @@ SUITE = {
     "delay-ex1-at-h": (_delay_at_h, "delay-at-h", ALL_MODES, 10),
     "delay-ex1-instability": (_delay_instability, "delay-instability", ALL_MODES, 10),
     "ch3-hurwitz-segment": (_hurwitz_segment, "hurwitz-segment", ALL_MODES, 6),
+    "delay-interval": (_delay_interval, "delay-interval-stability", ALL_MODES, 10),
 
 
     "delay-decoupled": (_delay_decoupled, "delay-decoupled-max-h", ALL_MODES, 6),
@@ -375,7 +383,7 @@ def _falsify_margin(d, claim_name):
     for c in d["claims"]:
         if c["name"] == claim_name:
             for k in c["constraints"]:
-                if k["sense"] in ("<", ">", "root"):
+                if k["sense"] in ("<", ">", "root", "interval-stable"):
                     k["margin"] = "1000000"
                     return True
                 if k["sense"] == "norm<=":
@@ -673,6 +681,18 @@ def _special_true_by_floats(con, env, res):
         return np.asarray(eval_float(tree, env)[0], dtype=float)
 
     node = con.expr
+    if con.sense == "interval-stable":  # float spectra at points of the interval
+        from lmicoop.delay import DelaySystem
+        from lmicoop.delay.spectrum import spectral_abscissa
+
+        mats = [val(a) for a in node["A"]]
+        ratios = [float(val(t)[0, 0]) for t in node["r"]]
+        lo, hi = float(val(node["lo"])[0, 0]), float(val(node["hi"])[0, 0])
+        sys = DelaySystem(mats[0], mats[1:], ratios=ratios)
+        alpha = float(parse_number(con.margin))
+        worst = max(spectral_abscissa(sys, h) for h in np.linspace(lo, hi, 9))
+        assert worst < -alpha + 1e-7, (con.name, worst, alpha)
+        return
     if con.sense == "root":
         mats = [val(a) for a in node["A"]]
         taus = [float(val(t)[0, 0]) for t in node["tau"]]

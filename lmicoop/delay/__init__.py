@@ -33,7 +33,8 @@ examples, ``lmicoop example ch6|ch7``), :mod:`~lmicoop.delay.network` (:class:`D
 CORP with a delay per link -> (7.4) and the closed loop), :mod:`~lmicoop.delay.network_file`
 (the ``delay-network`` problem kind), :mod:`~lmicoop.delay.windows` (every stability window
 certified), :mod:`~lmicoop.delay.cost` (LMI cost estimates behind ``method="auto"``),
-:mod:`~lmicoop.delay.progress` (progress lines on stderr).
+:mod:`~lmicoop.delay.progress` (progress lines on stderr), :mod:`~lmicoop.delay.interval`
+(stability for every constant delay of an interval, kind ``delay-interval-stability``).
 """
 
 from .bound import DelayBound
@@ -68,6 +69,7 @@ from .decouple import (
     certify_max_delay_decoupled,
     decoupled_delay_margin,
 )
+from .interval import IntervalStability, certify_interval
 from .lk import METHODS, delay_lmi_program, evaluate_expr
 from .network import DelayNetwork, network_links
 from .refute import DelayInstability, delay_instability_certificate, instability_above
@@ -102,7 +104,7 @@ from .windows import DelayWindows, WindowBound, certify_windows
 design = design_delay_observer
 
 __all__ = [
-    "DelayDesign", "coupled_error_system", "design",
+    "DelayDesign", "coupled_error_system", "design", "IntervalStability", "certify_interval",
     "BracketReport", "DelayBracket", "DelayInstability", "bracket_max_delay",
     "bracket_max_gain", "delay_instability_certificate", "instability_above",
     "Crossing", "D_bar_711", "DelayBound", "DelayNetwork", "DelaySystem", "DelayTrajectory",

@@ -72,7 +72,7 @@ from .numbers import format_fraction, parse_number
 
 __all__ = [
     "MAX_DEPTH", "MAX_NODES", "MAX_RESULT_DIM", "MAX_RESULT_ENTRIES", "OPS", "SPECIAL_OPS",
-    "infer_shape", "delay_char", "segment",
+    "infer_shape", "delay_char", "segment", "delay_interval",
     "eval_exact", "matrix_names", "mat", "eye", "zeros", "add", "sub", "neg", "matmul", "scale",
     "T", "sym", "kron", "blkdiag", "block", "expm", "contains_expm", "UNIT_ROUNDOFF", "ETA",
 ]
@@ -131,10 +131,14 @@ OPS: dict[str, frozenset[str]] = {
     # lmicoop.verification.segment).  No evaluator computes them; their deciders do.
     "delay_char": frozenset({"op", "A", "tau", "box"}),
     "segment": frozenset({"op", "A", "D", "lo", "hi"}),
+    # [interval, issue 14] every characteristic root right of Re s = -alpha absent for every
+    # constant h in [lo, hi] (sense "interval-stable", lmicoop.verification.delay_interval)
+    "delay_interval": frozenset({"op", "A", "r", "lo", "hi", "h0", "omega", "tree"}),
 }
 
 #: the special top-level ops and the sense each one belongs to
-SPECIAL_OPS = {"delay_char": ("root",), "segment": ("segment-hurwitz", "segment-unstable")}
+SPECIAL_OPS = {"delay_char": ("root",), "segment": ("segment-hurwitz", "segment-unstable"),
+               "delay_interval": ("interval-stable",)}
 
 
 MAX_EXPM_DIM = 400
@@ -242,6 +246,15 @@ def delay_char(A: Sequence[dict], tau: Sequence[dict], box: dict) -> dict:
     """[two-sided] ``sI - A[0] - sum_k A[k] exp(-s tau[k-1])`` with a complex box (2x2 tree
     ``[[re_lo, re_hi], [im_lo, im_hi]]``); the root of a ``"root"`` constraint."""
     return {"op": "delay_char", "A": list(A), "tau": list(tau), "box": box}
+
+
+def delay_interval(A: Sequence[dict], r: Sequence[dict], lo: dict, hi: dict, h0: dict,
+                   omega: dict, tree: dict) -> dict:
+    """[interval] ``x' = A0 x + sum_k A_k x(t - r_k h)`` for ``h in [lo, hi]`` with the
+    point ``h0``, the frequency range ``omega`` (1x1 trees) and the subdivision ``tree`` (a
+    matrix read row by row); the root of an ``"interval-stable"`` constraint."""
+    return {"op": "delay_interval", "A": list(A), "r": list(r), "lo": lo, "hi": hi, "h0": h0,
+            "omega": omega, "tree": tree}
 
 
 def segment(A: dict, D: dict, lo: dict, hi: dict) -> dict:
@@ -495,6 +508,24 @@ def _special_shape(node: dict, op: str, sub_shape, ctx: str, path: str) -> tuple
         scalar(node["lo"], "lo")
         scalar(node["hi"], "hi")
         return n, n
+    if op == "delay_interval":
+        A, r = node["A"], node["r"]
+        if not isinstance(A, list) or len(A) < 2 or not isinstance(r, list) \
+                or len(r) != len(A) - 1:
+            raise _fail(ctx, path, "'delay_interval': A must list A0, A1, ..., AK (K >= 1) and "
+                                   "r the K ratios")
+        sizes = {square(a, f"A[{i}]") for i, a in enumerate(A)}
+        if len(sizes) != 1:
+            raise _fail(ctx, path, "'delay_interval': the matrices A_k differ in size")
+        for i, t in enumerate(r):
+            scalar(t, f"r[{i}]")
+        for key in ("lo", "hi", "h0", "omega"):
+            scalar(node[key], key)
+        rows, cols = sub_shape(node["tree"], "tree")
+        if rows == 0 or cols == 0:
+            raise _fail(ctx, path, "'delay_interval': tree must be a non-empty matrix")
+        n = sizes.pop()
+        return n, n
     A, tau = node["A"], node["tau"]
     if not isinstance(A, list) or len(A) < 2 or not isinstance(tau, list) \
             or len(tau) != len(A) - 1:
@@ -560,7 +591,7 @@ def matrix_names(tree: Any) -> set[str]:
                 if isinstance(r, list):
                     stack.extend(r)
         if node.get("op") in SPECIAL_OPS:  # [two-sided]
-            for key in ("A", "tau", "D", "box", "lo", "hi"):
+            for key in ("A", "tau", "D", "box", "lo", "hi", "r", "h0", "omega", "tree"):
                 v = node.get(key)
                 stack.extend(v if isinstance(v, list) else [v])
     return out

@@ -19,8 +19,10 @@ certifies the chosen point with the room's Lyapunov-Krasovskii machinery; the ce
 the coupled error system's own (``lmicoop verify`` re-checks it without a solver).
 
 What is certified depends on ``variation`` (as in :func:`certify_max_delay`): constant delays
-(a certificate at the reported ``h``), or time-varying delays in ``[h_min, h]`` with a rate
-bound or none, which covers every constant delay of the range as well.
+(a certificate at the reported ``h``; for a range with ``h_min > 0`` every constant delay of
+``[h_min, h_max]`` at once, :func:`lmicoop.delay.interval.certify_interval`), or time-varying
+delays in ``[h_min, h]`` with a rate bound or none, which covers every constant delay of the
+range as well.
 """
 
 from __future__ import annotations
@@ -51,6 +53,7 @@ OPTIONS = {
                      choices=("jensen", "wirtinger", "bessel-legendre", "auto")),
     "order": Option(2),
     "rtol": Option(2e-3, low=0.0, strict_low=True),
+    "interval_decay": Option(0.0, low=0.0),
 }
 
 
@@ -96,7 +99,9 @@ class DelayDesign(ResultProtocol):
     thesis_exact_margin : float
         Exact constant-delay margin of the uncoupled observer at the same ``mu`` (the
         thesis's design, ``Gamma = I``).
-    bound : DelayBound
+    bound : DelayBound or IntervalStability
+        The certificate's result (an ``IntervalStability`` for constant delays in a range
+        with ``h_min > 0``: every constant delay of it, ``certified_h = h_max``).
     system : DelaySystem
         The coupled error system the certificate speaks of.
     candidates : tuple of dict
@@ -116,7 +121,7 @@ class DelayDesign(ResultProtocol):
     certified_h: float | None
     thesis_exact_margin: float
     variation: str
-    bound: DelayBound
+    bound: DelayBound  # or IntervalStability (constant delays, h_min > 0)
     system: DelaySystem
     candidates: tuple = ()
     time_s: float = 0.0
@@ -169,6 +174,9 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
     method : str, default "bessel-legendre"
     order : int, default 2
     rtol : float, default 2e-3
+    interval_decay : float, default 0
+        Decay rate certified for every constant delay of ``[h_min, h_max]``
+        (``variation="constant"`` with ``h_min > 0``).
 
     Returns
     -------
@@ -192,11 +200,6 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
     h_max = check_scalar(h_range[1], name="h_max", low=0.0, strict_low=True)
     if not h_min < h_max:
         raise InputValueError(f"h_range needs h_min < h_max, got ({h_min}, {h_max})")
-    if h_min > 0 and o["variation"] == "constant":
-        raise InputValueError("a range [h_min, h_max] with h_min > 0 is certified for "
-                              "time-varying delays (variation='rate' or 'fast'), which covers "
-                              "every constant delay in it; a constant-delay certificate speaks "
-                              "of one h only")
     mus = (o["mu"],) if o["mu"] is not None else tuple(o["mus"] or (0.03, 0.06, 0.12))
     thetas = tuple(o["thetas"] or np.linspace(0.0, 1.2 * h_max, 7))
     t0 = time.perf_counter()
@@ -248,7 +251,11 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
     if o["variation"] == "rate":
         kw["rate"] = o["rate"]
     top = min(window[1], 3.0 * h_max) * (1 - 1e-6)  # the certificate cannot pass the window
-    if o["variation"] == "constant":
+    if o["variation"] == "constant" and h_min > 0:  # every constant delay of the range
+        from .interval import certify_interval
+
+        bound = certify_interval(sys, h_min, h_max, decay=o["interval_decay"])
+    elif o["variation"] == "constant":
         if window[0] == 0.0:
             bound = certify_max_delay(sys, h_max=top, rtol=o["rtol"], **kw)
         else:
@@ -266,6 +273,7 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
         thesis_exact_margin=float(thesis_exact), variation=o["variation"], bound=bound,
         system=sys, candidates=tuple(cands), time_s=time.perf_counter() - t0,
         info={"method": bound.method, "order": bound.order,
+              "interval_boxes": getattr(bound, "boxes", None),
               "worst_decay_exact": best["worst_decay"],
               "thesis_worst_decay_exact": min(-spectral_abscissa(base, float(h)) for h in hs)
               if thesis_exact > h_max else None})

@@ -28,7 +28,9 @@ interval (for a retarded system the growth bound is the spectral abscissa).
    cover by construction (entries left over or missing: refuted).  On every leaf box
    ``Delta(-alpha + i w, h)`` is evaluated as a ball matrix (python-flint ``acb_mat``, all
    ``(w, h)`` of the box at once) and proved nonsingular (ball Gaussian elimination,
-   ``acb_mat.inv``).  Real data give ``f(conj s) = conj f(s)``: negative ``w`` is covered too.
+   ``acb_mat.inv``), block by block where the joint sparsity pattern of the ``A_k`` splits
+   ``Delta`` into a direct sum (found here from the exact zeros).  Real data give
+   ``f(conj s) = conj f(s)``: negative ``w`` is covered too.
 3. **No root at one point** ``h0 in [h_lo, h_hi]`` (stored) with ``Re s >= -alpha``: the
    argument principle on the rectangle ``[-alpha, X] x [-W, W]``, ``X = W = omega + 1 > R``.
    By the symmetry the winding number is ``Delta arg / pi`` along the upper half
@@ -111,24 +113,38 @@ class IntervalData:
     """
 
     def __init__(self, mats, ratios, alpha: Fraction):
-        fl = _flint()
         from .roots import _acb_mat_of
 
         self.n = len(mats[0])
         self.mats, self.ratios, self.alpha = mats, list(ratios), alpha
-        self.balls = [_acb_mat_of(M) for M in mats]
+        self.blocks = _components(mats)
+        self.balls = [[_acb_mat_of([[M[i][j] for j in blk] for i in blk]) for M in mats]
+                      for blk in self.blocks]
         self.r_balls = [_arb_q(r) for r in ratios]
-        self.eye = fl.acb_mat([[1 if i == j else 0 for j in range(self.n)]
-                               for i in range(self.n)])
+        fl = _flint()
+        self.eyes = [fl.acb_mat([[1 if i == j else 0 for j in range(len(blk))]
+                                 for i in range(len(blk))]) for blk in self.blocks]
         self.a_ball = _arb_q(alpha)
         self.norms = [max(sum(abs(x) for x in row) for row in M) for M in mats]
 
-    def delta(self, s, h):
-        """``Delta(s, h)`` for an acb ``s`` and an arb ``h`` (every point of the balls)."""
-        D = self.eye * s - self.balls[0]
-        for A, r in zip(self.balls[1:], self.r_balls):
-            D = D - A * (-s * (r * h)).exp()
-        return D
+    def delta(self, s, h) -> list:
+        """The diagonal blocks of ``Delta(s, h)`` for an acb ``s`` and an arb ``h`` (every
+        point of the balls); ``Delta`` is their direct sum up to a permutation."""
+        es = [(-s * (r * h)).exp() for r in self.r_balls]
+        out = []
+        for eye, balls in zip(self.eyes, self.balls):
+            D = eye * s - balls[0]
+            for A, e in zip(balls[1:], es):
+                D = D - A * e
+            out.append(D)
+        return out
+
+    def det(self, s, h):
+        """``det Delta(s, h)`` (the product of the blocks' determinants)."""
+        f = None
+        for D in self.delta(s, h):
+            f = D.det() if f is None else f * D.det()
+        return f
 
     def line_point(self, w_lo: Fraction, w_hi: Fraction):
         """``-alpha + i [w_lo, w_hi]`` as an acb ball."""
@@ -137,12 +153,35 @@ class IntervalData:
 
     def excluded(self, w_lo, w_hi, h_lo, h_hi) -> bool:
         """``Delta(-alpha + i w, h)`` proved nonsingular for every ``(w, h)`` of the box."""
-        D = self.delta(self.line_point(w_lo, w_hi), _hull(h_lo, h_hi))
-        try:
-            D.inv()
-        except ZeroDivisionError:
-            return False
+        for D in self.delta(self.line_point(w_lo, w_hi), _hull(h_lo, h_hi)):
+            try:
+                D.inv()
+            except ZeroDivisionError:
+                return False
         return True
+
+
+def _components(mats) -> list:
+    """Index blocks of the joint sparsity pattern of ``A_0, ..., A_K`` (exact zeros): no
+    matrix couples two blocks, so ``Delta`` is block diagonal after a permutation."""
+    n = len(mats[0])
+    parent = list(range(n))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for M in mats:
+        for i, row in enumerate(M):
+            for j, x in enumerate(row):
+                if x != 0 and i != j:
+                    parent[find(i)] = find(j)
+    groups: dict = {}
+    for i in range(n):
+        groups.setdefault(find(i), []).append(i)
+    return sorted(groups.values())
 
 
 def root_bound(data: IntervalData, h_hi: Fraction) -> Fraction | None:
@@ -203,7 +242,7 @@ def _contour(data: IntervalData, h0: Fraction, X: Fraction, W: Fraction):
 
     def f_point(z):
         if z not in cache:
-            cache[z] = data.delta(fl.acb(_arb_q(z[0]), _arb_q(z[1])), h).det()
+            cache[z] = data.det(fl.acb(_arb_q(z[0]), _arb_q(z[1])), h)
         return cache[z]
 
     total = fl.arb(0)
@@ -217,7 +256,7 @@ def _contour(data: IntervalData, h0: Fraction, X: Fraction, W: Fraction):
                 return None, pieces, f"more than {MAX_PIECES} contour segments"
             box = fl.acb(_hull(min(p[0], q[0]), max(p[0], q[0])),
                          _hull(min(p[1], q[1]), max(p[1], q[1])))
-            F = data.delta(box, h).det()
+            F = data.det(box, h)
             arg = None
             if not F.contains(0):
                 arg = (f_point(q) / f_point(p)).arg()

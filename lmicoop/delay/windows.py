@@ -14,8 +14,10 @@ exact analysis finds, without the user passing ``h_lo`` / ``h_max``:
 * for a window away from 0 the same search, mirrored, descends to its lower end.
 
 Each end is a :class:`~lmicoop.delay.bound.DelayBound` with its own verified certificate: a
-constant-delay certificate speaks of its own ``h`` only (the exact analysis, floating point,
-says the window between them is stable; no LK certificate here covers the interval).
+constant-delay certificate speaks of its own ``h`` only.  With ``intervals=True`` each window
+is also certified as an interval, every constant ``h`` in ``[a + d, b - d]`` (``d =
+interval_backoff x (b - a)``; ``[0, b - d]`` for a window from 0), by
+:func:`lmicoop.delay.interval.certify_interval` (kind ``delay-interval-stability``).
 """
 
 from __future__ import annotations
@@ -48,6 +50,8 @@ class WindowBound(ResultProtocol):
 
     ``upper`` is the largest certified ``h`` (``None`` if no point certified), ``lower`` the
     smallest (windows away from 0; ``None`` for a window starting at 0 or when skipped).
+    ``interval``: every constant ``h`` of a backed-off window certified at once
+    (:class:`~lmicoop.delay.interval.IntervalStability`; ``intervals=True`` only).
     """
 
     _SUMMARY = (("window start", "start"), ("window end", "end"),
@@ -61,6 +65,7 @@ class WindowBound(ResultProtocol):
     order: int | None
     time_s: float
     notes: tuple = ()
+    interval: object = None
 
     @property
     def h_upper(self) -> float | None:
@@ -108,7 +113,7 @@ class DelayWindows(ResultProtocol):
     @property
     def certificates(self) -> list:
         """Every certificate (upper and lower ends of every window)."""
-        return [b.certificate for w in self.windows for b in (w.lower, w.upper)
+        return [b.certificate for w in self.windows for b in (w.lower, w.upper, w.interval)
                 if b is not None and b.certificate is not None]
 
     def summary(self) -> str:
@@ -119,6 +124,10 @@ class DelayWindows(ResultProtocol):
             r = "-" if w.ratio is None else f"{w.ratio:.4f}"
             lines.append(f"  window ({w.start:.6g}, {w.end:.6g}): certified [{lo}, {up}], "
                          f"upper/end {r}, order {w.order}, {w.time_s:.1f} s")
+            if w.interval is not None:
+                iv = w.interval
+                lines.append(f"    every constant h in [{iv.h_lo:.6g}, {iv.h_hi:.6g}] "
+                             f"({iv.boxes} boxes, {iv.time_s:.1f} s)")
         return "\n".join(lines)
 
 
@@ -264,7 +273,8 @@ def default_horizon(system: DelaySystem) -> float:
 def certify_windows(system: DelaySystem, *, h_max: float | None = None, method: str = "auto",
                     order: int | None = None, rtol: float = 1e-3, target: float = 0.99,
                     time_budget: float = 60.0, lower: bool = True, margin: float | None = None,
-                    progress: bool | None = None) -> DelayWindows:
+                    progress: bool | None = None, intervals: bool = False,
+                    interval_backoff: float = 1e-4) -> DelayWindows:
     """Certify every constant-delay stability window of ``system`` with ``h <= h_max``.
 
     Parameters
@@ -282,6 +292,10 @@ def certify_windows(system: DelaySystem, *, h_max: float | None = None, method: 
         Seconds per window for raising the order (a window in progress is finished).
     lower : bool
         Also certify the lower end of windows away from 0.
+    intervals : bool
+        Also certify each window as an interval (every constant ``h`` of ``[a + d, b - d]``,
+        ``d = interval_backoff x (b - a)``); a window whose cover exceeds the box budget is
+        noted, not certified.
 
     Returns
     -------
@@ -312,7 +326,28 @@ def certify_windows(system: DelaySystem, *, h_max: float | None = None, method: 
         w = certify_window(system, a, b, spec=spec, rtol=rtol, target=target,
                            time_budget=time_budget, lower=lower, margin=margin, progress=prog,
                            info=info)
+        if intervals:
+            w = _with_interval(system, w, interval_backoff, prog)
         prog(f"window ({a:.6g}, {b:.6g}): certified upper {w.h_upper} "
              f"(ratio {w.ratio if w.ratio is None else round(w.ratio, 5)}), lower {w.h_lower}")
         out.append(w)
     return DelayWindows(system.name, horizon, tuple(out), time.perf_counter() - t0, info)
+
+
+def _with_interval(system, w: WindowBound, backoff: float, prog) -> WindowBound:
+    """``w`` with every constant ``h`` of its backed-off window certified (or a note)."""
+    import dataclasses
+
+    from ..errors import CertificateError
+    from .interval import certify_interval
+
+    d = backoff * (w.end - w.start)
+    lo = w.start + d if w.start > 0 else 0.0
+    try:
+        iv = certify_interval(system, lo, w.end - d, max_leaves=50_000)
+    except CertificateError as exc:
+        prog(f"window ({w.start:.6g}, {w.end:.6g}): no interval certificate ({exc})")
+        return dataclasses.replace(w, notes=(*w.notes, f"interval not certified: {exc}"[:300]))
+    prog(f"window ({w.start:.6g}, {w.end:.6g}): every constant h in [{iv.h_lo:.6g}, "
+         f"{iv.h_hi:.6g}] certified ({iv.boxes} boxes, {iv.time_s:.1f} s)")
+    return dataclasses.replace(w, interval=iv)

@@ -51,11 +51,18 @@ def test_design_on_a_toy_certifies_below_the_exact_window_and_verifies(tmp_path)
     json.dumps(d.to_dict())
 
 
+def test_constant_delays_of_a_range_away_from_zero_certified_as_an_interval():
+    d = lc.delay.design(_toy, S_TOY, 1, (0.2, 0.8), mu=0.5, thetas=(0.0, 0.5, 1.0))
+    assert d.certificate.kind == "delay-interval-stability" and d.meets_range
+    assert d.certified_h == 0.8 and d.bound.h_lo == 0.2 and d.info["interval_boxes"] >= 1
+    assert d.exact_window[0] <= 0.2 and d.exact_window[1] >= 0.8
+    assert d.verify("exact").ok
+    assert "delay-interval-stability" in d.summary()
+
+
 def test_bad_ranges_are_refused():
     with pytest.raises(lc.InputValueError, match="h_min < h_max"):
         lc.delay.design(_toy, S_TOY, 1, (1.0, 0.5), mu=0.5)
-    with pytest.raises(lc.InputValueError, match="time-varying"):
-        lc.delay.design(_toy, S_TOY, 1, (0.2, 0.5), mu=0.5)
     with pytest.raises(lc.InputValueError, match="needs a function mu -> DelaySystem"):
         lc.delay.design(_toy(0.5), S_TOY, 1, (0.0, 0.5), mu=0.5)
     with pytest.raises(lc.InputValueError, match="unknown option"):
@@ -72,3 +79,19 @@ def test_ch7_observer_tolerates_more_than_the_thesis_gains():
     assert d.thesis_exact_margin == pytest.approx(0.5625, abs=1e-3)
     assert d.certified_h >= 0.85 and d.certified_h <= d.exact_window[1]
     assert d.verify("fast").ok
+
+
+@pytest.mark.slow
+def test_ch7_observer_certified_for_every_constant_delay_in_0p6_1p6():
+    """Issue 14 target: ch. 7 observer at the thesis's mu = 0.06, every constant delay in
+    [0.6, 1.6] (the thesis gains are unstable beyond 0.5625); then a certified decay rate."""
+    ex = lc.delay.thesis_example_ch6()
+    d = lc.delay.design(lambda mu: ex.observer_error(mu, delays="common"), ex.S, ex.corp.N,
+                        (0.6, 1.6), mu=0.06)
+    assert d.mu == 0.06 and d.meets_range and d.thesis_exact_margin < 0.6
+    assert d.certificate.kind == "delay-interval-stability"
+    lo, hi = d.exact_window
+    assert lo < 0.6 and hi > 1.6
+    assert d.verify("fast").ok
+    r = lc.delay.certify_interval(d.system, 0.6, 1.6, decay=0.002)
+    assert r.exact_worst_decay > 0.002 and r.verify("fast").ok

@@ -61,6 +61,18 @@ def test_window_away_from_zero_certified_without_h_lo(system):
     assert "window" in res.summary()
 
 
+def test_each_window_certified_as_an_interval():
+    """Every constant h of the backed-off window, not only its two ends (issue 14)."""
+    (a, b), = stability_windows(ex_B(), 5.0)
+    res = certify_windows(ex_B(), intervals=True, lower=False)
+    iv = res.windows[0].interval
+    d = 1e-4 * (b - a)
+    assert iv.h_lo == pytest.approx(a + d) and iv.h_hi == pytest.approx(b - d)
+    assert iv.certificate.kind == "delay-interval-stability" and iv.verify("exact").ok
+    assert iv.certificate in res.certificates
+    assert "every constant h in" in res.summary()
+
+
 def test_delay_free_unstable_system_is_no_longer_refused():
     s = ex_D()
     assert np.max(np.linalg.eigvals(s.delay_free_matrix()).real) > 0

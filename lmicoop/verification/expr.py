@@ -486,7 +486,8 @@ def _shape(
 
 
 def _special_shape(node: dict, op: str, sub_shape, ctx: str, path: str) -> tuple[int, int]:
-    """[two-sided] Shapes of ``delay_char`` / ``segment`` (allowed only at the root)."""
+    """[two-sided] Shapes of ``delay_char`` / ``segment`` / ``delay_interval`` (allowed only at
+    the root)."""
     if path:
         raise _fail(ctx, path, f"'{op}' is only allowed at the root of a constraint")
 
@@ -508,37 +509,31 @@ def _special_shape(node: dict, op: str, sub_shape, ctx: str, path: str) -> tuple
         scalar(node["lo"], "lo")
         scalar(node["hi"], "hi")
         return n, n
-    if op == "delay_interval":
-        A, r = node["A"], node["r"]
-        if not isinstance(A, list) or len(A) < 2 or not isinstance(r, list) \
-                or len(r) != len(A) - 1:
-            raise _fail(ctx, path, "'delay_interval': A must list A0, A1, ..., AK (K >= 1) and "
-                                   "r the K ratios")
+
+    def delay_mats(key, what):
+        A, t = node["A"], node[key]
+        if not isinstance(A, list) or len(A) < 2 or not isinstance(t, list) \
+                or len(t) != len(A) - 1:
+            raise _fail(ctx, path, f"'{op}': A must list A0, A1, ..., AK (K >= 1) and {key} "
+                                   f"the K {what}")
         sizes = {square(a, f"A[{i}]") for i, a in enumerate(A)}
         if len(sizes) != 1:
-            raise _fail(ctx, path, "'delay_interval': the matrices A_k differ in size")
-        for i, t in enumerate(r):
-            scalar(t, f"r[{i}]")
+            raise _fail(ctx, path, f"'{op}': the matrices A_k differ in size")
+        for i, x in enumerate(t):
+            scalar(x, f"{key}[{i}]")
+        return sizes.pop()
+
+    if op == "delay_interval":
+        n = delay_mats("r", "ratios")
         for key in ("lo", "hi", "h0", "omega"):
             scalar(node[key], key)
         rows, cols = sub_shape(node["tree"], "tree")
         if rows == 0 or cols == 0:
             raise _fail(ctx, path, "'delay_interval': tree must be a non-empty matrix")
-        n = sizes.pop()
         return n, n
-    A, tau = node["A"], node["tau"]
-    if not isinstance(A, list) or len(A) < 2 or not isinstance(tau, list) \
-            or len(tau) != len(A) - 1:
-        raise _fail(ctx, path, "'delay_char': A must list A0, A1, ..., AK (K >= 1) and tau "
-                               "the K delays")
-    sizes = {square(a, f"A[{i}]") for i, a in enumerate(A)}
-    if len(sizes) != 1:
-        raise _fail(ctx, path, "'delay_char': the matrices A_k differ in size")
-    for i, t in enumerate(tau):
-        scalar(t, f"tau[{i}]")
+    n = delay_mats("tau", "delays")
     if sub_shape(node["box"], "box") != (2, 2):
         raise _fail(ctx, path, "'delay_char': box must be 2x2 [[re_lo, re_hi], [im_lo, im_hi]]")
-    n = sizes.pop()
     return n, n
 
 

@@ -373,7 +373,12 @@ def decide_interval_constraint(con, env, margin: Fraction) -> Decision:
         mats = [E.eval_exact(a, env, context=ctx).to_fractions() for a in node["A"]]
         ratios = [scalar(t) for t in node["r"]]
         h_lo, h_hi, h0, omega = (scalar(node[k]) for k in ("lo", "hi", "h0", "omega"))
-        tree = E.eval_exact(node["tree"], env, context=ctx).to_fractions()
+        T = E.eval_exact(node["tree"], env, context=ctx)
+        if T.shape[0] * T.shape[1] > MAX_TREE:
+            return Decision("unknown", None, None, "interval-exclusion-arb", "",
+                            f"the subdivision tree has more than {MAX_TREE} entries",
+                            "interval-stable", margin)
+        tree = T.to_fractions()
     except (CertificateFormatError, VerificationError) as exc:
         return Decision("unknown", None, None, "interval-exclusion-arb", "", str(exc)[:200],
                         "interval-stable", margin)

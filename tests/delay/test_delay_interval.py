@@ -45,6 +45,8 @@ def test_scalar_window_up_to_pi_over_2(scalar_cert):
         "delay-interval-stability"
     with pytest.raises(lc.CertificateError, match="not stable"):
         certify_interval(SCALAR, 0.0, 1.6)  # pi/2 = 1.5708 lies inside
+    tight = certify_interval(SCALAR, 0.0, 1.5707)  # within 1e-4 of the exact end pi/2
+    assert tight.verify("exact").ok and math.pi / 2 - tight.h_hi < 1e-4
 
 
 def test_stretching_the_interval_over_the_crossing_is_rejected(scalar_cert):

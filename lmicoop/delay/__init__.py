@@ -37,7 +37,8 @@ examples, ``lmicoop example ch6|ch7``), :mod:`~lmicoop.delay.network` (:class:`D
 CORP with a delay per link -> (7.4) and the closed loop), :mod:`~lmicoop.delay.network_file`
 (the ``delay-network`` problem kind), :mod:`~lmicoop.delay.windows` (every stability window
 certified), :mod:`~lmicoop.delay.cost` (LMI cost estimates behind ``method="auto"``),
-:mod:`~lmicoop.delay.progress` (progress lines on stderr).
+:mod:`~lmicoop.delay.progress` (progress lines on stderr), :mod:`~lmicoop.delay.interval`
+(stability for every constant delay of an interval, kind ``delay-interval-stability``).
 """
 
 from .bound import DelayBound
@@ -83,6 +84,7 @@ from .decouple import (
     certify_max_delay_decoupled,
     decoupled_delay_margin,
 )
+from .interval import IntervalStability, certify_interval
 from .lk import METHODS, delay_lmi_program, evaluate_expr
 from .network import DelayNetwork, network_links
 from .refute import (
@@ -128,6 +130,7 @@ __all__ = [
     "DecayRate", "DelayAtRate", "certify_decay", "certify_max_decay",
     "certify_max_delay_at_rate", "decay_system", "exact_decay", "exact_delay_at_rate",
     "TradeoffFront", "tradeoff", "tradeoff_from_file",
+    "DelayDesign", "coupled_error_system", "design", "IntervalStability", "certify_interval",
     "BracketReport", "DelayBracket", "DelayInstability", "bracket_max_delay",
     "bracket_max_gain", "delay_instability_certificate", "instability_above",
     "CrossingEnclosure", "margin_crossing", "matrix_instability_certificate",

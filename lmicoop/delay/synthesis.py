@@ -19,8 +19,10 @@ certifies the chosen point with the room's Lyapunov-Krasovskii machinery; the ce
 the coupled error system's own (``lmicoop verify`` re-checks it without a solver).
 
 What is certified depends on ``variation`` (as in :func:`certify_max_delay`): constant delays
-(a certificate at the reported ``h``), or time-varying delays in ``[h_min, h]`` with a rate
-bound or none, which covers every constant delay of the range as well.
+(a certificate at the reported ``h``; for a range with ``h_min > 0`` every constant delay of
+``[h_min, h_max]`` at once, :func:`lmicoop.delay.interval.certify_interval`), or time-varying
+delays in ``[h_min, h]`` with a rate bound or none, which covers every constant delay of the
+range as well.
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ OPTIONS = {
     "rtol": Option(2e-3, low=0.0, strict_low=True),
     "objective": Option("delay", choices=("delay", "decay")),
     "points": Option(None),
+    "interval_decay": Option(0.0, low=0.0),
 }
 
 
@@ -98,7 +101,9 @@ class DelayDesign(ResultProtocol):
     thesis_exact_margin : float
         Exact constant-delay margin of the uncoupled observer at the same ``mu`` (the
         thesis's design, ``Gamma = I``).
-    bound : DelayBound
+    bound : DelayBound or IntervalStability
+        The certificate's result (an ``IntervalStability`` for constant delays in a range
+        with ``h_min > 0``: every constant delay of it, ``certified_h = h_max``).
     system : DelaySystem
         The coupled error system the certificate speaks of.
     candidates : tuple of dict
@@ -119,7 +124,7 @@ class DelayDesign(ResultProtocol):
     certified_h: float | None
     thesis_exact_margin: float
     variation: str
-    bound: DelayBound | None
+    bound: DelayBound | None  # or IntervalStability (constant delays, h_min > 0)
     system: DelaySystem
     candidates: tuple = ()
     time_s: float = 0.0
@@ -231,6 +236,9 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
     points : sequence of float, optional
         Objective ``"decay"``: the delays certified (default ``h`` for one delay, else 3
         points of ``(h_min, h_max]``).
+    interval_decay : float, default 0
+        Decay rate certified for every constant delay of ``[h_min, h_max]``
+        (``variation="constant"`` with ``h_min > 0``).
 
     Returns
     -------
@@ -262,11 +270,6 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
         raise InputValueError("objective='decay' certifies constant delays (the transform "
                               "z = exp(alpha t) x keeps a time-varying delay's system "
                               "time-varying); use variation='constant'")
-    if h_min > 0 and o["variation"] == "constant" and not decay:
-        raise InputValueError("a range [h_min, h_max] with h_min > 0 is certified for "
-                              "time-varying delays (variation='rate' or 'fast'), which covers "
-                              "every constant delay in it; a constant-delay certificate speaks "
-                              "of one h only")
     mus = (o["mu"],) if o["mu"] is not None else (
         (0.03, 0.06, 0.12) if o["mus"] is None else _candidates(o["mus"], "mus", True))
     thetas = (tuple(np.linspace(0.0, 1.2 * h_max, 7)) if o["thetas"] is None
@@ -338,7 +341,11 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
     if o["variation"] == "rate":
         kw["rate"] = o["rate"]
     top = min(window[1], 3.0 * h_max) * (1 - 1e-6)  # the certificate cannot pass the window
-    if o["variation"] == "constant":
+    if o["variation"] == "constant" and h_min > 0:  # every constant delay of the range
+        from .interval import certify_interval
+
+        bound = certify_interval(sys, h_min, h_max, decay=o["interval_decay"])
+    elif o["variation"] == "constant":
         if window[0] == 0.0:
             bound = certify_max_delay(sys, h_max=top, rtol=o["rtol"], **kw)
         else:
@@ -356,6 +363,7 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
         thesis_exact_margin=float(thesis_exact), variation=o["variation"], bound=bound,
         system=sys, candidates=tuple(cands), time_s=time.perf_counter() - t0,
         info={"method": bound.method, "order": bound.order,
+              "interval_boxes": getattr(bound, "boxes", None),
               "worst_decay_exact": best["worst_decay"],
               "thesis_worst_decay_exact": min(-spectral_abscissa(base, float(h)) for h in hs)
               if thesis_exact > h_max else None})

@@ -72,7 +72,7 @@ from .numbers import format_fraction, parse_number
 
 __all__ = [
     "MAX_DEPTH", "MAX_NODES", "MAX_RESULT_DIM", "MAX_RESULT_ENTRIES", "OPS", "SPECIAL_OPS",
-    "infer_shape", "delay_char", "segment", "delay_sweep",
+    "infer_shape", "delay_char", "segment", "delay_sweep", "delay_interval",
     "eval_exact", "matrix_names", "mat", "eye", "zeros", "add", "sub", "neg", "matmul", "scale",
     "T", "sym", "kron", "blkdiag", "block", "expm", "contains_expm", "UNIT_ROUNDOFF", "ETA",
 ]
@@ -134,11 +134,14 @@ OPS: dict[str, frozenset[str]] = {
     # [issue 13] the characteristic matrix on the imaginary axis over a cover of
     # [0, wmax] x [0, h] (sense "no-crossing", lmicoop.verification.frequency_sweep)
     "delay_sweep": frozenset({"op", "A", "ratios", "h", "wmax", "boxes"}),
+    # [interval, issue 14] every characteristic root right of Re s = -alpha absent for every
+    # constant h in [lo, hi] (sense "interval-stable", lmicoop.verification.delay_interval)
+    "delay_interval": frozenset({"op", "A", "r", "lo", "hi", "h0", "omega", "tree"}),
 }
 
 #: the special top-level ops and the sense each one belongs to
 SPECIAL_OPS = {"delay_char": ("root",), "segment": ("segment-hurwitz", "segment-unstable"),
-               "delay_sweep": ("no-crossing",)}
+               "delay_sweep": ("no-crossing",), "delay_interval": ("interval-stable",)}
 
 
 MAX_EXPM_DIM = 400
@@ -251,6 +254,15 @@ def delay_sweep(A: Sequence[dict], ratios: dict, h: dict, wmax: dict,
     (``ratios``: 1 x K tree); the root of a ``"no-crossing"`` constraint."""
     return {"op": "delay_sweep", "A": list(A), "ratios": ratios, "h": h, "wmax": wmax,
             "boxes": list(boxes)}
+
+
+def delay_interval(A: Sequence[dict], r: Sequence[dict], lo: dict, hi: dict, h0: dict,
+                   omega: dict, tree: dict) -> dict:
+    """[interval] ``x' = A0 x + sum_k A_k x(t - r_k h)`` for ``h in [lo, hi]`` with the
+    point ``h0``, the frequency range ``omega`` (1x1 trees) and the subdivision ``tree`` (a
+    matrix read row by row); the root of an ``"interval-stable"`` constraint."""
+    return {"op": "delay_interval", "A": list(A), "r": list(r), "lo": lo, "hi": hi, "h0": h0,
+            "omega": omega, "tree": tree}
 
 
 def segment(A: dict, D: dict, lo: dict, hi: dict) -> dict:
@@ -474,7 +486,8 @@ def _shape(
 
 
 def _special_shape(node: dict, op: str, sub_shape, ctx: str, path: str) -> tuple[int, int]:
-    """[two-sided] Shapes of ``delay_char`` / ``segment`` (allowed only at the root)."""
+    """[two-sided] Shapes of ``delay_char`` / ``segment`` / ``delay_interval`` (allowed only at
+    the root)."""
     if path:
         raise _fail(ctx, path, f"'{op}' is only allowed at the root of a constraint")
 
@@ -516,19 +529,32 @@ def _special_shape(node: dict, op: str, sub_shape, ctx: str, path: str) -> tuple
         scalar(node["lo"], "lo")
         scalar(node["hi"], "hi")
         return n, n
-    A, tau = node["A"], node["tau"]
-    if not isinstance(A, list) or len(A) < 1 or not isinstance(tau, list) \
-            or len(tau) != len(A) - 1:  # K = 0: det(sI - A0), an eigenvalue (matrix-instability)
-        raise _fail(ctx, path, "'delay_char': A must list A0, A1, ..., AK (K >= 0) and tau "
-                               "the K delays")
-    sizes = {square(a, f"A[{i}]") for i, a in enumerate(A)}
-    if len(sizes) != 1:
-        raise _fail(ctx, path, "'delay_char': the matrices A_k differ in size")
-    for i, t in enumerate(tau):
-        scalar(t, f"tau[{i}]")
+
+    def delay_mats(key, what, k_min):
+        A, t = node["A"], node[key]
+        if not isinstance(A, list) or len(A) < k_min + 1 or not isinstance(t, list) \
+                or len(t) != len(A) - 1:
+            raise _fail(ctx, path, f"'{op}': A must list A0, A1, ..., AK (K >= {k_min}) and "
+                                   f"{key} the K {what}")
+        sizes = {square(a, f"A[{i}]") for i, a in enumerate(A)}
+        if len(sizes) != 1:
+            raise _fail(ctx, path, f"'{op}': the matrices A_k differ in size")
+        for i, x in enumerate(t):
+            scalar(x, f"{key}[{i}]")
+        return sizes.pop()
+
+    if op == "delay_interval":
+        n = delay_mats("r", "ratios", 1)
+        for key in ("lo", "hi", "h0", "omega"):
+            scalar(node[key], key)
+        rows, cols = sub_shape(node["tree"], "tree")
+        if rows == 0 or cols == 0:
+            raise _fail(ctx, path, "'delay_interval': tree must be a non-empty matrix")
+        return n, n
+    # delay_char; K = 0: det(sI - A0), an eigenvalue (matrix-instability)
+    n = delay_mats("tau", "delays", 0)
     if sub_shape(node["box"], "box") != (2, 2):
         raise _fail(ctx, path, "'delay_char': box must be 2x2 [[re_lo, re_hi], [im_lo, im_hi]]")
-    n = sizes.pop()
     return n, n
 
 
@@ -580,7 +606,8 @@ def _nodes(tree: Any):
                 if isinstance(r, list):
                     stack.extend(r)
         if node.get("op") in SPECIAL_OPS:  # [two-sided]
-            for key in ("A", "tau", "D", "box", "lo", "hi", "ratios", "h", "wmax", "boxes"):
+            for key in ("A", "tau", "D", "box", "lo", "hi", "ratios", "h", "wmax", "boxes", "r",
+                        "h0", "omega", "tree"):
                 v = node.get(key)
                 stack.extend(v if isinstance(v, list) else [v])
 

@@ -151,8 +151,37 @@ class IntervalData:
         fl = _flint()
         return fl.acb(-self.a_ball, _hull(w_lo, w_hi))
 
+    def _sweep(self):
+        """The float data of the small-gain test (:mod:`.frequency_sweep`), when the matrices
+        are exact doubles, else None (built once)."""
+        if not hasattr(self, "_sweep_data"):
+            from .frequency_sweep import sweep_data
+
+            self._sweep_data = None
+            try:
+                A = [[[float(x) for x in row] for row in M] for M in self.mats]
+                if all(Fraction(x) == q for M, Mq in zip(A, self.mats)
+                       for row, rq in zip(M, Mq) for x, q in zip(row, rq)):
+                    import numpy as np
+
+                    self._sweep_data = sweep_data([np.array(M) for M in A], self.ratios)
+            except (OverflowError, VerificationError):
+                self._sweep_data = None
+        return self._sweep_data
+
     def excluded(self, w_lo, w_hi, h_lo, h_hi) -> bool:
-        """``Delta(-alpha + i w, h)`` proved nonsingular for every ``(w, h)`` of the box."""
+        """``Delta(-alpha + i w, h)`` proved nonsingular for every ``(w, h)`` of the box.
+
+        For ``alpha = 0`` the small-gain test of :mod:`.frequency_sweep` (rigorous floating
+        point: ``sigma_min`` at the centre against the variation over the box) is tried
+        first; it does not widen with the box like the ball evaluation does.  Then (or for
+        ``alpha > 0``) ball Gaussian elimination on ``Delta`` over the box.
+        """
+        if self.alpha == 0 and (sd := self._sweep()) is not None:
+            from .frequency_sweep import enclosing_box_test
+
+            if enclosing_box_test(sd, w_lo, w_hi, h_lo, h_hi):
+                return True
         for D in self.delta(self.line_point(w_lo, w_hi), _hull(h_lo, h_hi)):
             try:
                 D.inv()

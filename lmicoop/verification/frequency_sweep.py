@@ -53,8 +53,8 @@ from ..errors import CertificateFormatError, VerificationError
 from .decision import _ETA, Decision, _sqrt_up, _sumsq_up
 from .expr_float import float_up, gamma
 
-__all__ = ["SweepData", "sweep_data", "box_test", "partition_ok", "decide_sweep",
-           "decide_sweep_constraint", "MAX_SWEEP_BOXES"]
+__all__ = ["SweepData", "sweep_data", "box_test", "enclosing_box_test", "partition_ok",
+           "decide_sweep", "decide_sweep_constraint", "MAX_SWEEP_BOXES"]
 
 #: largest number of boxes a certificate may store (the decider refuses more)
 MAX_SWEEP_BOXES = 400_000
@@ -309,6 +309,27 @@ def box_test(data: SweepData, wlo: float, whi: float, hlo: float, hhi: float,
     C = _consts(data)
     p = dw + sum(a * r * (abs(wc) * dh + hc * dw + dw * dh) for a, r in zip(C.nrm[1:], C.r))
     return _sigma_min_exceeds(data, wc, hc, _up(_up(p) * (1 + slack)))
+
+
+def enclosing_box_test(data: SweepData, wlo: Fraction, whi: Fraction, hlo: Fraction,
+                       hhi: Fraction) -> bool:
+    """Rigorous: ``M(w, h)`` nonsingular on the box with exact rational ends (any box).
+
+    The small-gain test of :func:`box_test` on a centred double box that contains it (the
+    centre is any double, the half-widths are rounded up); used by the interval certificate
+    (:mod:`lmicoop.verification.delay_interval`), whose boxes are halvings of arbitrary
+    rational intervals.
+    """
+    wc, hc = float((wlo + whi) / 2), float((hlo + hhi) / 2)
+    if not (math.isfinite(wc) and math.isfinite(hc)):
+        return False
+    dw = float_up(max(whi - Fraction(wc), Fraction(wc) - wlo, Fraction(0)))
+    dh = float_up(max(hhi - Fraction(hc), Fraction(hc) - hlo, Fraction(0)))
+    C = _consts(data)
+    # |w h - w_c h_c| <= |w_c| dh + |h_c| dw + dw dh for any signs
+    p = dw + sum(a * r * (abs(wc) * dh + abs(hc) * dw + dw * dh)
+                 for a, r in zip(C.nrm[1:], C.r))
+    return _sigma_min_exceeds(data, wc, hc, _up(p))
 
 
 def partition_ok(boxes, w_hi: Fraction, h_hi: Fraction) -> str | None:

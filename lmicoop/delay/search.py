@@ -20,6 +20,7 @@ from ..errors import AssumptionError, InputValueError, LmicoopError
 from ..validation import check_options, check_scalar
 from .bound import DelayBound, _make_bound
 from .cost import TIME_BUDGET, choose_spec
+from .gevp import affine_power, lift_search, make_lift
 from .lk import _program_for, _spec
 from .progress import Progress
 from .solve import _margin_for, _SolverCache, _test_point
@@ -239,6 +240,7 @@ def certify_max_delay(
     margin: float | None = None,
     time_budget: float | None = None,
     progress: bool | None = None,
+    lift: bool = True,
     **unknown,
 ) -> DelayBound:
     """Largest verified delay scale ``h`` of a Lyapunov–Krasovskii LMI.
@@ -289,6 +291,13 @@ def certify_max_delay(
         A line per step with the elapsed time on stderr (default on; ``False``,
         ``lmicoop --quiet`` or ``LMICOOP_QUIET=1`` silence it; a
         :class:`lmicoop.progress.Progress` prints through the caller's).
+    lift : bool
+        For programs affine in a power of ``h`` (the Jensen-based methods, constant delays
+        and Jensen + RCC): lift every solver point to the largest ``h`` its decision
+        matrices satisfy (a generalized eigenvalue problem), re-check it there, and place
+        the next probe by a Newton step on the solver's margin
+        (:mod:`lmicoop.delay.gevp`; 3-5 solves instead of 6-8).  ``False``: the
+        plain bracketing search.  Either way only re-checked points are reported.
 
     Returns
     -------
@@ -340,9 +349,17 @@ def certify_max_delay(
         _report(prog, log[-1], h)
         return out
 
-    bis = _search(test, h_lo, h_max, rtol=rtol, max_steps=max_steps, test_hi=not exact_top)
+    lifted = bool(lift) and affine_power(_program_for(system, h_lo, spec)) is not None
+    if lifted:
+        lift_fn = make_lift(lambda h: _program_for(system, h, spec), m, h_max, log,
+                            report=lambda e, h: _report(prog, e, h))
+        bis = lift_search(test, lift_fn, h_lo, h_max, rtol=rtol, max_steps=max_steps,
+                          test_hi=not exact_top)
+    else:
+        bis = _search(test, h_lo, h_max, rtol=rtol, max_steps=max_steps, test_hi=not exact_top)
     search = {"h_lo": h_lo, "h_max": h_max, "h_lo_given": explicit_lo, "rtol": rtol,
-              "max_steps": max_steps, "h_max_is_exact_margin": exact_top}
+              "max_steps": max_steps, "h_max_is_exact_margin": exact_top,
+              "search": "lift" if lifted else "bracket"}
     out = _make_bound("h", bis.best, bis, log, spec, m, t0, system, search=search, info=info)
     prog(f"certified h = {out.value} ({len(log)} points)")
     return out
@@ -351,6 +368,8 @@ def certify_max_delay(
 def _report(prog, entry: dict, x: float, what: str = "h") -> None:
     t = entry.get("t")
     verdict = {True: "verified", False: "infeasible", None: "not verified"}[entry["verdict"]]
+    if entry.get("status") == "lifted":
+        verdict += f" (lifted from {entry['lifted_from']:.6g})"
     prog(f"step {what} = {x:.6g}: {verdict} (t = {'-' if t is None else f'{t:.3g}'}, "
          f"{entry['time_s']:.1f} s)")
 

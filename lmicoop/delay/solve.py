@@ -23,6 +23,7 @@ from ..errors import SolverError
 from ..validation import check_scalar
 from ..verification.definiteness import decide_constraint
 from ..verification.exact_matrix import ExactMatrix
+from .gevp import affine_power, margin_slope
 from .lk import _assemble, _Program
 from .systems import DelaySystem
 
@@ -84,6 +85,8 @@ class _PartSolver:
         t = cp.Variable()
         self.X, self.t = X, t
         self.params: dict = {}
+        self.power = affine_power(prog)
+        self.slope_exprs: list = []
         gf = float(prog.g)
         cons = []
         for lmi in prog.lmis:
@@ -97,8 +100,11 @@ class _PartSolver:
                             e = e + e.T
                         by_q.setdefault(p - lmi.shift, []).append(c * e)
             F = 0
+            fk = None
             for q, exprs in sorted(by_q.items()):
                 Fq = cp.sum(exprs) if len(exprs) > 1 else exprs[0]
+                if q == self.power:
+                    fk = Fq
                 if q == 0:
                     F = F + Fq
                 elif parametrized:
@@ -110,11 +116,14 @@ class _PartSolver:
             Fs = sdp.sym(F)
             eye = np.eye(lmi.size)
             cons.append(Fs + t * eye << 0 if lmi.sense == "<" else Fs - t * eye >> 0)
+            self.slope_exprs.append(fk)
         sym_names = [k for k, (_r, _c, symm) in prog.variables.items() if symm]
         cons.append(sum(cp.trace(X[k]) for k in sym_names)
                     <= sum(prog.variables[k][0] for k in sym_names))
         cons.append(t <= 1)
+        self.lmis, self.cons = list(prog.lmis), cons
         self.prob = cp.Problem(cp.Maximize(t), cons)
+        self.slope: float | None = None
 
     def _variable(self, name, r, c, symm):
         """The decision matrix ``name`` (hook: :mod:`lmicoop.delay.structured` restricts it)."""
@@ -136,6 +145,9 @@ class _PartSolver:
                 v = np.array(res.values[name], dtype=float)
                 values[name] = (v + v.T) / 2 if symm else v
         tval = float(res.values["t"]) if "t" in res.values else None
+        self.slope = None
+        if self.power is not None and res.status == "optimal":
+            self.slope = margin_slope(self.lmis, self.cons, self.slope_exprs, self.power)
         return res, values, tval
 
 
@@ -196,18 +208,20 @@ def _solve_program(prog: _Program, cache: _SolverCache | None = None):
     smallest margin of the parts (in the solver's scaling).
     """
     parts = prog.parts or [(list(range(prog.n)), prog)]
-    part_values, ts, statuses, solvers, attempts = [], [], [], [], []
+    part_values, ts, statuses, solvers, attempts, slopes = [], [], [], [], [], []
     for i, (idx, part) in enumerate(parts):
         solver = cache.get(i, part) if cache is not None else _PartSolver(part, False)
         res, vals, tval = solver.solve(part.g)
         part_values.append((idx, vals))
         ts.append(tval)
+        slopes.append(getattr(solver, "slope", None))
         statuses.append(res.status)
         solvers.append(res.solver)
         attempts.extend(res.attempts)
     status = "optimal" if all(st == "optimal" for st in statuses) else next(
         st for st in statuses if st != "optimal")
     tval = None if any(t is None for t in ts) else min(ts)
+    slope = None if tval is None else slopes[ts.index(tval)]
     complete = all(set(vals) == set(part.variables) for (_i, vals), (_j, part)
                    in zip(part_values, parts))
     if not complete:
@@ -217,7 +231,7 @@ def _solve_program(prog: _Program, cache: _SolverCache | None = None):
     else:
         values = _assemble(prog, part_values)
     res = sdp.SolveResult(status, {}, None, "+".join(sorted(set(solvers))), attempts)
-    return res, values, tval
+    return res, values, tval, slope
 
 
 def _exact_env(prog: _Program, values: dict) -> dict | None:
@@ -284,13 +298,16 @@ class _Point:
     slack: dict
     status: str
     attempts: list = field(default_factory=list)
+    #: ``dt/d(g^power)`` from the duals (programs affine in ``g^power`` only)
+    slope: float | None = None
+    power: int | None = None
 
 
 def _test_point(prog_fn: Callable[[], _Program], margin: float, log: list, x: float, label,
                 cache: _SolverCache | None = None):
     t0 = time.perf_counter()
     prog = prog_fn()
-    res, values, tval = _solve_program(prog, cache)
+    res, values, tval, slope = _solve_program(prog, cache)
     t1 = time.perf_counter()
     entry = {label: x, "status": res.status, "t": tval}
     verdict: bool | None
@@ -311,7 +328,8 @@ def _test_point(prog_fn: Callable[[], _Program], margin: float, log: list, x: fl
     entry["time_s"] = round(time.perf_counter() - t0, 4)
     entry["solver"] = res.solver
     log.append(entry)
-    return verdict, _Point(prog, values, tval, slack, res.status, list(res.attempts))
+    return verdict, _Point(prog, values, tval, slack, res.status, list(res.attempts), slope,
+                           affine_power(prog) if slope is not None else None)
 
 
 def _margin_for(system: DelaySystem, margin) -> float:

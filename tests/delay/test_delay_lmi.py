@@ -270,9 +270,19 @@ def test_non_optimal_status_is_never_verified(ex1, monkeypatch):
 
     monkeypatch.setattr(solve.sdp, "solve_problem", fake)
     monkeypatch.setattr(search, "_program_for", build)
-    b = certify_max_delay(ex1, method="jensen", h_max=4.4, rtol=1e-2)
+    b = certify_max_delay(ex1, method="jensen", h_max=4.4, rtol=1e-2, lift=False)
     assert b.value <= 3.0
     assert all(s["verdict"] is None for s in b.steps if s["h"] > 3.0)
+    # the lift search: a point above 3 is verified only as the lift of an optimal solve
+    # at h <= 3 (its decision matrices re-checked at the larger h), never from a solve there
+    b = certify_max_delay(ex1, method="jensen", h_max=4.4, rtol=1e-2, lift=True)
+    solved = {s["h"]: s for s in b.steps if s["status"] != "lifted"}
+    assert all(s["verdict"] is None for s in solved.values() if s["h"] > 3.0)
+    for s in b.steps:
+        if s["status"] == "lifted" and s["verdict"]:
+            src = solved[s["lifted_from"]]
+            assert src["h"] <= 3.0 and src["status"] == "optimal" and s["h"] > src["h"]
+    assert b.value == max(s["h"] for s in b.steps if s["verdict"])
 
 
 def test_failed_check_is_never_verified(ex1, monkeypatch):

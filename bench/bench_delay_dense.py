@@ -39,7 +39,7 @@ def run_variant(name: str) -> dict:
     sysd = random_dense()
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
-    b = certify_max_delay(sysd, method="jensen", h_max=EXACT, rtol=1e-3, progress=False,
+    b = certify_max_delay(sysd, method="jensen", h_max=EXACT, rtol=1e-3, progress=True,
                           **VARIANTS[name])
     dt = time.perf_counter() - t0
     solves = [s for s in b.steps if s.get("status") != "lifted"]
@@ -66,12 +66,12 @@ def main(argv=None) -> int:
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores", flush=True)
     print("variant | certified | bracket | solves | lifts | certify s | solver s | verified | load")
     for name in names:
-        p = subprocess.run([sys.executable, __file__, "--variant", name], capture_output=True,
-                           text=True)
+        p = subprocess.run([sys.executable, __file__, "--variant", name], stdout=subprocess.PIPE,
+                           text=True)  # progress lines (stderr) pass through
         try:
             r = json.loads(p.stdout.strip().splitlines()[-1])
         except (IndexError, json.JSONDecodeError):
-            r = {"variant": name, "error": (p.stderr.strip().splitlines() or ["?"])[-1][:300]}
+            r = {"variant": name, "error": f"exit {p.returncode}"}
             print(f"{name} | error: {r['error']}", flush=True)
             rows.append(r)
             continue

@@ -35,6 +35,10 @@ __all__ = []
 #: largest LMI (rows) the lift decomposes (a dense generalized eigenvalue problem)
 LIFT_MAX_ROWS = 1500
 
+#: a predicted edge further than ``FAR * rtol`` (relative) above the largest verified point
+#: is probed ``SHORT`` of the way to it
+FAR, SHORT = 20.0, 0.8
+
 #: relative back-off of a lifted point below ``g_X`` (tried in turn)
 KAPPAS = (1e-6, 1e-4)
 
@@ -125,12 +129,13 @@ def lift_search(test, lift, lo: float, hi: float, *, rtol: float, max_steps: int
     from ``point``'s decision matrices, or ``(None, None)``.
 
     The first probe is ``lo + first (hi - lo)`` (halving towards ``lo`` while nothing is
-    verified).  Then, with ``e`` the predicted edge (:func:`predict_edge`), the next probe
-    is ``e (1 - rtol/4)`` while that is above the largest verified point ``a`` (its lift
-    lands near ``e``), else ``a / (1 - 0.9 rtol)``, where a failure closes the bracket;
-    after a failed prediction (a failure below ``e``, a success above it), or without one,
-    the midpoint.  The result is a
-    :class:`lmicoop.sdp.BisectionResult` whose bracket is (largest verified, smallest not
+    verified).  Then, with ``e`` the predicted edge (:func:`predict_edge`) and ``a`` the
+    largest verified point, the next probe is ``e (1 - rtol/4)`` while that is ``rtol/2``
+    above ``a`` (its lift lands near ``e``; ``a + 0.8 (e - a)`` when ``e`` is more than
+    ``20 rtol`` above ``a``), else ``a / (1 - 0.9 rtol)``, where a failure closes the
+    bracket; after a failed prediction (a failure below ``e``, a success above it), or
+    without one, the midpoint.  The result is a :class:`lmicoop.sdp.BisectionResult` whose
+    bracket is (largest verified, smallest not
     verified above it).
     """
     steps: list = []
@@ -180,11 +185,15 @@ def lift_search(test, lift, lo: float, hi: float, *, rtol: float, max_steps: int
             break
         close = a / (1.0 - 0.9 * rtol)  # a failure at or below it closes the bracket
         e = None if missed else predict_edge(pts)
-        below = e is not None and e * (1.0 - 0.25 * rtol) > a
+        below = e is not None and e * (1.0 - 0.25 * rtol) > a * (1.0 + 0.5 * rtol)
         if e is None:
             x = 0.5 * (a + b)
+        elif not below:
+            x = close
+        elif e - a > FAR * rtol * e:  # a far prediction is less accurate: stop short of it
+            x = a + SHORT * (e - a)
         else:
-            x = e * (1.0 - 0.25 * rtol) if below else close
+            x = e * (1.0 - 0.25 * rtol)
         if not a < x < b:
             below, x = False, (close if close < b else 0.5 * (a + b))
         ok = run(x)
@@ -200,7 +209,7 @@ def predict_edge(pts: list) -> float | None:
     Model ``t = c (lambda* - lambda)^p`` in ``lambda = x^k``: one solve gives
     ``lambda* = lambda + p t / |t'|`` with ``p = 1`` (Newton); two give ``p`` too (the
     margin vanishes linearly or quadratically at the edge, depending on the program),
-    clamped to ``[1, 3]``.
+    clamped to ``[1, 2]``.
     """
     if not pts:
         return None
@@ -212,7 +221,7 @@ def predict_edge(pts: list) -> float | None:
         x1, t1, s1, _k = pts[-2]
         d1 = t1 / -s1
         if d1 > d2:
-            p = min(3.0, max(1.0, (lam2 - x1**k) / (d1 - d2)))
+            p = min(2.0, max(1.0, (lam2 - x1**k) / (d1 - d2)))
     lam = lam2 + p * d2
     return float(lam ** (1.0 / k))
 
@@ -253,7 +262,9 @@ def make_lift(build, margin: float, cap: float, log: list, label: str = "h", rep
             if report is not None:
                 report(entry, xl)
             if ok:
-                return xl, _Point(prog2, point.values, point.t, slack, "lifted")
+                # the solver attempts are those of the solve that produced the matrices
+                return xl, _Point(prog2, point.values, point.t, slack, "lifted",
+                                  list(point.attempts))
         return None, None
 
     return lift

@@ -100,11 +100,14 @@ def test_lift_search_never_reports_an_unverified_point():
     assert res.bracket[1] - res.bracket[0] <= 1e-3 * res.bracket[1]
 
 
-def test_certify_max_delay_lift_vs_bracket(two_delays):
+def test_certify_max_delay_lift_vs_bracket():
     """Same certified bound (to rtol) with fewer solves; every verified step re-checked."""
+    system = DelaySystem([[-2.0, 0.0], [0.0, -0.9]], [[[-1.0, 0.0], [-1.0, -1.0]],
+                                                       [[-0.3, 0.0], [0.2, -0.3]]],
+                         ratios=[1.0, 0.5], name="Ex1 + a second delay")
     out = {}
     for lift in (False, True):
-        b = certify_max_delay(two_delays, method="jensen", h_max=3.0, rtol=1e-3, lift=lift,
+        b = certify_max_delay(system, method="jensen", h_max=6.0, rtol=1e-3, lift=lift,
                               progress=False)
         assert b.certificate is not None and b.certificate.verify(mode="fast").ok
         out[lift] = b

@@ -22,6 +22,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import json  # noqa: E402
+import pathlib  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -80,8 +81,7 @@ def main(argv=None) -> int:
               f"| {r['solves']} | {r['lifts']} | {r['certify_s']} | {r['solve_s']} | "
               f"{r.get('verified')} | {r['load']}", flush=True)
     if out_json:
-        with open(out_json, "w") as fh:
-            json.dump(rows, fh, indent=1)
+        pathlib.Path(out_json).write_text(json.dumps(rows, indent=1))
     return 0
 
 

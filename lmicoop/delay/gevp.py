@@ -39,6 +39,9 @@ LIFT_MAX_ROWS = 1500
 #: is probed ``SHORT`` of the way to it
 FAR, SHORT = 20.0, 0.8
 
+#: a predicted edge beyond the bracket's top ``b`` is probed at ``b - TOP_SKEW (b - a)``
+TOP_SKEW = 0.2
+
 #: relative back-off of a lifted point below ``g_X`` (tried in turn)
 KAPPAS = (1e-6, 1e-4)
 
@@ -129,13 +132,15 @@ def lift_search(test, lift, lo: float, hi: float, *, rtol: float, max_steps: int
     from ``point``'s decision matrices, or ``(None, None)``.
 
     The first probe is ``lo + first (hi - lo)`` (halving towards ``lo`` while nothing is
-    verified).  Then, with ``e`` the predicted edge (:func:`predict_edge`) and ``a`` the
-    largest verified point, the next probe is ``e (1 - rtol/4)`` while that is ``rtol/2``
-    above ``a`` (its lift lands near ``e``; ``a + 0.8 (e - a)`` when ``e`` is more than
-    ``20 rtol`` above ``a``), else ``a / (1 - 0.9 rtol)``, where a failure closes the
-    bracket; after a failed prediction (a failure below ``e``, a success above it), or
-    without one, the midpoint.  The result is a :class:`lmicoop.sdp.BisectionResult` whose
-    bracket is (largest verified, smallest not
+    verified); ``hi`` (only when ``test_hi``) is probed once, when the prediction reaches
+    it or there is none, not first: a lift search rarely needs it.  Then, with ``e`` the
+    predicted edge (:func:`predict_edge`) and ``a`` the largest verified point, the next
+    probe is ``e (1 - rtol/4)`` while that is ``rtol/2`` above ``a`` (its lift lands near
+    ``e``; ``a + 0.8 (e - a)`` when ``e`` is more than ``20 rtol`` above ``a``; ``b - 0.2
+    (b - a)`` when ``e`` is beyond the bracket's top ``b``), else ``a / (1 - 0.9 rtol)``,
+    where a failure closes the bracket; after a failed prediction (a failure below ``e``,
+    a success above it), or without one, the midpoint.  The result is a
+    :class:`lmicoop.sdp.BisectionResult` whose bracket is (largest verified, smallest not
     verified above it).
     """
     steps: list = []
@@ -169,8 +174,6 @@ def lift_search(test, lift, lo: float, hi: float, *, rtol: float, max_steps: int
         above = [f for f in fails if a is None or f > a]
         return min(above) if above else hi
 
-    if test_hi and run(hi) is True:
-        return sdp.BisectionResult(state["a"], state["payload"], (hi, hi), steps)
     x0 = lo + first * (hi - lo)
     for x in [lo + (x0 - lo) * 0.5**j for j in range(tries + 1)] + [lo]:
         run(x)
@@ -185,21 +188,28 @@ def lift_search(test, lift, lo: float, hi: float, *, rtol: float, max_steps: int
             break
         close = a / (1.0 - 0.9 * rtol)  # a failure at or below it closes the bracket
         e = None if missed else predict_edge(pts)
+        if test_hi and b == hi and (e is None or e >= hi):  # hi itself, once, when in reach
+            test_hi = False
+            if run(hi) is True:
+                break
+            continue
         below = e is not None and e * (1.0 - 0.25 * rtol) > a * (1.0 + 0.5 * rtol)
         if e is None:
-            x = 0.5 * (a + b)
+            kind, x = "mid", 0.5 * (a + b)
         elif not below:
-            x = close
+            kind, x = "close", close
+        elif e * (1.0 - 0.25 * rtol) >= b:  # predicted beyond the bracket: near its top
+            kind, x = "top", b - TOP_SKEW * (b - a)
         elif e - a > FAR * rtol * e:  # a far prediction is less accurate: stop short of it
-            x = a + SHORT * (e - a)
+            kind, x = "below", a + SHORT * (e - a)
         else:
-            x = e * (1.0 - 0.25 * rtol)
+            kind, x = "below", e * (1.0 - 0.25 * rtol)
         if not a < x < b:
-            below, x = False, (close if close < b else 0.5 * (a + b))
-        ok = run(x)
+            kind, x = "mid", (close if close < b else 0.5 * (a + b))
+        ok = run(x) is True
         # a failed prediction, or a closing probe that succeeded (the prediction was low):
         # the next probe bisects
-        missed = (ok is not True) if below else (ok is True and e is not None)
+        missed = (kind == "below" and not ok) or (kind == "close" and ok)
     return sdp.BisectionResult(state["a"], state["payload"], (state["a"], upper()), steps)
 
 

@@ -69,9 +69,10 @@ class _P:
         self.t, self.slope, self.power = t, slope, power
 
 
-@pytest.mark.parametrize("edge", [0.3, 0.72, 0.97])
+@pytest.mark.parametrize("edge", [0.3, 0.72, 0.97, 1.5])
 @pytest.mark.parametrize("p", [1, 2])
-def test_lift_search_on_a_model_margin(edge, p):
+@pytest.mark.parametrize("test_hi", [True, False])
+def test_lift_search_on_a_model_margin(edge, p, test_hi):
     """t = (edge^2 - x^2)^p with its true slope: the search closes the bracket in few probes."""
     calls = []
 
@@ -83,10 +84,14 @@ def test_lift_search_on_a_model_margin(edge, p):
         return True, _P(t, -p * (edge**2 - x**2) ** (p - 1), 2)
 
     res = gevp.lift_search(test, lambda x, pt: (None, None), 1e-3, 1.0, rtol=1e-3,
-                           max_steps=40, test_hi=False)
+                           max_steps=40, test_hi=test_hi)
     a, b = res.bracket
     assert res.best == a <= edge and b - a <= 1e-3 * b
     assert len(calls) == len(set(calls)) <= (8 if p == 1 else 14)
+    if edge >= 1.0:  # hi certifiable: found exactly when it may be tried
+        assert (res.best == 1.0) == test_hi and (1.0 in calls) == test_hi
+    elif p == 1:  # the (exact) Newton prediction never sends the search to hi
+        assert 1.0 not in calls
 
 
 def test_lift_search_never_reports_an_unverified_point():

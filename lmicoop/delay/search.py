@@ -296,7 +296,7 @@ def certify_max_delay(
         and Jensen + RCC): lift every solver point to the largest ``h`` its decision
         matrices satisfy (a generalized eigenvalue problem), re-check it there, and place
         the next probe by a Newton step on the solver's margin
-        (:mod:`lmicoop.delay.gevp`; 3-5 solves instead of 6-8).  ``False``: the
+        (:mod:`lmicoop.delay.gevp`; measured 5-9 solves instead of 8-15).  ``False``: the
         plain bracketing search.  Either way only re-checked points are reported.
 
     Returns

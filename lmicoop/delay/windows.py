@@ -26,7 +26,7 @@ import time
 from dataclasses import dataclass, field
 
 from .. import sdp
-from ..errors import InputValueError
+from ..errors import InputValueError, SolverError
 from ..results import ResultProtocol
 from ..validation import check_scalar
 from .bound import DelayBound, _make_bound
@@ -51,7 +51,8 @@ class WindowBound(ResultProtocol):
     ``upper`` is the largest certified ``h`` (``None`` if no point certified), ``lower`` the
     smallest (windows away from 0; ``None`` for a window starting at 0 or when skipped).
     ``interval``: every constant ``h`` of a backed-off window certified at once
-    (:class:`~lmicoop.delay.interval.IntervalStability`; ``intervals=True`` only).
+    (:class:`~lmicoop.delay.interval.IntervalStability`; ``intervals=True``, or ``"auto"``
+    where the LK end point falls short).
     """
 
     _SUMMARY = (("window start", "start"), ("window end", "end"),
@@ -273,7 +274,7 @@ def default_horizon(system: DelaySystem) -> float:
 def certify_windows(system: DelaySystem, *, h_max: float | None = None, method: str = "auto",
                     order: int | None = None, rtol: float = 1e-3, target: float = 0.99,
                     time_budget: float = 60.0, lower: bool = True, margin: float | None = None,
-                    progress: bool | None = None, intervals: bool = False,
+                    progress: bool | None = None, intervals: bool | str = "auto",
                     interval_backoff: float = 1e-4) -> DelayWindows:
     """Certify every constant-delay stability window of ``system`` with ``h <= h_max``.
 
@@ -292,10 +293,11 @@ def certify_windows(system: DelaySystem, *, h_max: float | None = None, method: 
         Seconds per window for raising the order (a window in progress is finished).
     lower : bool
         Also certify the lower end of windows away from 0.
-    intervals : bool
+    intervals : bool or "auto"
         Also certify each window as an interval (every constant ``h`` of ``[a + d, b - d]``,
         ``d = interval_backoff x (b - a)``); a window whose cover exceeds the box budget is
-        noted, not certified.
+        noted, not certified.  ``"auto"`` (default): only the windows whose LK end point falls
+        short of ``target`` x the exact end (or certifies nothing).
 
     Returns
     -------
@@ -323,10 +325,19 @@ def certify_windows(system: DelaySystem, *, h_max: float | None = None, method: 
     for a, b in wins:
         if b >= horizon and b < 100.0:  # cut by the horizon: its end is not a crossing
             prog(f"window ({a:.6g}, {b:.6g}) is cut by the horizon; its end is not exact")
-        w = certify_window(system, a, b, spec=spec, rtol=rtol, target=target,
-                           time_budget=time_budget, lower=lower, margin=margin, progress=prog,
-                           info=info)
-        if intervals:
+        tw = time.perf_counter()
+        try:
+            w = certify_window(system, a, b, spec=spec, rtol=rtol, target=target,
+                               time_budget=time_budget, lower=lower, margin=margin,
+                               progress=prog, info=info)
+        except SolverError as exc:  # e.g. the memory guard: the LK program does not fit
+            if intervals is False:
+                raise
+            prog(f"window ({a:.6g}, {b:.6g}): no LK point ({exc})"[:300])
+            w = WindowBound(a, b, None, None, None, time.perf_counter() - tw,
+                            (f"LK: {exc}"[:300],))
+        if intervals is True or (intervals == "auto" and (w.ratio is None
+                                                          or w.ratio < target)):
             w = _with_interval(system, w, interval_backoff, prog)
         prog(f"window ({a:.6g}, {b:.6g}): certified upper {w.h_upper} "
              f"(ratio {w.ratio if w.ratio is None else round(w.ratio, 5)}), lower {w.h_lower}")

@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import lmicoop as lc
 from lmicoop.delay import DelaySystem, certify_max_delay, stability_windows
 from lmicoop.delay.benchmarks import (
     PUBLISHED,
@@ -71,6 +72,27 @@ def test_each_window_certified_as_an_interval():
     assert iv.certificate.kind == "delay-interval-stability" and iv.verify("exact").ok
     assert iv.certificate in res.certificates
     assert "every constant h in" in res.summary()
+
+
+def test_interval_only_where_the_lk_end_falls_short(monkeypatch):
+    """intervals="auto" (default): an interval certificate where the LK end point misses the
+    target, none when switched off; an LK program refused (memory guard) is not fatal."""
+    from lmicoop.delay import solve as SV
+
+    short = certify_windows(ex_B(), lower=False, target=0.999999, time_budget=1e-6)
+    w = short.windows[0]
+    assert w.ratio is None or w.ratio < 0.999999
+    assert w.interval is not None and w.interval.verify("fast").ok
+    off = certify_windows(ex_B(), lower=False, target=0.999999, time_budget=1e-6,
+                          intervals=False)
+    assert off.windows[0].interval is None
+    monkeypatch.setattr(SV, "MEMORY_LIMIT", 1.0)  # every LK solve refused
+    refused = certify_windows(ex_B(), lower=False)
+    w = refused.windows[0]
+    assert w.upper is None and any("refused" in n for n in w.notes)
+    assert w.interval is not None and w.interval.verify("fast").ok
+    with pytest.raises(lc.SolverError, match="refused"):
+        certify_windows(ex_B(), lower=False, intervals=False)
 
 
 def test_delay_free_unstable_system_is_no_longer_refused():

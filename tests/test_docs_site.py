@@ -38,6 +38,19 @@ def test_every_public_name_has_a_reference_entry(api_pages):
                        is obj for d in documented if d.rsplit(".", 1)[1] == name), (modname, name)
 
 
+def test_no_public_name_is_listed_twice():
+    """A name twice in one ``__all__`` makes a duplicated toctree entry (a warning, so the
+    -W docs build fails); found by the fresh-clone CI run after a merge."""
+    import pkgutil
+
+    import lmicoop
+
+    for info in pkgutil.walk_packages(lmicoop.__path__, "lmicoop."):
+        names = getattr(importlib.import_module(info.name), "__all__", None) or []
+        twice = sorted({n for n in names if names.count(n) > 1})
+        assert not twice, (info.name, twice)
+
+
 def test_a_name_shared_with_a_module_documents_the_function(api_pages):
     _, folder = api_pages
     assert ".. autofunction:: verify" in (folder / "generated" / "lmicoop.verify.rst").read_text()

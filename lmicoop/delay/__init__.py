@@ -130,7 +130,7 @@ __all__ = [
     "DecayRate", "DelayAtRate", "certify_decay", "certify_max_decay",
     "certify_max_delay_at_rate", "decay_system", "exact_decay", "exact_delay_at_rate",
     "TradeoffFront", "tradeoff", "tradeoff_from_file",
-    "DelayDesign", "coupled_error_system", "design", "IntervalStability", "certify_interval",
+    "IntervalStability", "certify_interval",
     "BracketReport", "DelayBracket", "DelayInstability", "bracket_max_delay",
     "bracket_max_gain", "delay_instability_certificate", "instability_above",
     "CrossingEnclosure", "margin_crossing", "matrix_instability_certificate",

@@ -46,7 +46,7 @@ rows = []
 for path in sorted(OUT.glob("ch7_*.json")):
     cert = lc.Certificate.load(path).to_dict()
     prob = cert["problem"]
-    if cert["kind"] == "delay-instability":  # the refuted side: in the table above
+    if cert["kind"] != "delay-max-h":  # the refuted side and the designed gains: above
         continue
     h = float.fromhex(cert["claims"][0]["values"]["h"])
     method = prob["method"] + (f" N={prob['order']}" if prob["method"] == "bessel-legendre" else "")

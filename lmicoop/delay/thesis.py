@@ -455,6 +455,34 @@ def _noisy_case(ex, out, mu, tau1, tau2, K1, K2, t_final, family, sa) -> bool:
 # ---------------------------------------------------------------------------
 
 
+def _designed_ch7(out: Path, ex, mu: float, common, prog) -> bool:
+    """Issue 14: the observer designed for the delay (``lc.delay.design``: a phase-advance
+    coupling ``exp(S theta)`` on the delayed terms, the thesis's ``G_i`` and ``mu``) beside the
+    thesis's gains, for a common constant delay; certificates saved and verified."""
+    from .spectrum import exact_delay_margin
+    from .synthesis import design_delay_observer
+
+    thesis_h = exact_delay_margin(common)
+    print(f"\nDesigned for the delay (mu = {mu}, thesis G_i, coupling exp(S theta) on the delayed "
+          f"terms; common constant delay; thesis gains: exact margin {thesis_h:.6g})")
+    ok = True
+    for label, rng, stem, kw in (("[0, 0.85]", (0.0, 0.85), "designed_ch7_0_0p85",
+                                  {"thetas": (0.0, 0.2, 0.4, 0.6)}),
+                                 ("[0.6, 1.6]", (0.6, 1.6), "designed_ch7_0p6_1p6", {})):
+        prog.step(f"design for the delay range {label}")
+        d = design_delay_observer(lambda m: ex.observer_error(m, delays="common"), ex.S,
+                                  ex.corp.N, rng, mu=mu, **kw)
+        rep = d.verify("auto")
+        ok &= bool(rep.ok)
+        path = d.certificate.save(out / f"{stem}.json")
+        what = (f"h = {d.certified_h:.6g} (a constant-delay LK certificate at that h)"
+                if rng[0] == 0.0 else f"every constant h in [{rng[0]:g}, {rng[1]:g}]")
+        print(f"  range {label}: theta = {d.theta:.6g}, exact window ({d.exact_window[0]:.6g}, "
+              f"{d.exact_window[1]:.6g}); certified {what} ({d.certificate.kind}, {path.name}: "
+              f"{'VERIFIED' if rep.ok else 'FAILED'})")
+    return ok
+
+
 def run_ch7_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
     """Example 7.4: largest certified delay of the observer (7.3) at ``mu = 0.06``.
 
@@ -511,6 +539,7 @@ def run_ch7_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
           f"(thesis 0.0731), D_bar = {tb['D_bar_711']:.6f} (thesis 0.0106)")
     ok &= _save_certificates(out, "ch7", rows, exact)
     ok &= _two_sided(out, "ch7_common", lambda x: (common, x, None), exact, rows[:3], "h")
+    ok &= _designed_ch7(out, ex, mu, common, prog)
     b_fast = rows[-1][1]
 
     loop, keys = closed_loop_ch7(ex, mu, K1=K1, K2=K2)

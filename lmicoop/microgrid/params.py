@@ -202,18 +202,12 @@ class MicrogridParams:
         object.__setattr__(self, "V_ref", _pos(self.V_ref, "V_ref"))
         object.__setattr__(self, "f_ref", _pos(self.f_ref, "f_ref"))
         # the electrical network must connect every bus (else a DG is islanded alone)
-        parent = list(range(n + 1))
+        import networkx as nx
 
-        def find(i):
-            while parent[i] != i:
-                parent[i] = parent[parent[i]]
-                i = parent[i]
-            return i
-
-        for ln in lines:
-            parent[find(ln.a)] = find(ln.b)
-        roots = {find(i) for i in range(1, n + 1)}
-        if len(roots) > 1:
+        grid = nx.Graph()
+        grid.add_nodes_from(range(1, n + 1))
+        grid.add_edges_from((ln.a, ln.b) for ln in lines)
+        if not set(range(1, n + 1)) <= nx.node_connected_component(grid, 1):
             raise InputValueError("the lines do not connect every bus of the microgrid")
 
     @property

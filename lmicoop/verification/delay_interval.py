@@ -192,25 +192,18 @@ class IntervalData:
 
 def _components(mats) -> list:
     """Index blocks of the joint sparsity pattern of ``A_0, ..., A_K`` (exact zeros): no
-    matrix couples two blocks, so ``Delta`` is block diagonal after a permutation."""
+    matrix couples two blocks, so ``Delta`` is block diagonal after a permutation (the weakly
+    connected components of the pattern's graph, ``scipy.sparse.csgraph``)."""
+    import numpy as np
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
     n = len(mats[0])
-    parent = list(range(n))
-
-    def find(i):
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
+    pattern = np.zeros((n, n), dtype=bool)
     for M in mats:
-        for i, row in enumerate(M):
-            for j, x in enumerate(row):
-                if x != 0 and i != j:
-                    parent[find(i)] = find(j)
-    groups: dict = {}
-    for i in range(n):
-        groups.setdefault(find(i), []).append(i)
-    return sorted(groups.values())
+        pattern |= np.array([[x != 0 for x in row] for row in M], dtype=bool)
+    _, labels = connected_components(csr_matrix(pattern), directed=True, connection="weak")
+    return sorted([int(i) for i in np.flatnonzero(labels == lab)] for lab in set(labels))
 
 
 def root_bound(data: IntervalData, h_hi: Fraction) -> Fraction | None:

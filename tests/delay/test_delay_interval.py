@@ -135,3 +135,16 @@ def test_bad_input_is_refused():
         certify_interval(SCALAR, 0.0, 1.0, decay=-1)
     with pytest.raises(lc.InputValueError, match="DelaySystem"):
         certify_interval([[0.0]], 0.0, 1.0)
+
+
+def test_blocks_of_the_joint_sparsity_pattern():
+    """Delta splits where no A_k couples two index sets (weak components, either direction)."""
+    from fractions import Fraction as F
+
+    from lmicoop.verification.delay_interval import _components
+
+    A0 = [[F(1), F(0), F(0)], [F(0), F(2), F(0)], [F(5), F(0), F(3)]]   # 2 -> 0 coupled
+    A1 = [[F(0), F(0), F(0)], [F(0), F(1), F(0)], [F(0), F(0), F(0)]]
+    assert _components([A0, A1]) == [[0, 2], [1]]
+    A1[1][0] = F(1)                                                       # 1 -> 0: one block
+    assert _components([A0, A1]) == [[0, 1, 2]]

@@ -82,3 +82,11 @@ def test_bad_control_options():
         mg.SecondaryControl(g, tb, mu=0.0)
     with pytest.raises(InputValueError, match="unknown option"):
         mg.simulate_microgrid(mg.thesis_microgrid(), None, t_final=0.1, dt=0.1)
+
+
+def test_lines_that_do_not_connect_every_bus_are_refused():
+    p = mg.thesis_microgrid()
+    assert len(p.lines) >= 2
+    with pytest.raises(InputValueError) as exc:
+        mg.MicrogridParams(dgs=p.dgs, lines=p.lines[1:], loads=p.loads)
+    assert "do not connect every bus" in _one_line(exc)

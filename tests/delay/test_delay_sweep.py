@@ -173,3 +173,20 @@ def test_bracket_with_the_sweep_meets_the_gap():
     assert br.certified < br.refuted and br.gap <= 1e-3
     assert br.lower.certificate.kind == "delay-sweep-max-h"
     assert br.upper.certificate.kind == "delay-instability"
+
+
+def test_progress_false_is_honoured_through_the_dispatch(capsys):
+    """certify_max_delay(progress=False) stays silent when it hands over to the sweep; with
+    progress on, the sweep's lines carry the caller's label."""
+    from lmicoop.delay import certify_max_delay
+    from lmicoop.progress import set_quiet
+
+    set_quiet(False)
+    try:
+        certify_max_delay(EX1, method="frequency-sweep", progress=False)
+        assert capsys.readouterr().err == ""
+        certify_max_delay(EX1, method="frequency-sweep", progress=True)
+        err = capsys.readouterr().err
+        assert "certify_max_delay(Ex1)" in err and "delay sweep: certified h" in err
+    finally:
+        set_quiet(None)

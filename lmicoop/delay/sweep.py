@@ -115,11 +115,6 @@ def _sigma_min_est(data: CR.SweepData, w: float, h: float) -> float:
     return est
 
 
-def _pert(data: CR.SweepData, nk: list, wc, dw, hc, dh) -> float:
-    return dw + sum(a * float(r) * (abs(wc) * dh + hc * dw + dw * dh)
-                    for a, r in zip(nk, data.ratios))
-
-
 def _dyadic(x: float, up: bool, bits: int = 16) -> float:
     """``x`` rounded up (or down) to a double with a ``bits``-bit mantissa, so that the box
     ends of a halving cover stay exact doubles for ~``52 - bits`` halvings per axis."""
@@ -129,19 +124,17 @@ def _dyadic(x: float, up: bool, bits: int = 16) -> float:
     return math.ldexp(r, e - bits)
 
 
-def _mid(lo: float, hi: float) -> float | None:
-    m = (lo + hi) / 2
-    return m if Fraction(m) == (Fraction(lo) + Fraction(hi)) / 2 else None
-
-
-def _split(data, nk, box):
+def _split(data: CR.SweepData, box):
+    """The two halves of ``box`` along the side that widens ``M`` more (None when a midpoint
+    is not an exact double)."""
     wlo, whi, hlo, hhi = box
-    wc, hc = _mid(wlo, whi), _mid(hlo, hhi)
+    wc, hc = CR.exact_midpoint(wlo, whi), CR.exact_midpoint(hlo, hhi)
     if wc is None or hc is None:
         return None
     dw, dh = (whi - wlo) / 2, (hhi - hlo) / 2
-    cw = dw * (1 + sum(a * float(r) * hc for a, r in zip(nk, data.ratios)))
-    ch = dh * sum(a * float(r) * abs(wc) for a, r in zip(nk, data.ratios))
+    C = data.consts
+    cw = dw * (1 + sum(a * r * hc for a, r in zip(C.nrm[1:], C.r)))
+    ch = dh * sum(a * r * abs(wc) for a, r in zip(C.nrm[1:], C.r))
     if cw >= ch:
         return [(wlo, wc, hlo, hhi), (wc, whi, hlo, hhi)]
     return [(wlo, whi, hlo, hc), (wlo, whi, hc, hhi)]
@@ -159,11 +152,16 @@ def first_crossing_estimate(system: DelaySystem, h_hi: float, *, wmax: float | N
     rectangle clears.  Floating point: an estimate, not a certificate.
     """
     data = CR.sweep_data(_mats(system), [Fraction(float(r)) for r in system.ratios])
-    nk = [float(x) for x in data.norm2[1:]]
-    wm = _dyadic(float(data.wmax_bound) * (1 + 1e-9), up=True) if wmax is None else \
-        float(wmax)
-    h_hi = _dyadic(float(h_hi), up=True)  # short mantissas: the halvings stay exact
-    wm = _dyadic(wm, up=True)
+    return _first_crossing(data, h_hi, wmax=wmax, tol=tol, max_boxes=max_boxes)
+
+
+def _first_crossing(data: CR.SweepData, h_hi: float, *, wmax: float | None = None,
+                    tol: float = 1e-9, max_boxes: int = 200_000) -> tuple[float, float, int]:
+    """:func:`first_crossing_estimate` on prepared :class:`~lmicoop.verification.
+    frequency_sweep.SweepData`."""
+    # short mantissas: the halvings stay exact
+    wm = _dyadic(float(data.wmax_bound) * (1 + 1e-9) if wmax is None else float(wmax), up=True)
+    h_hi = _dyadic(float(h_hi), up=True)
     heap = [(0.0, 0.0, wm, 0.0, h_hi)]
     count = 0
     while heap:
@@ -174,9 +172,9 @@ def first_crossing_estimate(system: DelaySystem, h_hi: float, *, wmax: float | N
             return hlo, (wlo + whi) / 2, count
         wc, hc = (wlo + whi) / 2, (hlo + hhi) / 2
         dw, dh = (whi - wlo) / 2, (hhi - hlo) / 2
-        if _sigma_min_est(data, wc, hc) > 1.01 * _pert(data, nk, wc, dw, hc, dh):
+        if _sigma_min_est(data, wc, hc) > 1.01 * CR.variation_bound(data, wc, dw, hc, dh):
             continue
-        kids = _split(data, nk, box)
+        kids = _split(data, box)
         if kids is None or (dw <= tol * wm and dh <= tol * max(h_hi, 1e-300)):
             return hlo, wc, count
         for b in kids:
@@ -187,7 +185,6 @@ def first_crossing_estimate(system: DelaySystem, h_hi: float, *, wmax: float | N
 def _rigorous_cover(data: CR.SweepData, wmax: float, h_b: float, max_boxes: int, say):
     """A halving partition of ``[0, wmax] x [0, h_b]`` whose boxes pass the rigorous test,
     or ``(None, box)`` at the first box that cannot be cleared."""
-    nk = [float(x) for x in data.norm2[1:]]
     stack = [(0.0, wmax, 0.0, h_b)]
     leaves = []
     tried = 0
@@ -197,7 +194,7 @@ def _rigorous_cover(data: CR.SweepData, wmax: float, h_b: float, max_boxes: int,
         if CR.box_test(data, *box, slack=_SLACK):
             leaves.append(box)
             continue
-        kids = _split(data, nk, box)
+        kids = _split(data, box)
         if kids is None or len(leaves) + len(stack) >= max_boxes or (
                 box[1] - box[0] <= 1e-12 * wmax and box[3] - box[2] <= 1e-12 * h_b):
             return None, box, tried
@@ -280,7 +277,7 @@ def certify_max_delay_sweep(system: DelaySystem, *, h_max: float | None = None,
     wmax = _dyadic(float_up(data.wmax_bound * (1 + Fraction(1, 2**30))), up=True)
     say(f"{system.name}: {system.n} states, {system.K} delays, |omega| <= {wmax:.6g}; "
         f"first crossing in h <= {H:g} ...")
-    h_cross, w_cross, n_est = first_crossing_estimate(system, H, wmax=wmax)
+    h_cross, w_cross, n_est = _first_crossing(data, H, wmax=wmax)
     t1 = time.perf_counter()
     say(f"first crossing h ~ {h_cross:.8g} (omega ~ {w_cross:.6g}), {n_est} boxes, "
         f"{t1 - t0:.1f} s")

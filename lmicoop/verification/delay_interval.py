@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import math
 from fractions import Fraction
+from functools import cached_property
 
 from ..errors import CertificateFormatError, VerificationError
 from .decision import Decision, decimal_floor
@@ -151,23 +152,25 @@ class IntervalData:
         fl = _flint()
         return fl.acb(-self.a_ball, _hull(w_lo, w_hi))
 
-    def _sweep(self):
+    @cached_property
+    def sweep(self):
         """The float data of the small-gain test (:mod:`.frequency_sweep`), when the matrices
-        are exact doubles, else None (built once)."""
-        if not hasattr(self, "_sweep_data"):
-            from .frequency_sweep import sweep_data
+        are exact doubles, else None."""
+        import numpy as np
 
-            self._sweep_data = None
-            try:
-                A = [[[float(x) for x in row] for row in M] for M in self.mats]
-                if all(Fraction(x) == q for M, Mq in zip(A, self.mats)
-                       for row, rq in zip(M, Mq) for x, q in zip(row, rq)):
-                    import numpy as np
+        from .frequency_sweep import sweep_data
 
-                    self._sweep_data = sweep_data([np.array(M) for M in A], self.ratios)
-            except (OverflowError, VerificationError):
-                self._sweep_data = None
-        return self._sweep_data
+        try:
+            A = [[[float(x) for x in row] for row in M] for M in self.mats]
+        except OverflowError:
+            return None
+        if not all(Fraction(x) == q for M, Mq in zip(A, self.mats)
+                   for row, rq in zip(M, Mq) for x, q in zip(row, rq)):
+            return None
+        try:
+            return sweep_data([np.array(M) for M in A], self.ratios)
+        except VerificationError:
+            return None
 
     def excluded(self, w_lo, w_hi, h_lo, h_hi) -> bool:
         """``Delta(-alpha + i w, h)`` proved nonsingular for every ``(w, h)`` of the box.
@@ -177,7 +180,7 @@ class IntervalData:
         first; it does not widen with the box like the ball evaluation does.  Then (or for
         ``alpha > 0``) ball Gaussian elimination on ``Delta`` over the box.
         """
-        if self.alpha == 0 and (sd := self._sweep()) is not None:
+        if self.alpha == 0 and (sd := self.sweep) is not None:
             from .frequency_sweep import enclosing_box_test
 
             if enclosing_box_test(sd, w_lo, w_hi, h_lo, h_hi):

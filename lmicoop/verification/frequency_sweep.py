@@ -46,6 +46,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from fractions import Fraction
+from functools import cached_property
 
 import numpy as np
 
@@ -53,7 +54,8 @@ from ..errors import CertificateFormatError, VerificationError
 from .decision import _ETA, Decision, _sqrt_up, _sumsq_up
 from .expr_float import float_up, gamma
 
-__all__ = ["SweepData", "sweep_data", "box_test", "enclosing_box_test", "partition_ok",
+__all__ = ["SweepData", "sweep_data", "box_test", "enclosing_box_test", "variation_bound",
+           "exact_midpoint", "partition_ok",
            "decide_sweep", "decide_sweep_constraint", "MAX_SWEEP_BOXES"]
 
 #: largest number of boxes a certificate may store (the decider refuses more)
@@ -141,6 +143,11 @@ class SweepData:
         """Rigorous upper bound of ``||A_0||_2 + sum_k ||A_k||_2`` (imaginary roots)."""
         return sum(self.norm2, Fraction(0))
 
+    @cached_property
+    def consts(self) -> _Consts:
+        """The box test's per-size constants (computed once per system)."""
+        return _Consts(self)
+
 
 def sweep_data(mats, ratios) -> SweepData:
     """:class:`SweepData` of ``A_0, ..., A_K`` (float arrays) and the ratios ``r_k``."""
@@ -211,16 +218,18 @@ class _Consts:
         self.K = K
 
 
-def _consts(data: SweepData) -> _Consts:
-    c = _CONST_CACHE.get(id(data))
-    if c is None or c[0] is not data:
-        c = (data, _Consts(data))
-        _CONST_CACHE.clear()
-        _CONST_CACHE[id(data)] = c
-    return c[1]
+def variation_bound(data: SweepData, wc: float, dw: float, hc: float, dh: float) -> float:
+    """Upper bound of ``||M(w, h) - M(w_c, h_c)||_2`` on ``[w_c +- dw] x [h_c +- dh]``:
+    ``dw + sum_k ||A_k|| r_k (|w_c| dh + |h_c| dw + dw dh)`` (``|e^{-ia} - e^{-ib}| <=
+    |a - b|``, any signs), rounded up."""
+    C = data.consts
+    return _up(dw + sum(a * r * (abs(wc) * dh + abs(hc) * dw + dw * dh)
+                        for a, r in zip(C.nrm[1:], C.r)))
 
 
-_CONST_CACHE: dict = {}
+def exact_midpoint(lo: float, hi: float) -> float | None:
+    """``(lo + hi) / 2`` when it is an exact double (halving covers stay exact), else None."""
+    return (lo + hi) / 2 if _exact_sum(lo, hi) else None
 
 
 def _sigma_min_exceeds(data: SweepData, w: float, h: float, target: float) -> bool:
@@ -228,7 +237,7 @@ def _sigma_min_exceeds(data: SweepData, w: float, h: float, target: float) -> bo
     bound of the wanted value)."""
     from scipy.linalg import lapack
 
-    C = _consts(data)
+    C = data.consts
     n = data.n
     Mr = -data.A[0].copy()
     Mi = np.zeros_like(Mr)
@@ -306,9 +315,8 @@ def box_test(data: SweepData, wlo: float, whi: float, hlo: float, hhi: float,
         return False
     wc, hc = (wlo + whi) / 2, (hlo + hhi) / 2
     dw, dh = (whi - wlo) / 2, (hhi - hlo) / 2
-    C = _consts(data)
-    p = dw + sum(a * r * (abs(wc) * dh + hc * dw + dw * dh) for a, r in zip(C.nrm[1:], C.r))
-    return _sigma_min_exceeds(data, wc, hc, _up(_up(p) * (1 + slack)))
+    return _sigma_min_exceeds(data, wc, hc,
+                              _up(variation_bound(data, wc, dw, hc, dh) * (1 + slack)))
 
 
 def enclosing_box_test(data: SweepData, wlo: Fraction, whi: Fraction, hlo: Fraction,
@@ -325,11 +333,7 @@ def enclosing_box_test(data: SweepData, wlo: Fraction, whi: Fraction, hlo: Fract
         return False
     dw = float_up(max(whi - Fraction(wc), Fraction(wc) - wlo, Fraction(0)))
     dh = float_up(max(hhi - Fraction(hc), Fraction(hc) - hlo, Fraction(0)))
-    C = _consts(data)
-    # |w h - w_c h_c| <= |w_c| dh + |h_c| dw + dw dh for any signs
-    p = dw + sum(a * r * (abs(wc) * dh + abs(hc) * dw + dw * dh)
-                 for a, r in zip(C.nrm[1:], C.r))
-    return _sigma_min_exceeds(data, wc, hc, _up(p))
+    return _sigma_min_exceeds(data, wc, hc, variation_bound(data, wc, dw, hc, dh))
 
 
 def partition_ok(boxes, w_hi: Fraction, h_hi: Fraction) -> str | None:

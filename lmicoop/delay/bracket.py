@@ -180,7 +180,8 @@ def bracket_max_delay(system: DelaySystem, *, method: str = "bessel-legendre",
         LK method of the certified side; Bessel–Legendre orders are raised from ``order``
         (default 2) to ``max_order`` until ``gap <= target_gap``.  ``"frequency-sweep"``:
         the rigorous sweep of :mod:`lmicoop.delay.sweep` (any size; back-off
-        ``target_gap / 2``).
+        ``target_gap / 2``); its own floating-point crossing estimate (up to ``h_max``,
+        default 100) replaces the spectral margin as ``estimate``.
     rtol : float, optional
         Bracket of the LK search (default ``min(target_gap / 3, 1e-3)``).
     target_gap : float
@@ -206,7 +207,15 @@ def bracket_max_delay(system: DelaySystem, *, method: str = "bessel-legendre",
     t0 = time.perf_counter()
     from .crossing import margin_crossing
 
-    hstar = exact_delay_margin(system, h_max=h_max)
+    swept = None
+    if method == "frequency-sweep":  # it locates the first crossing itself (no spectral run)
+        from .sweep import certify_max_delay_sweep
+
+        swept = certify_max_delay_sweep(system, backoff=tg / 2, progress=False,
+                                        h_max=100.0 if h_max is None else h_max)
+        hstar = swept.info["crossing_estimate"]
+    else:
+        hstar = exact_delay_margin(system, h_max=h_max)
     crossing = margin_crossing(system, hstar)
     upper, tried, note = None, [], ""
     if math.isfinite(hstar) and hstar > 0:
@@ -215,17 +224,16 @@ def bracket_max_delay(system: DelaySystem, *, method: str = "bessel-legendre",
             note = (f"the spectral crossing at h = {hstar:.8g} could not be certified unstable "
                     f"at h* (1 + d), d in {list(steps)}")
     else:
-        note = ("no destabilizing crossing found by the spectral method (floating point) "
-                f"{'for any h' if h_max is None else f'up to h = {h_max:g}'}: stability may be "
-                "delay-independent; nothing refuted")
+        horizon = ("for any h" if h_max is None and swept is None else
+                   f"up to h = {100.0 if h_max is None else h_max:g}")
+        note = (f"no destabilizing crossing found by the "
+                f"{'sweep' if swept is not None else 'spectral method'} (floating point) "
+                f"{horizon}: stability may be delay-independent; nothing refuted")
     attempts = [{"refutation": t} for t in tried]
 
     def certify(N):
-        if method == "frequency-sweep":  # constant delays at any size, gap ~ the back-off
-            from .sweep import certify_max_delay_sweep
-
-            return certify_max_delay_sweep(system, backoff=tg / 2, progress=False,
-                                           h_max=100.0 if h_max is None else h_max)
+        if swept is not None:  # constant delays at any size, gap ~ the back-off
+            return swept
         return certify_max_delay(system, variation="constant", method=method, order=N,
                                  rtol=rt, margin=margin,
                                  h_max=None if math.isfinite(hstar) else h_max)

@@ -15,8 +15,9 @@ exact analysis finds, without the user passing ``h_lo`` / ``h_max``:
 
 Each end is a :class:`~lmicoop.delay.bound.DelayBound` with its own verified certificate: a
 constant-delay certificate speaks of its own ``h`` only.  With ``intervals=True`` each window
-is also certified as an interval, every constant ``h`` in ``[a + d, b - d]`` (``d =
-interval_backoff x (b - a)``; ``[0, b - d]`` for a window from 0), by
+(by default, ``"auto"``: each window whose LK end point falls short of the target or whose LK
+program is refused) is also certified as an interval, every constant ``h`` in
+``[a + d, b - d]`` (``d = interval_backoff x (b - a)``; ``[0, b - d]`` for a window from 0), by
 :func:`lmicoop.delay.interval.certify_interval` (kind ``delay-interval-stability``).
 """
 
@@ -307,6 +308,8 @@ def certify_windows(system: DelaySystem, *, h_max: float | None = None, method: 
 
     if not isinstance(system, DelaySystem):
         raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
+    if not (isinstance(intervals, bool) or intervals == "auto"):
+        raise InputValueError(f"intervals must be True, False or 'auto', got {intervals!r}")
     t0 = time.perf_counter()
     prog = Progress(f"certify_windows({system.name})", progress)
     horizon = default_horizon(system) if h_max is None else check_scalar(

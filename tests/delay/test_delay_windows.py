@@ -93,6 +93,8 @@ def test_interval_only_where_the_lk_end_falls_short(monkeypatch):
     assert w.interval is not None and w.interval.verify("fast").ok
     with pytest.raises(lc.SolverError, match="refused"):
         certify_windows(ex_B(), lower=False, intervals=False)
+    with pytest.raises(lc.InputValueError, match="intervals must be True, False or 'auto'"):
+        certify_windows(ex_B(), intervals="yes")
 
 
 def test_delay_free_unstable_system_is_no_longer_refused():

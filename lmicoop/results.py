@@ -129,6 +129,25 @@ def two_sided_gap(certified, refuted) -> float | None:
     return abs(refuted - certified) / min(certified, refuted)
 
 
+def two_sided_lines(title: str, what: str, certified, refuted, lower_kind: str,
+                    upper_text: str | None, note: str, *, below: bool = False,
+                    unit: str = "") -> list:
+    """Summary lines ``certified <= true <= refuted`` (or reversed, ``below=True``)."""
+    lo = "-" if certified is None else f"{certified:.8g}{unit}"
+    hi = "none" if refuted is None else f"{refuted:.8g}{unit}"
+    lines = [title, f"  certified (stable)    {what} = {lo}   [{lower_kind}]"]
+    if refuted is None:
+        lines.append(f"  refuted (unstable)    none: {note}")
+        return lines
+    lines.append(f"  refuted (unstable)    {what} = {hi}   [{upper_text}]")
+    g = two_sided_gap(certified, refuted)
+    ineq = (f"{hi} <= true {what} <= {lo}" if below else f"{lo} <= true {what} <= {hi}")
+    lines.append(f"  {ineq}   gap {100 * g:.3g} %" if g is not None else f"  {ineq}")
+    if note:
+        lines.append(f"  note: {note}")
+    return lines
+
+
 class TwoSided:
     """Mixin of the two-sided results (issue 15): ``lower`` (the certified side, with a
     ``.certificate``) and ``upper`` (the refuted side or None), ``certified`` / ``refuted``

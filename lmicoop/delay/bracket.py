@@ -29,7 +29,7 @@ import time
 from dataclasses import dataclass, field
 
 from ..errors import InputValueError
-from ..results import BracketReport, ResultProtocol, TwoSided
+from ..results import BracketReport, ResultProtocol, TwoSided, two_sided_lines
 from ..validation import check_scalar
 from .bound import DelayBound
 from .refute import REFUTE_STEPS, DelayInstability, instability_above
@@ -85,24 +85,16 @@ class DelayBracket(TwoSided, ResultProtocol):
     def summary(self) -> str:
         """``certified <= true <= refuted`` with the gap and both certificates."""
         p = "h" if self.parameter == "h" else "mu"
-        lo = "-" if self.certified is None else f"{self.certified:.8g}"
-        hi = "none found" if self.refuted is None else f"{self.refuted:.8g}"
         order = f" N={self.lower.order}" if self.lower.method == "bessel-legendre" else ""
         where = "" if self.parameter == "h" else f" at h = {self.h:.6g}"
-        lines = [f"DelayBracket ({self.system_name}{where})",
-                 f"  certified (stable)    {p} = {lo}   [{self.lower.method}{order}; "
-                 f"{'-' if self.certificate is None else self.certificate.kind}]"]
-        if self.upper is not None:
-            lines.append(f"  refuted (unstable)    {p} = {hi}   [delay-instability: root "
-                         f"{self.upper.root.real:.4g}{self.upper.root.imag:+.6g}j, "
-                         f"Re s >= {self.upper.growth:.3g}]")
-            g = self.gap
-            lines.append(f"  {lo} <= true {p} <= {hi}   gap {100 * g:.3g} %"
-                         if g is not None else f"  {lo} <= true {p} <= {hi}")
-            if self.note:
-                lines.append(f"  note: {self.note}")
-        else:
-            lines.append(f"  refuted (unstable)    none: {self.note}")
+        up = None if self.upper is None else (
+            f"delay-instability: root {self.upper.root.real:.4g}{self.upper.root.imag:+.6g}j, "
+            f"Re s >= {self.upper.growth:.3g}")
+        lines = two_sided_lines(
+            f"DelayBracket ({self.system_name}{where})", p, self.certified,
+            None if self.upper is None else self.refuted,
+            f"{self.lower.method}{order}; "
+            f"{'-' if self.certificate is None else self.certificate.kind}", up, self.note)
         cr = self.info.get("crossing")
         if cr is not None:
             lines.append(f"  exact margin          {cr.describe()}")

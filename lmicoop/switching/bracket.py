@@ -46,7 +46,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from ..errors import CertificateError, InputValueError
-from ..results import ResultProtocol, TwoSided, two_sided_gap
+from ..results import ResultProtocol, TwoSided, two_sided_lines
 from ..validation import check_scalar
 from .systems import SwitchedSystem, _segments, _spectral_radius
 from .topology import PeriodicSignal
@@ -229,25 +229,6 @@ def refute_max_dwell(system: SwitchedSystem, modes, min_dwell: float, certified:
 # ---------------------------------------------------------------------------
 # two-sided summaries
 # ---------------------------------------------------------------------------
-
-def two_sided_lines(title: str, what: str, certified, refuted, lower_kind: str,
-                    upper_text: str | None, note: str, *, below: bool = False,
-                    unit: str = "") -> list:
-    """Summary lines ``certified <= true <= refuted`` (or reversed, ``below=True``)."""
-    lo = "-" if certified is None else f"{certified:.8g}{unit}"
-    hi = "none" if refuted is None else f"{refuted:.8g}{unit}"
-    lines = [title, f"  certified (stable)    {what} = {lo}   [{lower_kind}]"]
-    if refuted is None:
-        lines.append(f"  refuted (unstable)    none: {note}")
-        return lines
-    lines.append(f"  refuted (unstable)    {what} = {hi}   [{upper_text}]")
-    g = two_sided_gap(certified, refuted)
-    ineq = (f"{hi} <= true {what} <= {lo}" if below else f"{lo} <= true {what} <= {hi}")
-    lines.append(f"  {ineq}   gap {100 * g:.3g} %" if g is not None else f"  {ineq}")
-    if note:
-        lines.append(f"  note: {note}")
-    return lines
-
 
 def _r_of(pc) -> float | None:
     """The proved bound ``r`` of a monodromy certificate (``rho(Phi) >= r`` or ``<= r``)."""

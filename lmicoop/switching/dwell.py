@@ -441,7 +441,8 @@ class DwellBisection:
     def summary(self) -> str:
         """``refuted <= true <= certified`` (minimum dwell) or ``certified <= true <=
         refuted`` (maximum dwell), with the gap and the certificates."""
-        from .bracket import signal_text, two_sided_lines
+        from ..results import two_sided_lines
+        from .bracket import signal_text
 
         what = "minimum dwell" if self.bound == "min" else "maximum dwell"
         up = None if self.refutation is None else signal_text(self.unstable_signal,

@@ -24,7 +24,8 @@ Modules: :mod:`~lmicoop.delay.systems` (delay systems; observer error (7.4), pre
 ``exp(S theta)`` chosen for a delay range, ``lc.delay.design``),
 :mod:`~lmicoop.delay.decay` (certified decay rates at constant delays, kind
 ``delay-decay``), :mod:`~lmicoop.delay.tradeoff` (the certified decay-delay fronts,
-``lmicoop tradeoff``),
+``lmicoop tradeoff``), :mod:`~lmicoop.delay.gain_decay` (the scalar gain with the fastest
+certified decay),
 :mod:`~lmicoop.delay.spectrum` (exact delay margins, characteristic roots),
 :mod:`~lmicoop.delay.closed_forms` (the thesis's closed-form bounds of ch. 6-7),
 :mod:`~lmicoop.delay.decouple` (exact decoupling of identical-agent networks, kind
@@ -84,6 +85,7 @@ from .decouple import (
     certify_max_delay_decoupled,
     decoupled_delay_margin,
 )
+from .gain_decay import GainDecayDesign, fastest_certified_gain
 from .interval import IntervalStability, certify_interval
 from .lk import METHODS, delay_lmi_program, evaluate_expr
 from .network import DelayNetwork, network_links
@@ -130,7 +132,7 @@ __all__ = [
     "DecayRate", "DelayAtRate", "certify_decay", "certify_max_decay",
     "certify_max_delay_at_rate", "decay_system", "exact_decay", "exact_delay_at_rate",
     "TradeoffFront", "tradeoff", "tradeoff_from_file",
-    "IntervalStability", "certify_interval",
+    "IntervalStability", "certify_interval", "GainDecayDesign", "fastest_certified_gain",
     "BracketReport", "DelayBracket", "DelayInstability", "bracket_max_delay",
     "bracket_max_gain", "delay_instability_certificate", "instability_above",
     "CrossingEnclosure", "margin_crossing", "matrix_instability_certificate",

@@ -368,6 +368,8 @@ def run_ch6_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
         ok &= _two_sided(out, f"ch6_tau1_{tau1:g}_tau2_{tau2:g}",
                          lambda m, f=family, h=h: (f(m), h, m), exact, rows, "mu")
 
+        ok &= _designed_ch6(out, ex, family, h, mu_th, exact, (tau1, tau2), t_final, prog)
+
         # simulation at the thesis's gain (Figs. 6.2 / 6.3, and 6.4 for case 2)
         loop = closed_loop_ch6(ex, mu_th, tau1=tau1, tau2=tau2, K1=K1, K2=K2)
         prog.step(f"case tau1 = {tau1}, tau2 = {tau2}: simulation ({t_final:g} s)")
@@ -391,6 +393,39 @@ def run_ch6_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
             prog.step(f"noisy measurements (6.47): two simulations ({t_final:g} s)")
             ok &= _noisy_case(ex, out, mu_th, tau1, tau2, K1, K2, t_final, family, sa)
     return ok
+
+
+def _designed_ch6(out, ex, family, h, mu_th, exact, taus, t_final, prog) -> bool:
+    """Issue 14: the predictor observer's ``mu`` designed for the fastest certified decay at
+    the thesis's delays (:func:`lmicoop.delay.fastest_certified_gain`: of 16 gains up to 0.95 x
+    the exact gain margin, the 3 fastest by the spectrum certified, 2 more between the best
+    one's neighbours), beside the thesis's ``mu``; the certificate saved and
+    verified; the observation errors simulated at both gains."""
+    from ..certificate import Certificate
+    from .gain_decay import fastest_certified_gain
+    from .simulate import simulate_delay
+
+    tau1, tau2 = taus
+    prog.step(f"case tau1 = {tau1}, tau2 = {tau2}: mu designed for the fastest certified decay")
+    d = fastest_certified_gain(family, h, mus=np.geomspace(mu_th, 0.95 * exact, 16),
+                               thesis_mu=mu_th, screen=3, refine=2, rtol=2e-2)
+    stem = f"designed_ch6_tau1_{tau1:g}_tau2_{tau2:g}"
+    path = d.certificate.save(out / f"{stem}.json")
+    rep = Certificate.load(path).verify(mode="auto")
+    print(f"  designed for the delays ({d.time_s:.1f} s):")
+    for line in d.lines():
+        print(f"    {line}")
+    print(f"    {path.name} ({d.certificate.kind}): {'VERIFIED' if rep.ok else 'FAILED'}")
+    peaks = []
+    for mu in (d.mu, mu_th):
+        loop = closed_loop_ch6(ex, mu, tau1=tau1, tau2=tau2)
+        t, z = simulate_delay(loop, h=h, history=_history(ex, loop.n), t_final=t_final, dt=0.02)
+        delta = np.abs(_errors(ex, t, z)[0]).sum(axis=2)
+        peaks.append(_window_peak(t, delta, 0.5 * t_final, t_final))
+    print(f"    simulation: max delta_i on [{0.5 * t_final:g}, {t_final:g}] = {peaks[0]:.3g} at "
+          f"the designed mu, {peaks[1]:.3g} at the thesis's")
+    return bool(rep.ok and d.certified_decay <= d.exact_decay
+                and d.certified_decay > d.thesis_exact_decay and all(np.isfinite(peaks)))
 
 
 def _noisy_case(ex, out, mu, tau1, tau2, K1, K2, t_final, family, sa) -> bool:

@@ -7,6 +7,7 @@
     mg.thesis_bounds_ch8(g, 0.5)                          # (8.43), (8.58) and ingredients
     mg.certify_mu(g, 0.5, protocol="known")               # LK certificate (delay module)
     mg.positive_certificate(g, 0.1153)                    # (8.46): any mu, any bounded delay
+    mg.design_gain(g, 0.5).mu                             # ~1.0: 11x the thesis's decay rate
     ctl = mg.SecondaryControl(g, table, mu=0.1153, protocol="unknown")
     traj = mg.simulate_microgrid(mg.thesis_microgrid(), ctl, t_final=80.0)
 
@@ -15,6 +16,7 @@ Modules: :mod:`~lmicoop.microgrid.params` (8.59), :mod:`~lmicoop.microgrid.comm`
 (8.48)), :mod:`~lmicoop.microgrid.bounds` ((8.43), (8.58)),
 :mod:`~lmicoop.microgrid.certify` (LK certificates, exact limits, two-sided ``bracket_mu``),
 :mod:`~lmicoop.microgrid.positive` (LP certificates of positive delay systems),
+:mod:`~lmicoop.microgrid.design` (``mu`` designed for the fastest certified decay),
 :mod:`~lmicoop.microgrid.network` (large-signal model (8.2)-(8.19)),
 :mod:`~lmicoop.microgrid.plots`, :mod:`~lmicoop.microgrid.thesis` (the ch. 8 example,
 ``lmicoop example ch8``).
@@ -46,6 +48,7 @@ from .certify import (
     yorke_mu_limit,
 )
 from .comm import DelayTable, chain_graph, check_communication, table_8_1
+from .design import design_gain
 from .linear import PROTOCOLS, LinearTrajectory, error_system, simulate_linear
 from .network import (
     FREQUENCY_LAWS,
@@ -66,13 +69,11 @@ from .positive import (
 __all__ = [
     "DGParams", "DelayTable", "FREQUENCY_LAWS", "Line", "LinearTrajectory", "Load",
     "MicrogridModel", "MicrogridParams", "MicrogridTrajectory", "PRINTED", "PROTOCOLS",
-    "PositiveCertificate", "SecondaryControl", "ThesisBoundsCh8", "bracket_mu", "c0_839",
-    "c1_854",
+    "PositiveCertificate", "SecondaryControl", "ThesisBoundsCh8", "bracket_mu", "c0_839", "c1_854",
     "certify_mu", "certify_positive", "certify_tau", "chain_graph", "check_communication",
-    "degrees", "error_system", "exact_mu_limit", "exact_tau_limit", "graph_tie_claim",
-    "lk_certificate_file", "lyapunov_P", "mu_bar_843", "mu_bar_858", "positive_certificate",
-    "positive_certificate_file", "positive_claims", "positive_decay_rate", "refute_gain",
-    "sigma_H",
-    "sign_violations", "simulate_linear", "simulate_microgrid", "table_8_1",
-    "thesis_bounds_ch8", "thesis_microgrid", "yorke_mu_limit",
+    "degrees", "design_gain", "error_system", "exact_mu_limit", "exact_tau_limit",
+    "graph_tie_claim", "lk_certificate_file", "lyapunov_P", "mu_bar_843", "mu_bar_858",
+    "positive_certificate", "positive_certificate_file", "positive_claims", "positive_decay_rate",
+    "refute_gain", "sigma_H", "sign_violations", "simulate_linear", "simulate_microgrid",
+    "table_8_1", "thesis_bounds_ch8", "thesis_microgrid", "yorke_mu_limit",
 ]

@@ -169,6 +169,49 @@ def _brackets(g, res, out: Path) -> bool:
     return ok
 
 
+def _settle(tr, tol: float) -> float:
+    """First time after which every DG stays within ``tol`` of the reference (inf: never)."""
+    bad = np.max(np.abs(tr.y - tr.ref), axis=1) >= tol
+    if not bad.any():
+        return float(tr.t[0])
+    k = int(np.nonzero(bad)[0][-1])
+    return math.inf if k == tr.t.size - 1 else float(tr.t[k + 1])
+
+
+def _designed_gain(g, table, out, lin, V0, V_ref, t_final, prog) -> bool:
+    """Issue 14: ``mu`` designed for the fastest certified decay at the delay bound, beside
+    the thesis's ``mu``; both certificates saved and verified; the linearized voltage loop
+    under Table 8.1's (time-varying) delays at both gains."""
+    from ..certificate import Certificate
+    from . import plots as mplots
+    from . import simulate_linear
+    from .design import design_gain
+
+    prog.step("design mu for the delay bound (certified decay rates on a grid of mu)")
+    d = design_gain(g, TAU_BAR, thesis_mu=MU_THESIS)
+    print(f"\n-- designed for the delay (issue 14): known-delay protocol (8.23), {d.time_s:.1f} s "
+          "--")
+    for line in d.lines():
+        print(f"  {line}")
+    ok = True
+    for cert, stem in zip(d.certificates, ("ch8_designed_decay", "ch8_designed_time_varying")):
+        path = cert.save(out / f"{stem}.json")
+        rep = Certificate.load(path).verify(mode="auto")
+        ok = ok and rep.ok
+        print(f"  {path.name} ({cert.kind}): {'VERIFIED' if rep.ok else 'FAILED'}")
+    tr = simulate_linear(g, d.mu, table, protocol="known", y0=V0, ref=V_ref, t_final=t_final,
+                         dt=0.01)
+    th = lin[("V", "known")]
+    s_d, s_t = _settle(tr, 1.0), _settle(th, 1.0)
+    print(f"  linearized (8.20), Table 8.1 delays: |V - 380| < 1 V for good after {s_d:.3g} s at "
+          f"the designed mu, {s_t:.3g} s at the thesis's mu (t_final = {t_final:g} s)")
+    mplots.plot_linear({f"(8.23), designed mu = {d.mu:.4g}": tr,
+                        f"(8.23), thesis mu = {MU_THESIS}": th}, out / "ch8_designed_V.png",
+                       ylabel="V_od [V]", title="Linearized voltage regulation: designed vs "
+                                                "thesis gain")
+    return bool(ok and np.all(np.isfinite(tr.y)) and d.certified_decay > d.thesis_exact_decay)
+
+
 def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
     """Section 8.4 end to end: bounds table, certificates (exact and fast), linearized and
     large-signal simulations with plots.  Prints a report; returns overall success.
@@ -331,6 +374,7 @@ def run_ch8_example(out_dir: Path, *, t_final: float = 100.0) -> bool:
                         "(8.23), known delays": lin[("f", "known")]}, out / "ch8_linear_f.png",
                        ylabel="f [Hz]", title="Linearized frequency regulation (cf. Fig. 8.9)")
     mplots.plot_delays(table, out / "ch8_delays.png")
+    ok = _designed_gain(g, table, out, lin, V0, params.V_ref, t_final, prog) and ok
 
     # ---------------------------------------------------------------- nonlinear simulation
     print(f"\n-- large-signal model (8.2)-(8.19), t_final = {t_final:g} s --")

@@ -1,0 +1,38 @@
+"""The scalar gain with the fastest certified decay (lc.delay.fastest_certified_gain)."""
+
+import numpy as np
+import pytest
+
+from lmicoop import delay as dl
+from lmicoop.errors import InputValueError
+
+
+def family(mu):  # x' = -x/4 - mu x(t - h): the rate grows with mu, then falls
+    return dl.DelaySystem([[-0.25]], [[[-mu]]])
+
+
+def test_screened_design_certifies_few_gains_and_picks_the_best():
+    mus = np.geomspace(0.05, 1.2, 6)
+    d = dl.fastest_certified_gain(family, 1.0, mus=mus, thesis_mu=0.05, screen=2, refine=1)
+    certified = [c for c in d.candidates if c["certified"] is not None]
+    assert len(d.candidates) == len(mus) + 1           # the grid and one refined gain
+    assert len(certified) == 3                         # 2 screened + 1 refined
+    best = max(certified, key=lambda c: c["certified"])
+    assert d.mu == best["mu"] and d.certified_decay == best["certified"]
+    # the screened gains are the grid's fastest by the exact rate
+    grid = [c for c in d.candidates if c["mu"] in set(mus.tolist())]
+    top2 = sorted(grid, key=lambda c: -c["exact"])[:2]
+    assert all(c["certified"] is not None for c in top2)
+    assert d.certified_decay <= d.exact_decay
+    assert d.certified_decay > d.thesis_exact_decay     # faster than the slow gain, certified
+    assert d.verify("auto").ok and d.certificate.kind == "delay-decay"
+    assert d.time_varying is None and d.time_varying_ok is None
+
+
+def test_bad_input_is_one_clear_error():
+    with pytest.raises(InputValueError, match="mus"):
+        dl.fastest_certified_gain(family, 1.0, mus=[])
+    with pytest.raises(InputValueError, match="callable"):
+        dl.fastest_certified_gain("x", 1.0, mus=[1.0])
+    with pytest.raises(InputValueError):
+        dl.fastest_certified_gain(family, -1.0, mus=[1.0])

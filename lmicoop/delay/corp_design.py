@@ -1,0 +1,434 @@
+"""Design the whole CORP for a delay range: observer (7.3) and controllers (7.27) (issue 14).
+
+:func:`design_corp_for_delay` takes a :class:`~lmicoop.delay.network.DelayNetwork` (a CORP,
+observer gains ``G_i`` and a delay per link) and a delay range, and designs
+
+1. the observer's ``mu`` and phase advance ``Gamma = exp(S theta)``
+   (:func:`~lmicoop.delay.synthesis.design_delay_observer`) with a certified decay rate
+   ``alpha_o`` of the observer error (7.4): Lyapunov-Krasovskii ``delay-decay`` certificates
+   at the range's points (with an explicit envelope, :mod:`lmicoop.delay.corp_envelope`) and,
+   for constant delays, ``delay-interval-stability`` at a rate for *every* constant delay of
+   the range;
+2. the feedback gains ``K1_i`` by the convex synthesis of Remark 2.4.3 with a decay rate:
+   communication delays act on the observer only, so ``A_i + B_i K1_i`` is delay-free and
+   ``A_i Q + Q A_i^T + B_i Y_i + Y_i^T B_i^T + 2 alpha_c Q < 0``, ``Q >= I``,
+   ``[[k I, Y_i], [Y_i^T, Q]] >= 0`` (so ``||K1_i||^2 <= k``), ``k`` minimised,
+   ``K1_i = Y_i Q^{-1}``, at ``alpha_c = agent_factor * alpha_o``;
+3. ``K2_i = U_i - K1_i X_i`` from the regulator equations (2.3), (2.9) (thesis (7.26)-(7.27);
+   :func:`lmicoop.corp.regulator.solve_regulator`).
+
+**Why the cascade converges at the smaller rate.** With ``xbar_i = x_i - X_i w`` and the
+observer error ``etat_i = eta_i - w``, the regulator equations give exactly
+``xbar_i' = (A_i + B_i K1_i) xbar_i + B_i K2_i etat_i`` and
+``e_i = (C_i + D_i K1_i) xbar_i + D_i K2_i etat_i``. If ``|e^{(A_i + B_i K1_i) t}| <= k_1
+e^{-alpha_c t}`` and ``|etat(t)| <= k_2 e^{-alpha_o t} ||phi||`` with ``alpha_c > alpha_o``,
+the variation-of-constants formula gives ``|xbar_i(t)| <= k_1 e^{-alpha_c t} |xbar_i(0)| +
+k_1 k_2 |B_i K2_i| ||phi|| (e^{-alpha_o t} - e^{-alpha_c t}) / (alpha_c - alpha_o)``, so the
+cascade, and the regulated outputs ``e_i``, decay at rate ``alpha_o = min(alpha_o,
+alpha_c)``. (With equal rates the integral is ``t e^{-alpha t}``: only every smaller rate; that
+is why ``agent_factor > 1``.) The constant of the cascade is not computed here; ``k_2`` is the
+observer envelope's ``kappa`` where one is certified.
+
+The result's :attr:`CorpDelayDesign.certificate` (kind ``corp-delay-design``) holds the
+observer's primary certificate's claims (unchanged) beside the agents' claims
+``K1_<i>_decay`` (``W_i > 0``, ``sym(W_i (A_i + B_i K1_i)) + 2 alpha_c W_i < 0``) and
+``regulator_<i>``; ``lmicoop verify`` re-checks it all without a solver.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import CertificateError, InfeasibleError, InputValueError
+from ..results import ResultProtocol
+from ..validation import Option, parse_options
+from .network import DelayNetwork
+from .synthesis import OPTIONS as OBSERVER_OPTIONS
+from .synthesis import DelayDesign, design_delay_observer
+
+__all__ = ["CorpDelayDesign", "agent_decay_gain", "design_corp_for_delay", "KIND"]
+
+#: certificate kind of the whole design
+KIND = "corp-delay-design"
+
+#: options of :func:`design_corp_for_delay` beside those of the observer design
+OPTIONS = {
+    "agent_factor": Option(2.0, low=1.0, strict_low=True),
+    "agent_rate": Option(None, low=0.0, strict_low=True),
+    "interval": Option(True),
+    "interval_fraction": Option(0.9, low=0.0, strict_low=True, high=1.0),
+    "max_leaves": Option(60_000, low=1.0),
+    "thesis": Option(None),
+}
+
+
+def agent_decay_gain(A, B, alpha: float, *, who: str = "agent") -> tuple[np.ndarray, dict]:
+    """``K1`` with ``A + B K1 + alpha I`` Hurwitz and the smallest bound ``||K1|| <= sqrt(k)``.
+
+    The LMI of Remark 2.4.3 with a decay rate (change of variables ``Y = K1 Q``), solved at
+    ``1.05 alpha`` (room for the solver-free check at ``alpha``)::
+
+        A Q + Q A^T + B Y + Y^T B^T + 2 (1.05 alpha) Q <= -1e-9 I,  Q >= I,
+        [[k I, Y], [Y^T, Q]] >= 0,  minimise k.
+
+    Returns
+    -------
+    K1 : ndarray
+    info : dict
+        ``norm_bound`` (``sqrt(k)``), ``norm`` (``||K1||_2``), ``abscissa`` of ``A + B K1``.
+
+    Raises
+    ------
+    InfeasibleError
+        ``(A, B)`` cannot reach the rate (an uncontrollable mode slower than ``alpha``).
+    """
+    import cvxpy as cp
+
+    from .. import sdp
+
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    n, m = B.shape
+    a = 1.05 * float(alpha)
+    Q = cp.Variable((n, n), symmetric=True)
+    Y = cp.Variable((m, n))
+    k = cp.Variable()
+    F = A @ Q + Q @ A.T + B @ Y + Y.T @ B.T + 2 * a * Q
+    big = cp.bmat([[k * np.eye(m), Y], [Y.T, Q]])
+    cons = [sdp.lmi_lt(F, 1e-9), sdp.lmi_gt(Q - np.eye(n)), sdp.lmi_gt(big)]
+    res = sdp.solve(cp.Minimize(k), cons, variables={"Q": Q, "Y": Y, "k": k})
+    if "Q" not in res.values or res.status not in ("optimal", "inaccurate"):
+        raise InfeasibleError(f"{who}: no K1 gives A + B K1 the decay rate {alpha:.6g} "
+                              f"(LMI of Remark 2.4.3: {res.status}); an uncontrollable mode "
+                              "may be slower than that rate")
+    Qv = (res.values["Q"] + res.values["Q"].T) / 2
+    K1 = np.linalg.solve(Qv, res.values["Y"].T).T
+    ab = float(np.max(np.linalg.eigvals(A + B @ K1).real))
+    if not ab < -alpha:
+        raise InfeasibleError(f"{who}: the designed K1 gives the rate {-ab:.6g} < {alpha:.6g} "
+                              f"(solver {res.status}); the rate may be out of reach")
+    return K1, {"norm_bound": math.sqrt(max(float(res.values["k"]), 0.0)),
+                "norm": float(np.linalg.norm(K1, 2)), "abscissa": ab, "status": res.status}
+
+
+@dataclass(frozen=True, eq=False)
+class CorpDelayDesign(ResultProtocol):
+    """A CORP designed for a delay range, with its certificates (common result protocol).
+
+    Attributes
+    ----------
+    network : DelayNetwork
+        The network at the designed ``mu`` (the coupling ``Gamma`` is :attr:`gains`).
+    observer : DelayDesign
+        The observer design (``mu``, ``theta``; its certificates).
+    gains : dict
+        ``mu``, ``theta``, ``Gamma``, ``G`` (per agent), ``K1``, ``K2`` (per agent).
+    h_range : tuple
+    variation : str
+    observer_rate : float or None
+        Certified decay rate of the observer error: for *every* constant delay of the range
+        (an interval certificate) when there is one, else the smallest LK point rate; ``None``
+        when no rate is certified (time-varying delays: stability only).
+    point_rates : tuple of (h, alpha)
+        LK-certified rates at constant delay points (``alpha`` None: not certified).
+    agent_rate : float
+        Certified decay rate of every ``A_i + B_i K1_i``.
+    envelopes : tuple of DecayEnvelope
+        Observer-error envelopes ``kappa e^{-alpha t}`` at the LK points.
+    interval : IntervalStability or None
+        The observer's certificate for every constant delay of the range.
+    certificate : Certificate
+        Kind ``corp-delay-design``: the primary observer certificate's claims + the agents'.
+    """
+
+    _SUMMARY = (("mu", "mu"), ("theta", "theta"), ("K1 (agent 1)", "K1_first"),
+                ("observer certified rate", "observer_rate"),
+                ("agents certified rate", "agent_rate"), ("cascade rate", "rate"),
+                ("certified h (time-varying)", "certified_h"),
+                ("envelope kappa (largest)", "kappa"), ("variation", "variation"))
+
+    network: DelayNetwork
+    observer: DelayDesign
+    gains: dict
+    h_range: tuple
+    variation: str
+    observer_rate: float | None
+    point_rates: tuple
+    agent_rate: float
+    envelopes: tuple
+    interval: object
+    certificate: object
+    time_s: float = 0.0
+    info: dict = field(default_factory=dict)
+
+    @property
+    def mu(self) -> float:
+        return self.gains["mu"]
+
+    @property
+    def theta(self) -> float:
+        return self.gains["theta"]
+
+    @property
+    def K1_first(self):
+        return np.round(self.gains["K1"][0], 4).tolist()
+
+    @property
+    def rate(self) -> float | None:
+        """Certified rate of the cascade: ``min(observer, agents)`` (module docstring)."""
+        return None if self.observer_rate is None else min(self.observer_rate, self.agent_rate)
+
+    @property
+    def certified_h(self) -> float | None:
+        return self.observer.certified_h
+
+    @property
+    def kappa(self) -> float | None:
+        return max((e.kappa for e in self.envelopes), default=None)
+
+    def closed_loop_system(self):
+        """Leader + coupled observers + followers (simulation model; (7.2), (7.3), (7.27))."""
+        from .systems import DelaySystem
+
+        base = self.network.closed_loop_system(list(self.gains["K1"]), list(self.gains["K2"]))
+        lay = self.network.layout()
+        T = np.eye(base.n)
+        for sl in lay["eta"]:
+            T[sl, sl] = self.gains["Gamma"]
+        return DelaySystem(base.A0, [T @ A for A in base.Ad], ratios=base.ratios,
+                           h_min=base.h_min, name=f"{base.name}, Gamma = exp(S theta)",
+                           meta=base.meta)
+
+    def tracking_errors(self, z: np.ndarray) -> np.ndarray:
+        """``|(e_1, ..., e_N)|`` along closed-loop states ``z`` (rows), ``e_i = C x + D u + F w``."""
+        lay = self.network.layout()
+        corp = self.network.problem
+        out = np.zeros(z.shape[0])
+        for i, ag in enumerate(corp.agents):
+            x, eta, w = z[:, lay["x"][i]], z[:, lay["eta"][i]], z[:, lay["w"]]
+            u = x @ self.gains["K1"][i].T + eta @ self.gains["K2"][i].T
+            e = x @ ag.C.T + u @ ag.D.T + w @ ag.F.T
+            out += np.sum(e * e, axis=1)
+        return np.sqrt(out)
+
+    def check_envelope(self, **options):
+        """Simulate the closed loop and compare with the envelope
+        (:func:`lmicoop.delay.corp_envelope.check_envelope`)."""
+        from .corp_envelope import check_envelope
+
+        return check_envelope(self, **options)
+
+
+def _agent_part(corp, alpha_c: float):
+    """``(K1s, K2s, claims, matrices, infos)`` of every agent at the rate ``alpha_c``."""
+    from ..corp.claims import agent_matrices, hurwitz_claim, regulator_claim
+    from ..corp.evidence import lyapunov_evidence
+    from ..corp.regulator import feedforward_gain, solve_regulator
+    from ..verification import expr as E
+
+    K1s, K2s, claims, infos = [], [], [], []
+    mats = {"S": corp.S, "alpha_agents": np.array([[alpha_c]])}
+    for i, ag in enumerate(corp.agents, start=1):
+        who = f"agent {i}"
+        K1, inf = agent_decay_gain(ag.A, ag.B, alpha_c, who=who)
+        rs = solve_regulator(ag, corp.S, who=who)
+        K2 = feedforward_gain(rs, K1)
+        sfx = f"_{i}"
+        g = {"K1": K1, "K2": K2}
+        mats.update(agent_matrices(sfx, ag, g, rs))
+        Acl = ag.A + ag.B @ K1
+        W = lyapunov_evidence(Acl, alpha_c)
+        mats[f"W{sfx}"] = W
+        tree = E.add(E.mat(f"A{sfx}"), E.matmul(E.mat(f"B{sfx}"), E.mat(f"K1{sfx}")))
+        claims.append(hurwitz_claim(
+            f"K1{sfx}_decay", "Remark 2.4.3 with a decay rate; (7.27)",
+            f"{who}: A{sfx} + B{sfx} K1{sfx} + alpha_agents I is Hurwitz (decay rate "
+            f"{alpha_c:.6g}): W{sfx} > 0, sym(W{sfx} (A{sfx} + B{sfx} K1{sfx})) + "
+            f"2 alpha_agents W{sfx} < 0", f"W{sfx}", tree, Acl, W,
+            alpha=("alpha_agents", alpha_c), values={"decay_rate": alpha_c}))
+        claims.append(regulator_claim(sfx, ag, g, rs, corp.S,
+                                      "eqs. (2.3), (2.9); (7.26)-(7.27)", who=who))
+        K1s.append(K1)
+        K2s.append(K2)
+        infos.append(inf)
+    return K1s, K2s, claims, mats, infos
+
+
+def _combined_certificate(obs_cert, agent_claims, agent_mats, title: str, problem: dict):
+    """One certificate: the observer certificate's claims and matrices (unchanged) + the
+    agents' (names must not collide)."""
+    from ..certificate import CERTIFICATE_VERSION, Certificate, canonical_hash
+    from ..verification.exact_matrix import encode_matrix
+
+    clash = sorted(set(obs_cert.matrices) & set(agent_mats))
+    if clash:
+        raise CertificateError(f"{KIND}: matrix names {clash} are in both parts; please report")
+    enc = dict(obs_cert.matrices)
+    for name, M in agent_mats.items():
+        enc[name] = encode_matrix(np.atleast_2d(np.asarray(M, dtype=float)))
+    d = {"certificate_version": CERTIFICATE_VERSION, "kind": KIND, "title": title[:500],
+         "matrices": enc,
+         "claims": [c.to_dict() for c in (*obs_cert.claims, *agent_claims)],
+         "problem": {**problem, "observer_certificate": {"kind": obs_cert.kind,
+                                                         "title": obs_cert.title,
+                                                         "problem": obs_cert.problem}},
+         "provenance": {**obs_cert.provenance, "generator": "lmicoop.delay.corp_design"}}
+    d["sha256"] = canonical_hash(d)
+    return Certificate.from_dict(d, source=KIND)
+
+
+def _split_options(options: dict):
+    mine = {k: v for k, v in options.items() if k in OPTIONS}
+    rest = {k: v for k, v in options.items() if k not in OPTIONS}
+    o = parse_options(mine, OPTIONS, where="design_corp_for_delay")
+    unknown = sorted(set(rest) - set(OBSERVER_OPTIONS))
+    if unknown:
+        known = ", ".join(sorted({*OPTIONS, *OBSERVER_OPTIONS}))
+        raise InputValueError(f"design_corp_for_delay: unknown option(s) {unknown}; known: "
+                              f"{known}")
+    return o, rest
+
+
+def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDelayDesign:
+    """Design ``mu``, ``theta`` (``Gamma``), ``K1_i``, ``K2_i`` of the CORP for a delay range.
+
+    Parameters
+    ----------
+    network : DelayNetwork
+        CORP, observer gains ``G_i`` (kept), a delay per link (the scale ``h`` multiplies
+        them, ``h = h_ref`` is the network as given), ``variation`` and ``rate``.
+    h_range : (float, float)
+        Delay scales ``[h_min, h_max]`` the design must tolerate.
+    objective : {"decay", "delay"}, optional
+        Observer objective. Default ``"decay"`` for constant delays (LK decay certificates
+        at ``points`` and, with ``interval=True``, a rate for every constant delay of the
+        range); time-varying delays use ``"delay"`` (stability for every delay of
+        ``[h_min, certified_h]``, no rate).
+    agent_factor : float, default 2
+        ``K1`` is designed at ``agent_factor`` x the observer's certified rate.
+    agent_rate : float, optional
+        Rate of ``K1`` when the observer has none (time-varying delays); default the
+        observer's exact worst decay over constant delays of the range, times
+        ``agent_factor``.
+    interval : bool, default True
+        Constant delays: certify a rate for every constant delay of the range
+        (``certify_interval`` at ``interval_fraction`` x the smaller of the smallest point
+        rate and the exact worst decay over five delays of the range; halved up to twice when
+        it fails, e.g. the cover exceeds ``max_leaves``).
+    thesis : dict, optional
+        The thesis's gains for the summary, e.g. ``{"mu": 0.06, "K1_first": [[-8, -4]]}``.
+    **options
+        Passed to :func:`~lmicoop.delay.synthesis.design_delay_observer` (``mu``, ``mus``,
+        ``thetas``, ``method``, ``order``, ``rtol``, ``points``).
+
+    Returns
+    -------
+    CorpDelayDesign
+
+    Raises
+    ------
+    InputValueError
+        Bad network, range or options.
+    InfeasibleError
+        No observer is stable on the range, or no ``K1`` reaches the rate.
+    """
+    if not isinstance(network, DelayNetwork):
+        raise InputValueError("design_corp_for_delay needs a DelayNetwork (CORP, G_i, delays), "
+                              f"got {type(network).__name__}")
+    if network.observer != "plain" or network.problem.meta.get("observer_only"):
+        raise InputValueError("design_corp_for_delay needs the plain observer (7.3) of a full "
+                              "CORP (agents' A, B, C, D, E, F)")
+    o, obs_opts = _split_options(options)
+    t0 = time.perf_counter()
+    corp = network.problem
+    var = network.variation
+    if "variation" in obs_opts or "rate" in obs_opts:
+        raise InputValueError("the variation and rate are the network's (DelayNetwork("
+                              "variation=..., rate=...))")
+    objective = obs_opts.pop("objective", "decay" if var == "constant" else "delay")
+    kw = dict(obs_opts, objective=objective, variation=var)
+    if var == "rate":
+        kw["rate"] = network.rate
+
+    def system_of_mu(mu):
+        return network.with_mu(mu).observer_system()
+
+    obs = design_delay_observer(system_of_mu, corp.S, corp.N, h_range, **kw)
+    h_min, h_max = obs.h_range
+    point_rates = tuple((r.h, r.alpha) for r in obs.decay)
+    certified_pts = [a for _, a in point_rates if a is not None]
+    envelopes = []
+    if objective == "decay":
+        from .corp_envelope import decay_envelope
+
+        envelopes = [decay_envelope(r.certificate) for r in obs.decay
+                     if r.certificate is not None]
+    observer_rate = min(certified_pts) if certified_pts and len(certified_pts) == len(
+        point_rates) else None
+    if objective == "delay" and var == "constant" and h_min > 0:
+        observer_rate = obs.bound.decay if obs.bound.decay > 0 else None
+    interval, info = None, {"interval_tries": []}
+    if var == "constant" and o["interval"] and objective == "decay" and certified_pts:
+        interval = _interval(obs.system, h_min, h_max,
+                             o["interval_fraction"] * min(*certified_pts, obs.exact_decay),
+                             o["max_leaves"],
+                             info["interval_tries"])
+        if interval is not None:
+            observer_rate = interval.decay
+    if observer_rate is not None:
+        alpha_c = o["agent_factor"] * observer_rate
+    elif o["agent_rate"] is not None:
+        alpha_c = o["agent_rate"]
+    else:
+        alpha_c = o["agent_factor"] * max(obs.exact_decay, 1e-3)
+    K1s, K2s, claims, mats, infos = _agent_part(corp, alpha_c)
+    primary = interval.certificate if interval is not None else obs.certificate
+    if primary is None:
+        raise InfeasibleError("the observer design certified nothing on the range "
+                              f"[{h_min:g}, {h_max:g}]; no certificate to build on")
+    gains = {"mu": obs.mu, "theta": obs.theta, "Gamma": obs.gains["Gamma"],
+             "G": tuple(network.gains), "K1": tuple(K1s), "K2": tuple(K2s)}
+    rate_txt = ("no rate certified" if observer_rate is None
+                else f"cascade rate {min(observer_rate, alpha_c):.6g}")
+    title = (f"{network.name}: CORP designed for delays h in [{h_min:g}, {h_max:g}] "
+             f"({var}), mu = {obs.mu:.6g}, theta = {obs.theta:.6g}; {rate_txt}")
+    problem = {"kind": KIND, "h_range": [h_min, h_max], "variation": var,
+               "rate": network.rate, "mu": obs.mu, "theta": obs.theta,
+               "observer_rate": observer_rate, "agent_rate": alpha_c}
+    cert = _combined_certificate(primary, claims, mats, title, problem)
+    rep = cert.verify(mode="auto")
+    if not rep.ok:
+        raise CertificateError(f"the {KIND} certificate does not verify "
+                               f"({', '.join(rep.failed) or 'hash'}); please report this")
+    info.update({"agents": infos, "objective": objective, "exact_worst_decay": obs.exact_decay})
+    if o["thesis"] is not None:
+        info["thesis"] = dict(o["thesis"])
+    return CorpDelayDesign(
+        network=network.with_mu(obs.mu), observer=obs, gains=gains, h_range=(h_min, h_max),
+        variation=var, observer_rate=observer_rate, point_rates=point_rates,
+        agent_rate=alpha_c, envelopes=tuple(envelopes), interval=interval, certificate=cert,
+        time_s=time.perf_counter() - t0, info=info)
+
+
+def _interval(system, h_min, h_max, alpha, max_leaves, tries):
+    """``certify_interval`` at ``alpha``, halving it twice on failure (None when none holds)."""
+    from .interval import certify_interval
+
+    for _ in range(3):
+        t = time.perf_counter()
+        try:
+            res = certify_interval(system, h_min, h_max, decay=alpha,
+                                   max_leaves=int(max_leaves))
+            tries.append({"decay": alpha, "ok": True, "boxes": res.boxes,
+                          "time_s": time.perf_counter() - t})
+            return res
+        except CertificateError as exc:
+            tries.append({"decay": alpha, "ok": False, "why": str(exc)[:200],
+                          "time_s": time.perf_counter() - t})
+            alpha *= 0.5
+    return None
+

@@ -1,0 +1,260 @@
+"""The observer error's envelope from a ``delay-decay`` certificate, and its simulation check.
+
+A ``delay-decay`` certificate (:mod:`lmicoop.delay.decay`) proves, for the transformed system
+``z = e^{alpha t} x`` of ``x' = A0 x + sum_k A_k x(t - r_k h)``, that the Bessel-Legendre
+Lyapunov-Krasovskii functional of order ``N`` (Seuret & Gouaisbaut 2015, Theorem 1, segment-wise
+over the ``J`` distinct delays ``0 < tau_(1) < ... < tau_(J)``, ``delta_j = tau_(j) -
+tau_(j-1)``)
+
+.. math::
+
+    V(z_t) = x_N^T P x_N + \\sum_j \\int_{t-\\tau_{(j)}}^{t-\\tau_{(j-1)}} z^T S_j z
+    + \\sum_j \\delta_j \\int_{-\\tau_{(j)}}^{-\\tau_{(j-1)}}\\int_{t+\\theta}^{t}
+    \\dot z^T R_j \\dot z,
+
+``x_N = [z(t); hat Omega_{j,k}]`` (the normalised Legendre moments of ``z`` on each segment,
+``k < N``), does not increase (``lk_derivative < 0``) and is bounded below by ``x_N^T M x_N``
+with ``M`` the matrix of the ``lk_positivity`` constraint (``M > 0``; Bessel's inequality for
+the ``S_j`` terms, ``R_j > 0`` for the double integrals). Hence, for ``t >= 0``,
+
+* ``V(z_t) >= lambda_min(M) |x_N|^2 >= c |z(t)|^2`` with ``c = lambda_min(M)``;
+* ``V(z_0) <= a ||z_0||^2 + b ||z_0'||^2``, with ``|L_k| <= 1`` on a segment so every moment
+  is at most ``sup |z_0|``:
+  ``a = (1 + J N) lambda_max(P) + sum_j delta_j lambda_max(S_j)`` and
+  ``b = sum_j delta_j^2 tau_(j) lambda_max(R_j)`` (outer length ``delta_j``, inner at most
+  ``tau_(j)``);
+* ``z_0(theta) = e^{alpha theta} phi(theta)`` on ``[-h, 0]``: ``||z_0|| <= ||phi||``,
+  ``||z_0'|| <= alpha ||phi|| + ||phi'||`` (sup norms).
+
+So ``|x(t)| <= e^{-alpha t} sqrt((a ||phi||^2 + b (alpha ||phi|| + ||phi'||)^2) / c)``; for a
+constant initial history (``phi' = 0``) ``|x(t)| <= kappa e^{-alpha t} ||phi||`` with
+``kappa = sqrt((a + b alpha^2) / c)``. :func:`decay_envelope` computes ``a``, ``b``, ``c`` from
+the certificate's stored matrices (floating-point eigenvalues, widened by a relative 1e-6 and
+``n eps`` of the largest: a recomputation anyone can repeat from the file, not a claim the
+verifier decides).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputValueError
+from ..results import ResultProtocol
+
+__all__ = ["DecayEnvelope", "EnvelopeCheck", "decay_envelope", "check_envelope"]
+
+
+@dataclass(frozen=True)
+class DecayEnvelope(ResultProtocol):
+    """``|x(t)| <= kappa e^{-alpha t} ||phi||`` for constant initial histories (see module).
+
+    Attributes
+    ----------
+    alpha, h : float
+        The certificate's decay rate and delay scale.
+    kappa : float
+        Envelope constant for constant histories, ``sqrt((a + b alpha^2) / c)``.
+    a, b, c : float
+        ``V(z_0) <= a ||z_0||^2 + b ||z_0'||^2`` and ``V >= c |z|^2``.
+    order, segments : int
+        Bessel-Legendre order ``N`` and number ``J`` of distinct delays.
+    """
+
+    _SUMMARY = (("decay rate alpha", "alpha"), ("delay scale h", "h"), ("kappa", "kappa"),
+                ("lambda_min(M)", "c"))
+
+    alpha: float
+    h: float
+    kappa: float
+    a: float
+    b: float
+    c: float
+    order: int
+    segments: int
+    certificate: object = None
+
+    def bound(self, t, phi_norm: float, dphi_norm: float = 0.0):
+        """The envelope at times ``t`` for ``||phi|| = phi_norm``, ``||phi'|| = dphi_norm``."""
+        k = math.sqrt((self.a * phi_norm**2 + self.b * (self.alpha * phi_norm + dphi_norm)**2)
+                      / self.c)
+        return k * np.exp(-self.alpha * np.asarray(t, dtype=float))
+
+
+def _lam(M: np.ndarray, largest: bool) -> float:
+    ev = np.linalg.eigvalsh((M + M.T) / 2)
+    slack = 1e-6 * abs(float(ev[-1])) + M.shape[0] * np.finfo(float).eps * abs(float(ev[-1]))
+    return float(ev[-1]) + slack if largest else float(ev[0]) - slack
+
+
+def decay_envelope(cert) -> DecayEnvelope:
+    """The envelope constant of a (Bessel-Legendre) ``delay-decay`` certificate.
+
+    Raises
+    ------
+    InputValueError
+        Not a ``delay-decay`` certificate, or its positivity matrix is not positive.
+    """
+    from .lk import evaluate_expr
+
+    if getattr(cert, "kind", None) != "delay-decay":
+        raise InputValueError("decay_envelope needs a delay-decay certificate, got "
+                              f"{getattr(cert, 'kind', type(cert).__name__)!r}")
+    claim = cert.claim("delay_decay")
+    pos = next((c for c in claim.constraints if c.name == "lk_positivity"), None)
+    order = int(cert.problem.get("order") or 0)
+    if pos is None:
+        raise InputValueError("the delay-decay certificate has no lk_positivity constraint")
+    vals = {name: cert.matrix(name) for name in cert.matrices}
+    M = evaluate_expr(pos.expr, vals)
+    c = _lam(M, largest=False)
+    if not c > 0:
+        raise InputValueError("the certificate's positivity matrix is not positive definite")
+    alpha = float(cert.matrix("alpha")[0, 0])
+    h = float(cert.matrix("h")[0, 0])
+    ratios = [float.fromhex(r) if isinstance(r, str) else float(r)
+              for r in cert.problem["system"].get("ratios", ())]
+    taus = sorted({r * h for r in ratios if r > 0})
+    J = len(taus)
+    lo = [0.0] + taus[:-1]
+    a = (1 + J * order) * _lam(vals["P"], largest=True)
+    b = 0.0
+    for j in range(1, J + 1):
+        d = taus[j - 1] - lo[j - 1]
+        a += d * max(_lam(vals[f"S{j}"], largest=True), 0.0)
+        b += d * d * taus[j - 1] * max(_lam(vals[f"R{j}"], largest=True), 0.0)
+    kappa = math.sqrt((a + b * alpha**2) / c)
+    return DecayEnvelope(alpha=alpha, h=h, kappa=kappa, a=a, b=b, c=c, order=order,
+                         segments=J, certificate=cert)
+
+
+@dataclass(frozen=True)
+class EnvelopeCheck(ResultProtocol):
+    """A simulation of the closed loop checked against the certified envelope.
+
+    Attributes
+    ----------
+    runs : tuple of dict
+        Per simulated delay scenario: ``delays`` (description), ``worst_ratio``
+        (``max_t |e(t)| / (kappa e^{-alpha t} ||phi||)``; ``None`` without an envelope),
+        ``final_error`` (observer error norm at the end), ``final_tracking`` (norm of the
+        regulated outputs ``e_i`` at the end), ``initial_error``, ``envelope`` (``kappa``,
+        ``alpha``, ``h`` used, or ``None``).
+    inside : bool
+        Every run with an envelope stayed inside it (``worst_ratio <= 1``).
+    """
+
+    _SUMMARY = (("runs", "n_runs"), ("worst ratio to the envelope", "worst_ratio"),
+                ("inside the envelope", "inside"))
+
+    runs: tuple
+    certificate: object = None
+
+    @property
+    def n_runs(self) -> int:
+        return len(self.runs)
+
+    @property
+    def worst_ratio(self) -> float | None:
+        rs = [r["worst_ratio"] for r in self.runs if r["worst_ratio"] is not None]
+        return max(rs) if rs else None
+
+    @property
+    def inside(self) -> bool:
+        return all(r["worst_ratio"] <= 1.0 for r in self.runs if r["worst_ratio"] is not None)
+
+
+def check_envelope(design, *, hs=None, t_final: float | None = None, dt: float = 0.02,
+                   varying: bool = True, seed: int = 0) -> EnvelopeCheck:
+    """Simulate the closed loop of a :class:`~lmicoop.delay.corp_design.CorpDelayDesign`.
+
+    Parameters
+    ----------
+    design : CorpDelayDesign
+    hs : sequence of float, optional
+        Constant delay scales simulated (default: the design's certified points and the
+        range's ends). A scale with a certified envelope (an LK decay point of the design)
+        is checked against it; other scales report convergence only.
+    t_final : float, optional
+        Horizon (default ``min(4 / alpha, 4000)`` with ``alpha`` the slowest certified rate,
+        at least 20 delay lengths).
+    dt : float
+    varying : bool
+        Also simulate time-varying delays in the certified range when the design's variation
+        is ``"rate"`` or ``"fast"`` (sinusoids within the rate bound / a switching signal).
+    seed : int
+        Initial condition seed (random observer errors and agent states, unit leader).
+
+    Returns
+    -------
+    EnvelopeCheck
+    """
+    from .simulate import simulate_delay
+
+    rng = np.random.default_rng(seed)
+    sysc = design.closed_loop_system()
+    net = design.network
+    lay = net.layout()
+    corp = net.problem
+    q, N = corp.q, corp.N
+    S = corp.S
+    from scipy.linalg import expm
+
+    w0 = np.ones(q) / math.sqrt(q)
+    e0 = rng.standard_normal(N * q)
+    e0 /= np.linalg.norm(e0)
+    x0 = rng.standard_normal(lay["n"] - q - N * q)
+    phi = float(np.linalg.norm(e0))
+
+    def history(theta):
+        w = expm(S * theta) @ w0
+        z = np.empty(lay["n"])
+        z[lay["w"]] = w
+        for i in range(N):
+            z[lay["eta"][i]] = w + e0[i * q:(i + 1) * q]
+        z[q + N * q:] = x0
+        return z
+
+    envs = {round(env.h, 12): env for env in design.envelopes}
+    if hs is None:
+        hs = sorted({*envs, *design.h_range} - {0.0})
+    rates = [env.alpha for env in design.envelopes] or [design.observer_rate or 0.0]
+    slow = min([r for r in rates if r and r > 0] or [0.05])
+    h_top = max(design.h_range)
+    if t_final is None:
+        t_final = max(min(4.0 / slow, 4000.0), 20.0 * h_top)
+    runs = []
+    cases = [(f"constant h = {float(h):.6g}", [r * float(h) for r in sysc.ratios],
+              envs.get(round(float(h), 12))) for h in hs]
+    if varying and design.variation in ("rate", "fast") and design.certified_h:
+        lo, hi = design.h_range[0], design.certified_h
+        mid, amp = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        if design.variation == "rate":
+            rate = float(design.network.rate or 0.0)
+            om = rate / amp if amp > 0 else 0.0
+            taus = [(lambda t, r=r, p=k: r * (mid + amp * math.sin(om * t + p)))
+                    for k, r in enumerate(sysc.ratios)]
+            cases.append((f"sinusoidal delays in [{lo:.4g}, {hi:.4g}], rate <= {rate:g}",
+                          taus, None))
+        else:
+            taus = [(lambda t, r=r, p=k: r * (lo if int(t / (0.37 + 0.11 * p)) % 2 else hi))
+                    for k, r in enumerate(sysc.ratios)]
+            cases.append((f"switching delays in {{{lo:.4g}, {hi:.4g}}}", taus, None))
+    for label, delays, env in cases:
+        delays = [d if callable(d) else float(d) for d in delays]
+        traj = simulate_delay(sysc, t_final=t_final, dt=dt, delays=delays, history=history)
+        w = traj.x[:, lay["w"]]
+        err = np.concatenate([traj.x[:, lay["eta"][i]] - w for i in range(N)], axis=1)
+        en = np.linalg.norm(err, axis=1)
+        track = design.tracking_errors(traj.x)
+        ratio = None
+        if env is not None:
+            ratio = float(np.max(en / env.bound(traj.t, phi)))
+        runs.append({"delays": label, "worst_ratio": ratio, "initial_error": float(en[0]),
+                     "final_error": float(en[-1]), "final_tracking": float(track[-1]),
+                     "t_final": float(t_final),
+                     "envelope": None if env is None else {"kappa": env.kappa,
+                                                           "alpha": env.alpha, "h": env.h}})
+    return EnvelopeCheck(runs=tuple(runs), certificate=design.certificate)

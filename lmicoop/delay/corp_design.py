@@ -30,7 +30,9 @@ is why ``agent_factor > 1``.) The constant of the cascade is not computed here; 
 observer envelope's ``kappa`` where one is certified.
 
 The result's :attr:`CorpDelayDesign.certificate` (kind ``corp-delay-design``) holds the
-observer's primary certificate's claims (unchanged) beside the agents' claims
+observer's certificates' claims (unchanged but for a name prefix: ``obs_`` for the interval or
+time-varying certificate, ``pt<j>_`` for the LK decay point ``j`` with its ``pt<j>_envelope``
+claim, :mod:`lmicoop.delay.corp_envelope`) beside the agents' claims
 ``K1_<i>_decay`` (``W_i > 0``, ``sym(W_i (A_i + B_i K1_i)) + 2 alpha_c W_i < 0``) and
 ``regulator_<i>``; ``lmicoop verify`` re-checks it all without a solver.
 """
@@ -258,25 +260,43 @@ def _agent_part(corp, alpha_c: float):
     return K1s, K2s, claims, mats, infos
 
 
-def _combined_certificate(obs_cert, agent_claims, agent_mats, title: str, problem: dict):
-    """One certificate: the observer certificate's claims and matrices (unchanged) + the
-    agents' (names must not collide)."""
+def _combined_certificate(obs_cert, agent_claims, agent_mats, title: str, problem: dict,
+                          envelopes=()):
+    """One certificate: the observer certificate's claims and matrices (unchanged), every LK
+    point's certificate with its envelope claim (names prefixed ``pt<j>_``) and the agents'
+    claims (names must not collide)."""
     from ..certificate import CERTIFICATE_VERSION, Certificate, canonical_hash
     from ..verification.exact_matrix import encode_matrix
+    from .corp_envelope import envelope_claims, prefixed
 
-    clash = sorted(set(obs_cert.matrices) & set(agent_mats))
-    if clash:
-        raise CertificateError(f"{KIND}: matrix names {clash} are in both parts; please report")
-    enc = dict(obs_cert.matrices)
-    for name, M in agent_mats.items():
-        enc[name] = encode_matrix(np.atleast_2d(np.asarray(M, dtype=float)))
+    enc, claims = {}, []
+    parts = []
+    if obs_cert is not None:
+        cl, mt = prefixed(obs_cert, "obs_")
+        parts.append(mt)
+        claims += cl
+    for j, env in enumerate(envelopes, start=1):
+        cl, mt = envelope_claims(env, f"pt{j}_")
+        parts.append(mt)
+        claims += cl
+    parts.append({name: encode_matrix(np.atleast_2d(np.asarray(M, dtype=float)))
+                  for name, M in agent_mats.items()})
+    for part in parts:
+        clash = sorted(set(enc) & set(part))
+        if clash:
+            raise CertificateError(f"{KIND}: matrix names {clash} are in two parts; please "
+                                   "report this")
+        enc.update(part)
+    claims += list(agent_claims)
     d = {"certificate_version": CERTIFICATE_VERSION, "kind": KIND, "title": title[:500],
          "matrices": enc,
-         "claims": [c.to_dict() for c in (*obs_cert.claims, *agent_claims)],
-         "problem": {**problem, "observer_certificate": {"kind": obs_cert.kind,
-                                                         "title": obs_cert.title,
-                                                         "problem": obs_cert.problem}},
-         "provenance": {**obs_cert.provenance, "generator": "lmicoop.delay.corp_design"}}
+         "claims": [c.to_dict() for c in claims],
+         "problem": {**problem, "observer_certificates": [
+             {"kind": c.kind, "title": c.title, "problem": c.problem}
+             for c in ([] if obs_cert is None else [obs_cert]) + [e.certificate
+                                                                  for e in envelopes]]},
+         "provenance": {**(envelopes[0].certificate if obs_cert is None else obs_cert
+                           ).provenance, "generator": "lmicoop.delay.corp_design"}}
     d["sha256"] = canonical_hash(d)
     return Certificate.from_dict(d, source=KIND)
 
@@ -311,9 +331,9 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
     agent_factor : float, default 2
         ``K1`` is designed at ``agent_factor`` x the observer's certified rate.
     agent_rate : float, optional
-        Rate of ``K1`` when the observer has none (time-varying delays); default the
-        observer's exact worst decay over constant delays of the range, times
-        ``agent_factor``.
+        A floor on the rate of ``K1`` (faster followers than the observer needs). Without a
+        certified observer rate (time-varying delays) ``K1`` is designed at ``agent_factor``
+        x the observer's exact worst decay over constant delays of the range (or this floor).
     interval : bool, default True
         Constant delays: certify a rate for every constant delay of the range
         (``certify_interval`` at ``interval_fraction`` x the smaller of the smallest point
@@ -353,6 +373,8 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
     kw = dict(obs_opts, objective=objective, variation=var)
     if var == "rate":
         kw["rate"] = network.rate
+    if var != "constant" and "method" not in kw:
+        kw["method"] = "wirtinger"  # Bessel-Legendre is for constant delays
 
     def system_of_mu(mu):
         return network.with_mu(mu).observer_system()
@@ -381,10 +403,10 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
             observer_rate = interval.decay
     if observer_rate is not None:
         alpha_c = o["agent_factor"] * observer_rate
-    elif o["agent_rate"] is not None:
-        alpha_c = o["agent_rate"]
     else:
         alpha_c = o["agent_factor"] * max(obs.exact_decay, 1e-3)
+    if o["agent_rate"] is not None:
+        alpha_c = max(alpha_c, o["agent_rate"])
     K1s, K2s, claims, mats, infos = _agent_part(corp, alpha_c)
     primary = interval.certificate if interval is not None else obs.certificate
     if primary is None:
@@ -399,7 +421,12 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
     problem = {"kind": KIND, "h_range": [h_min, h_max], "variation": var,
                "rate": network.rate, "mu": obs.mu, "theta": obs.theta,
                "observer_rate": observer_rate, "agent_rate": alpha_c}
-    cert = _combined_certificate(primary, claims, mats, title, problem)
+    problem["envelopes"] = [{"claim": f"pt{j}_envelope", "h": e.h, "alpha": e.alpha,
+                             "kappa": e.kappa} for j, e in enumerate(envelopes, start=1)]
+    # the LK points come in (prefixed, with their envelope claims); the observer's own
+    # certificate only when it is not one of them (an interval or a delay certificate)
+    own = None if interval is None and envelopes else primary
+    cert = _combined_certificate(own, claims, mats, title, problem, envelopes)
     rep = cert.verify(mode="auto")
     if not rep.ok:
         raise CertificateError(f"the {KIND} certificate does not verify "

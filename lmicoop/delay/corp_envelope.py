@@ -29,22 +29,23 @@ the ``S_j`` terms, ``R_j > 0`` for the double integrals). Hence, for ``t >= 0``,
 So ``|x(t)| <= e^{-alpha t} sqrt((a ||phi||^2 + b (alpha ||phi|| + ||phi'||)^2) / c)``; for a
 constant initial history (``phi' = 0``) ``|x(t)| <= kappa e^{-alpha t} ||phi||`` with
 ``kappa = sqrt((a + b alpha^2) / c)``. :func:`decay_envelope` computes ``a``, ``b``, ``c`` from
-the certificate's stored matrices (floating-point eigenvalues, widened by a relative 1e-6 and
-``n eps`` of the largest: a recomputation anyone can repeat from the file, not a claim the
-verifier decides).
+the certificate's stored matrices (floating-point eigenvalues moved 1 % outwards);
+:func:`envelope_claims` writes the bounds ``M > c I``, ``P < beta_P I``, ... as a claim that
+``lmicoop verify`` decides without a solver, so ``kappa`` is certified given the argument
+above.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import InputValueError
 from ..results import ResultProtocol
 
-__all__ = ["DecayEnvelope", "EnvelopeCheck", "decay_envelope", "check_envelope"]
+__all__ = ["DecayEnvelope", "EnvelopeCheck", "check_envelope", "decay_envelope", "envelope_claims"]
 
 
 @dataclass(frozen=True)
@@ -75,6 +76,8 @@ class DecayEnvelope(ResultProtocol):
     order: int
     segments: int
     certificate: object = None
+    #: the ``lambda_max`` bounds of ``P``, ``S_j``, ``R_j`` used in ``a`` and ``b``
+    betas: dict = field(default_factory=dict)
 
     def bound(self, t, phi_norm: float, dphi_norm: float = 0.0):
         """The envelope at times ``t`` for ``||phi|| = phi_norm``, ``||phi'|| = dphi_norm``."""
@@ -84,13 +87,19 @@ class DecayEnvelope(ResultProtocol):
 
 
 def _lam(M: np.ndarray, largest: bool) -> float:
+    """A bound on the extreme eigenvalue, 1 % beyond it (room for the verifier's check)."""
     ev = np.linalg.eigvalsh((M + M.T) / 2)
-    slack = 1e-6 * abs(float(ev[-1])) + M.shape[0] * np.finfo(float).eps * abs(float(ev[-1]))
-    return float(ev[-1]) + slack if largest else float(ev[0]) - slack
+    top = abs(float(ev[-1]))
+    slack = M.shape[0] * np.finfo(float).eps * top
+    return float(ev[-1]) * 1.01 + slack if largest else float(ev[0]) * 0.99 - slack
 
 
 def decay_envelope(cert) -> DecayEnvelope:
     """The envelope constant of a (Bessel-Legendre) ``delay-decay`` certificate.
+
+    ``c`` is 0.99 ``lambda_min(M)``, every ``lambda_max`` bound 1.01 times the eigenvalue (plus
+    ``n eps``), so the inequalities ``M > c I``, ``P < beta_P I``, ``S_j < beta_Sj I``,
+    ``R_j < beta_Rj I`` hold with room; :func:`envelope_claims` writes them as claims.
 
     Raises
     ------
@@ -119,15 +128,85 @@ def decay_envelope(cert) -> DecayEnvelope:
     taus = sorted({r * h for r in ratios if r > 0})
     J = len(taus)
     lo = [0.0] + taus[:-1]
-    a = (1 + J * order) * _lam(vals["P"], largest=True)
+    betas = {"P": _lam(vals["P"], largest=True)}
+    a = (1 + J * order) * betas["P"]
     b = 0.0
     for j in range(1, J + 1):
         d = taus[j - 1] - lo[j - 1]
-        a += d * max(_lam(vals[f"S{j}"], largest=True), 0.0)
-        b += d * d * taus[j - 1] * max(_lam(vals[f"R{j}"], largest=True), 0.0)
+        betas[f"S{j}"] = max(_lam(vals[f"S{j}"], largest=True), 0.0)
+        betas[f"R{j}"] = max(_lam(vals[f"R{j}"], largest=True), 0.0)
+        a += d * betas[f"S{j}"]
+        b += d * d * taus[j - 1] * betas[f"R{j}"]
     kappa = math.sqrt((a + b * alpha**2) / c)
     return DecayEnvelope(alpha=alpha, h=h, kappa=kappa, a=a, b=b, c=c, order=order,
-                         segments=J, certificate=cert)
+                         segments=J, certificate=cert, betas=betas)
+
+
+def _renamed(tree, prefix: str):
+    """``tree`` with every stored matrix ``name`` read as ``prefix + name``."""
+    if isinstance(tree, dict):
+        if tree.get("op") == "mat":
+            return {**tree, "name": prefix + tree["name"]}
+        return {k: _renamed(v, prefix) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [_renamed(v, prefix) for v in tree]
+    return tree
+
+
+def prefixed(cert, prefix: str) -> tuple[list, dict]:
+    """A certificate's claims and encoded matrices with ``prefix`` on every matrix and claim
+    name (trees read stored matrices only through ``mat`` nodes, so the claims are the same)."""
+    from ..claims import Claim, Constraint
+
+    claims = [Claim(name=prefix + cl.name, reference=cl.reference, statement=cl.statement,
+                    kind=cl.kind, values=dict(cl.values), informative=cl.informative,
+                    constraints=tuple(Constraint(k.name, _renamed(k.expr, prefix), k.sense,
+                                                 k.margin) for k in cl.constraints))
+              for cl in cert.claims]
+    return claims, {prefix + name: enc for name, enc in cert.matrices.items()}
+
+
+def envelope_claims(env: DecayEnvelope, prefix: str) -> tuple[list, dict]:
+    """The point certificate's claims (matrices and claim names prefixed) and the claim
+    ``<prefix>envelope``: ``M > c I``, ``beta I - P > 0``, ``beta I - S_j > 0``,
+    ``beta I - R_j > 0``, from which ``kappa = sqrt((a + b alpha^2) / c)`` follows
+    (module docstring). Returns ``(claims, encoded matrices)``."""
+    from fractions import Fraction
+
+    from ..claims import Claim, Constraint, number_str
+    from ..corp.evidence import margin_gt
+    from ..verification import expr as E
+    from .lk import evaluate_expr
+
+    cert = env.certificate
+    claims, mats = prefixed(cert, prefix)
+    vals = {name: cert.matrix(name) for name in cert.matrices}
+    pos = next(c for c in cert.claim("delay_decay").constraints if c.name == "lk_positivity")
+    M = evaluate_expr(pos.expr, vals)
+    n = M.shape[0]
+    cons = [Constraint("positivity_lower", E.sub(_renamed(pos.expr, prefix),
+                                                 E.scale(Fraction(env.c), E.eye(n))), ">",
+                       number_str(margin_gt(M - env.c * np.eye(n))))]
+    for name, beta in env.betas.items():
+        X = vals[name]
+        cons.append(Constraint(f"{name}_upper", E.sub(E.scale(Fraction(beta), E.eye(
+            X.shape[0])), E.mat(prefix + name)), ">",
+            number_str(margin_gt(beta * np.eye(X.shape[0]) - X))))
+    stmt = (f"At the constant delay scale h = {env.h:.10g} (claim {prefix}delay_decay): every "
+            f"solution of the observer error obeys |x(t)| <= kappa exp(-alpha t) sup|phi| for "
+            f"a constant initial history phi, alpha = {env.alpha:.10g}, kappa = sqrt((a + b "
+            f"alpha^2) / c) = {env.kappa:.6g}; generally |x(t)|^2 <= exp(-2 alpha t) (a |phi|^2 "
+            "+ b (alpha |phi| + |phi'|)^2) / c. Here V(z_t) >= x_N' M x_N >= c |z(t)|^2 (M the "
+            "lk_positivity matrix), V(z_0) <= a |z_0|^2 + b |z_0'|^2 with a = (1 + J N) "
+            "beta_P + sum_j delta_j beta_Sj, b = sum_j delta_j^2 tau_j beta_Rj (Legendre "
+            "moments are at most sup|z|), V does not increase (lk_derivative), z = exp(alpha t)"
+            f" x; J = {env.segments}, N = {env.order}.")
+    claims.append(Claim(name=f"{prefix}envelope", reference="Lyapunov-Krasovskii bounds "
+                        "(Fridman 2014, Introduction to Time-Delay Systems, sec. 3.1)",
+                        statement=stmt, constraints=tuple(cons), kind="bound",
+                        values={"kappa": env.kappa, "a": env.a, "b": env.b, "c": env.c,
+                                "alpha": env.alpha, "h": env.h}))
+    return claims, mats
 
 
 @dataclass(frozen=True)
@@ -140,7 +219,7 @@ class EnvelopeCheck(ResultProtocol):
         Per simulated delay scenario: ``delays`` (description), ``worst_ratio``
         (``max_t |e(t)| / (kappa e^{-alpha t} ||phi||)``; ``None`` without an envelope),
         ``final_error`` (observer error norm at the end), ``final_tracking`` (norm of the
-        regulated outputs ``e_i`` at the end), ``initial_error``, ``envelope`` (``kappa``,
+        regulated outputs ``e_i`` at the end), ``peak_tracking``, ``initial_error``, ``envelope`` (``kappa``,
         ``alpha``, ``h`` used, or ``None``).
     inside : bool
         Every run with an envelope stayed inside it (``worst_ratio <= 1``).
@@ -254,6 +333,7 @@ def check_envelope(design, *, hs=None, t_final: float | None = None, dt: float =
             ratio = float(np.max(en / env.bound(traj.t, phi)))
         runs.append({"delays": label, "worst_ratio": ratio, "initial_error": float(en[0]),
                      "final_error": float(en[-1]), "final_tracking": float(track[-1]),
+                     "peak_tracking": float(np.max(track)),
                      "t_final": float(t_final),
                      "envelope": None if env is None else {"kappa": env.kappa,
                                                            "alpha": env.alpha, "h": env.h}})

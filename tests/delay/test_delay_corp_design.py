@@ -1,0 +1,157 @@
+"""The whole CORP designed for a delay range (issue 14): observer, K1 by LMI, K2, envelope."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import lmicoop as lc
+from lmicoop.certificate import canonical_hash
+from lmicoop.corp.regulator import solve_regulator
+from lmicoop.delay import spectral_abscissa
+from lmicoop.delay.corp_design import agent_decay_gain, design_corp_for_delay
+from lmicoop.delay.corp_envelope import decay_envelope
+from lmicoop.delay.network import DelayNetwork
+from lmicoop.model import CORP, Agent, Digraph, Exosystem
+
+S_TOY = np.array([[0.0, 1.0], [-1.0, 0.0]])
+
+
+def toy_network(variation="constant", rate=None):
+    """Two double integrators tracking w_1 of a harmonic leader; leader -> 1 -> 2."""
+    kw = dict(A=[[0.0, 1.0], [0.0, 0.0]], B=[[0.0], [1.0]], C=[[1.0, 0.0]], D=0,
+              E=np.zeros((2, 2)), F=[[-1.0, 0.0]])
+    agents = [Agent(Cw=[[1.0, 0.0]], name="a1", **kw), Agent(Cw=[[1.0, 0.0]], name="a2", **kw)]
+    corp = CORP(Exosystem(S_TOY), agents, Digraph.from_edges(2, [(0, 1), (1, 2)]), name="toy")
+    G = [np.array([[1.0], [0.0]]), np.zeros((2, 1))]
+    return DelayNetwork(corp, G, 0.5, 1.0, variation=variation, rate=rate, name="toy")
+
+
+@pytest.fixture(scope="module")
+def toy_design():
+    return design_corp_for_delay(toy_network(), (0.0, 0.5), mu=1.0, thetas=(0.0, 0.25))
+
+
+def test_agent_gain_reaches_the_rate_and_refuses_an_uncontrollable_slow_mode():
+    A, B = np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]])
+    K1, info = agent_decay_gain(A, B, 0.7)
+    assert np.max(np.linalg.eigvals(A + B @ K1).real) < -0.7
+    assert np.linalg.norm(K1, 2) <= info["norm_bound"] * (1 + 1e-6)
+    # a larger rate needs a larger gain (the norm is minimised)
+    K1b, _ = agent_decay_gain(A, B, 2.0)
+    assert np.linalg.norm(K1b, 2) > np.linalg.norm(K1, 2)
+    with pytest.raises(lc.InfeasibleError, match="decay rate"):
+        agent_decay_gain([[-0.5, 0.0], [0.0, 0.0]], [[0.0], [1.0]], 1.0)  # mode -0.5 fixed
+
+
+def test_toy_design_rates_gains_and_certificate(toy_design):
+    d = toy_design
+    net = d.network
+    # observer: the certified rate is below the exact one (spectral method, independent)
+    sysd = d.observer.system
+    exact = min(-spectral_abscissa(sysd, h) for h in np.linspace(0.0, 0.5, 11)[1:])
+    assert d.observer_rate is not None and 0 < d.observer_rate <= exact
+    assert d.interval is not None and d.interval.decay == d.observer_rate
+    for h, a in d.point_rates:
+        assert a is not None and a <= -spectral_abscissa(sysd, h)
+    # agents: A + B K1 has the rate agent_factor x observer rate, checked by eigenvalues
+    assert d.agent_rate == pytest.approx(2.0 * d.observer_rate)
+    assert d.rate == d.observer_rate
+    for ag, K1, K2 in zip(net.problem.agents, d.gains["K1"], d.gains["K2"]):
+        assert np.max(np.linalg.eigvals(ag.A + ag.B @ K1).real) < -d.agent_rate
+        rs = solve_regulator(ag, net.problem.S)
+        assert np.allclose(K2, rs.U - K1 @ rs.X)
+    cert = d.certificate
+    assert cert.kind == "corp-delay-design"
+    names = [c.name for c in cert.claims]
+    assert "obs_interval_stable" in names and "K1_1_decay" in names and "regulator_2" in names
+    assert sum(n.endswith("_envelope") for n in names) == len(d.envelopes) == 3
+    assert d.verify("fast").ok
+    assert "K1 (agent 1)" in d.summary()
+
+
+def test_envelope_constant_holds_in_simulation(toy_design):
+    d = toy_design
+    for env in d.envelopes:
+        assert env.kappa >= 1.0  # |x(0)| <= kappa |phi| forces kappa >= 1
+        assert env.kappa == pytest.approx(np.sqrt((env.a + env.b * env.alpha**2) / env.c))
+    chk = d.check_envelope(dt=0.02)
+    assert chk.n_runs == 3 and chk.inside
+    assert 0 < chk.worst_ratio <= 1.0
+    for r in chk.runs:  # converged: error and regulated outputs small at the end
+        assert r["final_error"] < 0.05 * r["initial_error"]
+        assert r["final_tracking"] < 0.05
+    # the envelope is decided by the verifier: the lower bound c raised too far fails
+    cert = d.certificate.to_dict()
+    env = next(c for c in cert["claims"] if c["name"] == "pt1_envelope")
+    con = env["constraints"][0]
+    assert con["name"] == "positivity_lower"
+    con["expr"]["args"][1]["factor"] = str(1e6)
+    bad = lc.Certificate.from_dict(json.loads(json.dumps(_rehash(cert))))
+    assert not bad.verify(mode="fast").ok
+
+
+def _rehash(d):
+    d["sha256"] = canonical_hash(d)
+    return d
+
+
+def test_tampered_agent_rate_or_gain_fails(toy_design):
+    from lmicoop.verification.exact_matrix import encode_matrix
+
+    d = toy_design.certificate.to_dict()
+    d["matrices"]["alpha_agents"] = encode_matrix(np.array([[50.0]]))
+    assert not lc.Certificate.from_dict(_rehash(d)).verify(mode="fast").ok
+    d = toy_design.certificate.to_dict()
+    d["matrices"]["K1_1"] = encode_matrix(np.array([[0.5, 0.0]]))  # A + B K1 unstable
+    rep = lc.Certificate.from_dict(_rehash(d)).verify(mode="fast")
+    assert not rep.ok and "K1_1_decay" in rep.failed
+
+
+def test_decay_envelope_rejects_other_kinds(toy_design):
+    with pytest.raises(lc.InputValueError, match="delay-decay"):
+        decay_envelope(toy_design.certificate)
+
+
+def test_time_varying_toy_is_stability_only_and_converges():
+    d = design_corp_for_delay(toy_network("fast"), (0.0, 0.3), mu=1.0, thetas=(0.0,),
+                              method="jensen", rtol=2e-2)
+    assert d.observer_rate is None and d.rate is None and not d.envelopes
+    assert d.certified_h is not None and d.certified_h > 0.0
+    assert d.verify("fast").ok
+    chk = d.check_envelope(dt=0.02, hs=(d.certified_h,), t_final=40.0)
+    assert chk.worst_ratio is None  # no envelope is certified for time-varying delays
+    assert [r["delays"].split()[0] for r in chk.runs] == ["constant", "switching"]
+    for r in chk.runs:
+        assert r["final_error"] < 0.1 * r["initial_error"]
+
+
+def test_bad_input_is_one_line():
+    with pytest.raises(lc.InputValueError, match="DelayNetwork"):
+        design_corp_for_delay("net", (0.0, 1.0))
+    with pytest.raises(lc.InputValueError, match="unknown option"):
+        design_corp_for_delay(toy_network(), (0.0, 0.5), speed=3)
+    with pytest.raises(lc.InputValueError, match="network's"):
+        design_corp_for_delay(toy_network(), (0.0, 0.5), variation="fast")
+    with pytest.raises(lc.InputValueError, match="agent_factor"):
+        design_corp_for_delay(toy_network(), (0.0, 0.5), agent_factor=0.5)
+
+
+def _ch7(lo, hi):
+    ex = lc.delay.thesis_example_ch7()
+    net = DelayNetwork(ex.corp, ex.gains, 0.06, 1.0, name="ch7")
+    return design_corp_for_delay(net, (lo, hi), mu=0.06,
+                                 thesis={"mu": 0.06, "K1_first": [[-8, -4]]})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lo, hi", [(0.0, 0.85), (0.6, 1.6)])
+def test_ch7_design_certified_on_the_range_and_inside_the_envelope(lo, hi):
+    d = _ch7(lo, hi)
+    assert d.interval is not None and d.interval.h_lo == lo and d.interval.h_hi == hi
+    assert 0 < d.observer_rate <= d.info["exact_worst_decay"]
+    assert d.verify("auto").ok
+    chk = d.check_envelope(dt=0.05)
+    assert chk.inside and chk.worst_ratio <= 1.0

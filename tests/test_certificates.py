@@ -223,6 +223,24 @@ def _delay_interval():
     return certify_interval(benchmarks.example_B(), 0.12, 1.70).certificate
 
 
+def _corp_delay_design():
+    """Two double integrators, harmonic leader, leader -> 1 -> 2, one common constant delay:
+    the whole CORP designed for h in [0, 0.5] (observer interval + LK point with its envelope
+    + the agents' K1 decay and regulator claims, kind corp-delay-design)."""
+    from lmicoop.delay.corp_design import design_corp_for_delay
+    from lmicoop.delay.network import DelayNetwork
+    from lmicoop.model import CORP, Agent, Digraph, Exosystem
+
+    S = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    kw = dict(A=[[0.0, 1.0], [0.0, 0.0]], B=[[0.0], [1.0]], C=[[1.0, 0.0]], D=0,
+              E=np.zeros((2, 2)), F=[[-1.0, 0.0]])
+    agents = [Agent(Cw=[[1.0, 0.0]], **kw), Agent(Cw=[[1.0, 0.0]], **kw)]
+    corp = CORP(Exosystem(S), agents, Digraph.from_edges(2, [(0, 1), (1, 2)]), name="toy")
+    net = DelayNetwork(corp, [np.array([[1.0], [0.0]]), np.zeros((2, 1))], 1.0, 1.0)
+    return design_corp_for_delay(net, (0.0, 0.5), mu=1.0, thetas=(0.0,),
+                                 points=(0.5,)).certificate
+
+
 def _hurwitz_segment():
     """Ch. 3, thesis output-feedback loop of agent 1 along (3.27): the exact margin 13.985."""
     from lmicoop.robust.internal_model import internal_model
@@ -303,6 +321,7 @@ SUITE = {
     "matrix-instability": (_matrix_instability, "matrix-instability", ALL_MODES, 10),
     "ch3-hurwitz-segment": (_hurwitz_segment, "hurwitz-segment", ALL_MODES, 6),
     "delay-interval": (_delay_interval, "delay-interval-stability", ALL_MODES, 10),
+    "corp-delay-design": (_corp_delay_design, "corp-delay-design", ALL_MODES, 6),
 
 
     "delay-decoupled": (_delay_decoupled, "delay-decoupled-max-h", ALL_MODES, 6),

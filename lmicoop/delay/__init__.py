@@ -38,7 +38,11 @@ CORP with a delay per link -> (7.4) and the closed loop), :mod:`~lmicoop.delay.n
 (the ``delay-network`` problem kind), :mod:`~lmicoop.delay.windows` (every stability window
 certified), :mod:`~lmicoop.delay.cost` (LMI cost estimates behind ``method="auto"``),
 :mod:`~lmicoop.delay.progress` (progress lines on stderr), :mod:`~lmicoop.delay.interval`
-(stability for every constant delay of an interval, kind ``delay-interval-stability``).
+(stability for every constant delay of an interval, kind ``delay-interval-stability``),
+:mod:`~lmicoop.delay.corp_design` (the whole CORP designed for a delay range: observer,
+``K1`` by LMI, ``K2``; kind ``corp-delay-design``), :mod:`~lmicoop.delay.corp_envelope`
+(the observer error's envelope ``kappa e^{-alpha t}`` from a ``delay-decay`` certificate,
+checked by simulation).
 """
 
 from .bound import DelayBound
@@ -66,6 +70,8 @@ from .closed_forms import (
     thesis_example_ch6,
     thesis_example_ch7,
 )
+from .corp_design import CorpDelayDesign, agent_decay_gain, design_corp_for_delay
+from .corp_envelope import DecayEnvelope, EnvelopeCheck, check_envelope, decay_envelope
 from .cost import choose_spec, estimate_cost
 from .crossing import CrossingEnclosure, margin_crossing
 from .decay import (
@@ -127,6 +133,8 @@ design = design_delay_observer
 
 __all__ = [
     "DelayDesign", "coupled_error_system", "design",
+    "CorpDelayDesign", "agent_decay_gain", "design_corp_for_delay",
+    "DecayEnvelope", "EnvelopeCheck", "check_envelope", "decay_envelope",
     "DecayRate", "DelayAtRate", "certify_decay", "certify_max_decay",
     "certify_max_delay_at_rate", "decay_system", "exact_decay", "exact_delay_at_rate",
     "TradeoffFront", "tradeoff", "tradeoff_from_file",

@@ -206,7 +206,8 @@ class CorpDelayDesign(ResultProtocol):
                            meta=base.meta)
 
     def tracking_errors(self, z: np.ndarray) -> np.ndarray:
-        """``|(e_1, ..., e_N)|`` along closed-loop states ``z`` (rows), ``e_i = C x + D u + F w``."""
+        """``|(e_1, ..., e_N)|`` along closed-loop states ``z`` (rows); ``e_i = C x + D u + F w``
+        (the regulated outputs of (2.1))."""
         lay = self.network.layout()
         corp = self.network.problem
         out = np.zeros(z.shape[0])

@@ -219,8 +219,8 @@ class EnvelopeCheck(ResultProtocol):
         Per simulated delay scenario: ``delays`` (description), ``worst_ratio``
         (``max_t |e(t)| / (kappa e^{-alpha t} ||phi||)``; ``None`` without an envelope),
         ``final_error`` (observer error norm at the end), ``final_tracking`` (norm of the
-        regulated outputs ``e_i`` at the end), ``peak_tracking``, ``initial_error``, ``envelope`` (``kappa``,
-        ``alpha``, ``h`` used, or ``None``).
+        regulated outputs ``e_i`` at the end), ``peak_tracking``, ``initial_error``,
+        ``envelope`` (``kappa``, ``alpha``, ``h`` used, or ``None``).
     inside : bool
         Every run with an envelope stayed inside it (``worst_ratio <= 1``).
     """

@@ -13,7 +13,7 @@ observer gains ``G_i`` and a delay per link) and a delay range, and designs
    communication delays act on the observer only, so ``A_i + B_i K1_i`` is delay-free and
    ``A_i Q + Q A_i^T + B_i Y_i + Y_i^T B_i^T + 2 alpha_c Q < 0``, ``Q >= I``,
    ``[[k I, Y_i], [Y_i^T, Q]] >= 0`` (so ``||K1_i||^2 <= k``), ``k`` minimised,
-   ``K1_i = Y_i Q^{-1}``, at ``alpha_c = agent_factor * alpha_o``;
+   ``K1_i = Y_i Q^{-1}``, at ``alpha_c = max(agent_factor * alpha_o, agent_rate)``;
 3. ``K2_i = U_i - K1_i X_i`` from the regulator equations (2.3), (2.9) (thesis (7.26)-(7.27);
    :func:`lmicoop.corp.regulator.solve_regulator`).
 
@@ -151,6 +151,7 @@ class CorpDelayDesign(ResultProtocol):
                 ("observer certified rate", "observer_rate"),
                 ("agents certified rate", "agent_rate"), ("cascade rate", "rate"),
                 ("certified h (time-varying)", "certified_h"),
+                ("whole range certified", "covers_range"),
                 ("envelope kappa (largest)", "kappa"), ("variation", "variation"))
 
     network: DelayNetwork
@@ -187,6 +188,14 @@ class CorpDelayDesign(ResultProtocol):
     @property
     def certified_h(self) -> float | None:
         return self.observer.certified_h
+
+    @property
+    def covers_range(self) -> bool:
+        """Whether the whole asked range is certified: every constant delay of it (an interval
+        certificate) or, time-varying, every delay of ``[h_min, h_max]``."""
+        if self.variation == "constant":
+            return self.interval is not None
+        return self.observer.meets_range
 
     @property
     def kappa(self) -> float | None:
@@ -332,9 +341,12 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
     agent_factor : float, default 2
         ``K1`` is designed at ``agent_factor`` x the observer's certified rate.
     agent_rate : float, optional
-        A floor on the rate of ``K1`` (faster followers than the observer needs). Without a
-        certified observer rate (time-varying delays) ``K1`` is designed at ``agent_factor``
-        x the observer's exact worst decay over constant delays of the range (or this floor).
+        A floor on the rate of ``K1``; default the leader's fastest frequency
+        ``max |lambda(S)|`` (the followers settle on the leader's time scale: on ch. 7 the
+        minimal gain at 2 x the observer's rate alone has regulated-output transients 9-50 x
+        larger, docs/delay.md). Without a certified observer rate (time-varying delays) the
+        rate is ``agent_factor`` x the observer's exact worst decay over constant delays of
+        the range, or this floor.
     interval : bool, default True
         Constant delays: certify a rate for every constant delay of the range
         (``certify_interval`` at ``interval_fraction`` x the smaller of the smallest point
@@ -406,8 +418,10 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
         alpha_c = o["agent_factor"] * observer_rate
     else:
         alpha_c = o["agent_factor"] * max(obs.exact_decay, 1e-3)
-    if o["agent_rate"] is not None:
-        alpha_c = max(alpha_c, o["agent_rate"])
+    floor = o["agent_rate"]
+    if floor is None:  # the leader's time scale: followers settle as fast as w moves
+        floor = float(np.max(np.abs(np.linalg.eigvals(corp.S)))) if corp.S.size else 0.0
+    alpha_c = max(alpha_c, floor)
     K1s, K2s, claims, mats, infos = _agent_part(corp, alpha_c)
     primary = interval.certificate if interval is not None else obs.certificate
     if primary is None:

@@ -254,11 +254,12 @@ def check_envelope(design, *, hs=None, t_final: float | None = None, dt: float =
     design : CorpDelayDesign
     hs : sequence of float, optional
         Constant delay scales simulated (default: the design's certified points and the
-        range's ends). A scale with a certified envelope (an LK decay point of the design)
-        is checked against it; other scales report convergence only.
+        range's ends; time-varying designs: the certified ``h``). A scale with a certified
+        envelope (an LK decay point of the design) is checked against it; other scales report
+        convergence only.
     t_final : float, optional
         Horizon (default ``min(4 / alpha, 4000)`` with ``alpha`` the slowest certified rate,
-        at least 20 delay lengths).
+        or the exact worst decay when no rate is certified; at least 20 delay lengths).
     dt : float
     varying : bool
         Also simulate time-varying delays in the certified range when the design's variation
@@ -298,9 +299,11 @@ def check_envelope(design, *, hs=None, t_final: float | None = None, dt: float =
 
     envs = {round(env.h, 12): env for env in design.envelopes}
     if hs is None:
-        hs = sorted({*envs, *design.h_range} - {0.0})
+        top = design.h_range if design.variation == "constant" else (design.certified_h or 0,)
+        hs = sorted({*envs, *top} - {0.0})
     rates = [env.alpha for env in design.envelopes] or [design.observer_rate or 0.0]
-    slow = min([r for r in rates if r and r > 0] or [0.05])
+    slow = min([r for r in rates if r and r > 0]
+               or [max(design.info.get("exact_worst_decay", 0.05), 1e-3)])
     h_top = max(design.h_range)
     if t_final is None:
         t_final = max(min(4.0 / slow, 4000.0), 20.0 * h_top)

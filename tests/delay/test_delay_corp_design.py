@@ -56,8 +56,9 @@ def test_toy_design_rates_gains_and_certificate(toy_design):
     assert d.interval is not None and d.interval.decay == d.observer_rate
     for h, a in d.point_rates:
         assert a is not None and a <= -spectral_abscissa(sysd, h)
-    # agents: A + B K1 has the rate agent_factor x observer rate, checked by eigenvalues
-    assert d.agent_rate == pytest.approx(2.0 * d.observer_rate)
+    # agents: A + B K1 has the rate max(agent_factor x observer rate, |lambda(S)| = 1),
+    # checked by eigenvalues
+    assert d.agent_rate == pytest.approx(max(2.0 * d.observer_rate, 1.0))
     assert d.rate == d.observer_rate
     for ag, K1, K2 in zip(net.problem.agents, d.gains["K1"], d.gains["K2"]):
         assert np.max(np.linalg.eigvals(ag.A + ag.B @ K1).real) < -d.agent_rate

@@ -201,8 +201,8 @@ def envelope_claims(env: DecayEnvelope, prefix: str) -> tuple[list, dict]:
             "beta_P + sum_j delta_j beta_Sj, b = sum_j delta_j^2 tau_j beta_Rj (Legendre "
             "moments are at most sup|z|), V does not increase (lk_derivative), z = exp(alpha t)"
             f" x; J = {env.segments}, N = {env.order}.")
-    claims.append(Claim(name=f"{prefix}envelope", reference="Lyapunov-Krasovskii bounds "
-                        "(Fridman 2014, Introduction to Time-Delay Systems, sec. 3.1)",
+    claims.append(Claim(name=f"{prefix}envelope", reference="bounds of the Bessel-Legendre LK "
+                        "functional (Seuret & Gouaisbaut 2015); lmicoop.delay.corp_envelope",
                         statement=stmt, constraints=tuple(cons), kind="bound",
                         values={"kappa": env.kappa, "a": env.a, "b": env.b, "c": env.c,
                                 "alpha": env.alpha, "h": env.h}))

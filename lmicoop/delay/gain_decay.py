@@ -139,9 +139,43 @@ def _check_grid(mus) -> tuple:
     return tuple(sorted({float(v) for v in vals}))
 
 
+@dataclass(frozen=True)
+class _Rate:
+    """A decay rate of one gain: certified ``alpha`` (None: not certified), the exact rate,
+    the certificate and the room's result behind it."""
+
+    alpha: float | None
+    exact: float
+    certificate: object = None
+    result: object = None
+
+
+#: backed-off fractions of the exact rate tried by ``method="interval"``
+INTERVAL_BACKOFFS = (1e-2, 3e-2, 1e-1)
+
+
+def _interval_rate(system, h: float, exact: float) -> _Rate:
+    """The rate ``(1 - b) x exact`` certified by the interval certificate at the one delay
+    ``h`` (kind ``delay-interval-stability``, ``h_lo = h_hi``), for the first backoff ``b``
+    of :data:`INTERVAL_BACKOFFS` that verifies."""
+    from ..errors import CertificateError
+    from .interval import certify_interval
+
+    if not exact > 0:
+        return _Rate(None, exact)
+    for b in INTERVAL_BACKOFFS:
+        try:
+            r = certify_interval(system, h, h, decay=(1 - b) * exact)
+        except CertificateError:
+            continue
+        return _Rate(r.decay, exact, r.certificate, r)
+    return _Rate(None, exact)
+
+
 def fastest_certified_gain(family: Callable, h: float, *, mus, thesis_mu: float | None = None,
                            refine: int = 4, screen: int | None = None, order: int = 2,
-                           rtol: float = 1e-2, time_varying: bool = False) -> GainDecayDesign:
+                           rtol: float = 1e-2, time_varying: bool = False,
+                           method: str = "auto", gain_margin: float = 0.1) -> GainDecayDesign:
     """The gain of ``mus`` (refined) with the largest certified decay rate at delays ``r_k h``.
 
     Parameters
@@ -167,6 +201,18 @@ def fastest_certified_gain(family: Callable, h: float, *, mus, thesis_mu: float 
         Relative tolerance of each decay-rate search.
     time_varying : bool
         Also require a certificate for every time-varying delay in ``[0, r_k h]``.
+    method : {"auto", "lk", "interval"}
+        ``"lk"``: each rate by a bisection of LK programs (``delay-decay``, Bessel-Legendre
+        ``order``; its cost grows like the sixth power of the states).  ``"interval"``: the
+        gains ranked by their exact rate (``refine`` more between the best one's neighbours,
+        by golden section on the exact rate), then the best ones certified at 0.99 (else 0.97,
+        0.9) x their exact rate by the interval certificate at the one delay ``h`` (kind
+        ``delay-interval-stability``, argument principle in ball arithmetic): one certificate
+        per gain instead of a bisection.  ``"auto"``: ``"interval"`` above 12 states.
+    gain_margin : float, default 0.1
+        Only gains that stay stable at ``(1 + gain_margin) mu`` (the spectrum at the delays,
+        floating point) are chosen: the fastest gain often sits just below a gain at which a
+        root crosses, and a design on that cliff fails with a 5 % gain error.  0: no margin.
 
     Raises
     ------
@@ -174,7 +220,6 @@ def fastest_certified_gain(family: Callable, h: float, *, mus, thesis_mu: float 
         When no gain is certified (both ways, with ``time_varying``).
     """
     from .decay import certify_max_decay, exact_decay
-    from .search import certify_delay
 
     if not callable(family):
         raise InputValueError("family must be a callable mu -> DelaySystem")
@@ -184,10 +229,19 @@ def fastest_certified_gain(family: Callable, h: float, *, mus, thesis_mu: float 
         thesis_mu = check_scalar(thesis_mu, name="thesis_mu", low=0.0, strict_low=True)
     t0 = time.perf_counter()
 
-    def rate(mu):
-        return certify_max_decay(family(mu), h, order=order, rtol=rtol, progress=False)
-
+    if method not in ("auto", "lk", "interval"):
+        raise InputValueError(f'method must be "auto", "lk" or "interval", got {method!r}')
     refine = int(check_scalar(refine, name="refine", low=0.0))
+    gm = check_scalar(gain_margin, name="gain_margin", low=0.0)
+    if method == "auto":
+        method = "interval" if family(grid[0]).n > 12 else "lk"
+    if method == "interval":
+        return _by_interval(family, h, grid, thesis_mu, refine, time_varying, t0, gm)
+
+    def rate(mu):
+        r = certify_max_decay(family(mu), h, order=order, rtol=rtol, progress=False)
+        return _Rate(r.alpha, r.exact, r.certificate, r)
+
     exact: dict = {}
     if screen is not None:
         screen = int(check_scalar(screen, name="screen", low=1.0))
@@ -207,19 +261,91 @@ def fastest_certified_gain(family: Callable, h: float, *, mus, thesis_mu: float 
                    "exact": rates[mu].exact if mu in rates else exact[mu]}
                   for mu in sorted(set(rates) | set(exact)))
     thesis = rate(thesis_mu) if thesis_mu is not None else None
-    for mu in sorted((m for m, r in rates.items() if r.alpha is not None),
-                     key=lambda m: -rates[m].alpha):
+    order_ = sorted((m for m, r in rates.items() if r.alpha is not None),
+                    key=lambda m: -rates[m].alpha)
+    return _first_design(family, h, order_, rates.get, thesis_mu, thesis, cands, time_varying,
+                         t0, "lk", len(rates), gm)
+
+
+def _first_design(family, h, order, rate_of, thesis_mu, thesis, cands, time_varying, t0,
+                  method, tried, gain_margin) -> GainDecayDesign:
+    """The first gain of ``order`` with a certified rate (and, with ``time_varying``, a
+    time-varying delay certificate); ``cands``: the candidates, or a function giving them
+    once the rates are known."""
+    from .decay import exact_decay
+    from .search import certify_delay
+
+    def candidates():
+        return cands() if callable(cands) else cands
+
+    skipped = []
+    for mu in order:
+        if gain_margin > 0 and not exact_decay(family(mu * (1 + gain_margin)), h) > 0:
+            skipped.append(mu)
+            continue
+        r = rate_of(mu)
+        if r is None or r.alpha is None:
+            continue
         tv = None
         if time_varying:
             tv = certify_delay(family(mu), h, variation="fast", method="jensen")
             if tv.value is None:
                 continue
-        r = rates[mu]
         return GainDecayDesign(
-            mu=mu, h=h, certified_decay=r.alpha, exact_decay=r.exact, decay=r, time_varying=tv,
-            thesis_mu=thesis_mu, thesis_certified_decay=None if thesis is None else thesis.alpha,
-            thesis_exact_decay=None if thesis is None else thesis.exact, candidates=cands,
-            time_s=time.perf_counter() - t0)
+            mu=mu, h=h, certified_decay=r.alpha, exact_decay=r.exact, decay=r.result,
+            time_varying=tv, thesis_mu=thesis_mu,
+            thesis_certified_decay=None if thesis is None else thesis.alpha,
+            thesis_exact_decay=None if thesis is None else thesis.exact,
+            candidates=candidates(), time_s=time.perf_counter() - t0,
+            info={"method": method, "gain_margin": gain_margin,
+                  "skipped_for_gain_margin": skipped})
     both = " and a time-varying delay certificate" if time_varying else ""
-    raise InfeasibleError(f"no gain of {len(rates)} tried (mu in [{min(rates):.4g}, "
-                          f"{max(rates):.4g}]) has a certified decay rate at h = {h:g}{both}")
+    mus = [c["mu"] for c in candidates()]
+    gm = (f" ({len(skipped)} skipped: unstable at (1 + {gain_margin:g}) mu)" if skipped else "")
+    raise InfeasibleError(f"no gain of {tried} tried (mu in [{min(mus):.4g}, {max(mus):.4g}]) "
+                          f"has a certified decay rate at h = {h:g}{both}{gm}")
+
+
+def _by_interval(family, h, grid, thesis_mu, refine, time_varying, t0,
+                 gain_margin) -> GainDecayDesign:
+    """``method="interval"``: rank by the exact rate, certify the best ones (see
+    :func:`fastest_certified_gain`)."""
+    from scipy.optimize import minimize_scalar
+
+    from .decay import exact_decay
+
+    exact = {mu: exact_decay(family(mu), h) for mu in grid}
+    best = max(grid, key=lambda m: exact[m])
+    k = grid.index(best)
+    if refine and len(grid) > 1:
+        lo, hi = np.log(grid[max(k - 1, 0)]), np.log(grid[min(k + 1, len(grid) - 1)])
+
+        def neg(x):
+            mu = float(np.exp(x))
+            exact.setdefault(mu, exact_decay(family(mu), h))
+            return -exact[mu]
+
+        minimize_scalar(neg, bounds=(lo, hi), method="bounded",
+                        options={"maxiter": 2 * refine, "xatol": 1e-3})
+    ranked = sorted(exact, key=lambda m: -exact[m])
+    rates: dict = {}
+
+    def rate_of(mu):  # at most 3 interval certificates are attempted
+        if mu not in rates:
+            if len(rates) >= 3:
+                return None
+            rates[mu] = _interval_rate(family(mu), h, exact[mu])
+        return rates[mu]
+
+    thesis = None
+    if thesis_mu is not None:
+        e = exact_decay(family(thesis_mu), h)
+        thesis = _interval_rate(family(thesis_mu), h, e)
+    return _first_design(family, h, ranked, rate_of, thesis_mu, thesis,
+                         lambda: _interval_candidates(exact, rates), time_varying, t0,
+                         "interval", len(exact), gain_margin)
+
+
+def _interval_candidates(exact: dict, rates: dict) -> tuple:
+    return tuple({"mu": mu, "certified": rates[mu].alpha if mu in rates else None,
+                  "exact": exact[mu]} for mu in sorted(exact))

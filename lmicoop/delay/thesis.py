@@ -397,10 +397,10 @@ def run_ch6_example(out_dir: Path, *, t_final: float = 300.0) -> bool:
 
 def _designed_ch6(out, ex, family, h, mu_th, exact, taus, t_final, prog) -> bool:
     """Issue 14: the predictor observer's ``mu`` designed for the fastest certified decay at
-    the thesis's delays (:func:`lmicoop.delay.fastest_certified_gain`: of 16 gains up to 0.95 x
-    the exact gain margin, the 3 fastest by the spectrum certified, 2 more between the best
-    one's neighbours), beside the thesis's ``mu``; the certificate saved and
-    verified; the observation errors simulated at both gains."""
+    the thesis's delays (:func:`lmicoop.delay.fastest_certified_gain`, ``method="interval"``:
+    16 gains up to 0.95 x the exact gain margin ranked by the spectrum, refined by golden
+    section, the fastest certified at 0.99 x its exact rate), beside the thesis's ``mu``; the
+    certificate saved and verified; the observation errors simulated at both gains."""
     from ..certificate import Certificate
     from .gain_decay import fastest_certified_gain
     from .simulate import simulate_delay
@@ -408,7 +408,7 @@ def _designed_ch6(out, ex, family, h, mu_th, exact, taus, t_final, prog) -> bool
     tau1, tau2 = taus
     prog.step(f"case tau1 = {tau1}, tau2 = {tau2}: mu designed for the fastest certified decay")
     d = fastest_certified_gain(family, h, mus=np.geomspace(mu_th, 0.95 * exact, 16),
-                               thesis_mu=mu_th, screen=3, refine=2, rtol=2e-2)
+                               thesis_mu=mu_th, method="interval", refine=3)
     stem = f"designed_ch6_tau1_{tau1:g}_tau2_{tau2:g}"
     path = d.certificate.save(out / f"{stem}.json")
     rep = Certificate.load(path).verify(mode="auto")

@@ -36,3 +36,25 @@ def test_bad_input_is_one_clear_error():
         dl.fastest_certified_gain("x", 1.0, mus=[1.0])
     with pytest.raises(InputValueError):
         dl.fastest_certified_gain(family, -1.0, mus=[1.0])
+
+
+def test_interval_method_certifies_near_the_exact_rate_and_keeps_a_gain_margin():
+    mus = np.geomspace(0.05, 1.2, 8)
+    free = dl.fastest_certified_gain(family, 1.0, mus=mus, thesis_mu=0.05, method="interval",
+                                     refine=3, gain_margin=0.0)
+    assert free.info["method"] == "interval"
+    assert free.certificate.kind == "delay-interval-stability"
+    assert 0.97 * free.exact_decay <= free.certified_decay <= free.exact_decay
+    assert free.certified_decay > free.thesis_exact_decay
+    assert free.verify("auto").ok
+    # a margin the fastest gain lacks: stable at 6 mu is asked for (the margin is pi/2)
+    d = dl.fastest_certified_gain(family, 1.0, mus=mus, method="interval", refine=3,
+                                  gain_margin=5.0)
+    assert not dl.exact_decay(family(6 * free.mu), 1.0) > 0
+    assert dl.exact_decay(family(6 * d.mu), 1.0) > 0
+    skipped = d.info["skipped_for_gain_margin"]
+    assert free.mu in skipped and d.mu not in skipped
+    assert all(not dl.exact_decay(family(6 * m), 1.0) > 0 for m in skipped)
+    faster = [c["mu"] for c in d.candidates if c["exact"] > d.exact_decay]
+    assert set(faster) <= set(skipped)
+    assert d.exact_decay < free.exact_decay

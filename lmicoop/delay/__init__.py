@@ -22,6 +22,8 @@ Modules: :mod:`~lmicoop.delay.systems` (delay systems; observer error (7.4), pre
 :mod:`~lmicoop.delay.crossing` (the exact margin's crossing ``(omega, h)``, verified),
 :mod:`~lmicoop.delay.synthesis` (delay-aware design: ``mu`` and a phase-advance coupling
 ``exp(S theta)`` chosen for a delay range, ``lc.delay.design``),
+:mod:`~lmicoop.delay.gain_synthesis` (descriptor-method synthesis of the observer gains
+``G_i`` for a delay range, re-certified by analysis),
 :mod:`~lmicoop.delay.decay` (certified decay rates at constant delays, kind
 ``delay-decay``), :mod:`~lmicoop.delay.tradeoff` (the certified decay-delay fronts,
 ``lmicoop tradeoff``),
@@ -84,6 +86,7 @@ from .decouple import (
     certify_max_delay_decoupled,
     decoupled_delay_margin,
 )
+from .gain_synthesis import GainSynthesis, synthesize_observer_gains
 from .interval import IntervalStability, certify_interval
 from .lk import METHODS, delay_lmi_program, evaluate_expr
 from .network import DelayNetwork, network_links
@@ -127,6 +130,7 @@ design = design_delay_observer
 
 __all__ = [
     "DelayDesign", "coupled_error_system", "design",
+    "GainSynthesis", "synthesize_observer_gains",
     "DecayRate", "DelayAtRate", "certify_decay", "certify_max_decay",
     "certify_max_delay_at_rate", "decay_system", "exact_decay", "exact_delay_at_rate",
     "TradeoffFront", "tradeoff", "tradeoff_from_file",

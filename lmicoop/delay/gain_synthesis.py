@@ -46,9 +46,9 @@ from scipy.linalg import expm
 
 from .. import sdp
 from ..errors import InfeasibleError, InputValueError
+from ..model.problems import CORP
 from ..results import ResultProtocol
 from ..validation import check_scalar
-from ..model.problems import CORP
 from .systems import DelaySystem, _check_gains, check_variation, observer_error_system
 
 __all__ = ["GainSynthesis", "synthesize_observer_gains"]

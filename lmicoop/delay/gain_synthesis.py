@@ -45,7 +45,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .. import sdp
-from ..errors import InfeasibleError, InputValueError
+from ..errors import InfeasibleError, InputValueError, LmicoopError
 from ..model.problems import CORP
 from ..results import ResultProtocol
 from ..validation import check_scalar
@@ -103,7 +103,7 @@ class _SynthesisLMI:
     """
 
     def __init__(self, st: _Structure, h_min: float, variation: str, rate: float | None,
-                 gain_bound: float | None):
+                 gain_bound: float | None, alpha: float = 0.0):
         sys = st.base
         n, q = sys.n, st.q
         rk = [float(r) for r in sys.ratios]
@@ -173,14 +173,20 @@ class _SynthesisLMI:
                       for i in range(st.N)])
         Y = {i: cp.Variable((q, m[3].shape[0])) for i in st.agents
              for m in st.meas if m[1] == i}
-        lin = sys.A0 @ Ex - Exd
+        # decay rate alpha (constant delays): z = e^{alpha t} x has A0 + alpha I and the
+        # delayed matrices e^{alpha r_k h} A_k (Parameters c_k, set with h)
+        self.alpha = float(alpha)
+        self.ck = {k: cp.Parameter(nonneg=True, value=1.0) for k in active} if alpha else {}
+        Z = P2.T @ ((sys.A0 + self.alpha * eye_n) @ Ex - Exd)
         for k in active:
-            lin = lin + sys.Ad[k] @ E(("tau", k))
-        Z = P2.T @ lin
+            Zk = P2.T @ (sys.Ad[k] @ E(("tau", k)))
+            Z = Z + (self.ck[k] * Zk if alpha else Zk)
         for (k, i, w, Cw) in st.meas:
             Ei = np.zeros((n, q))
             Ei[i * q:(i + 1) * q, :] = np.eye(q)
-            Z = Z - w * (Ei @ Y[i] @ Cw @ Ei.T @ E(("tau", k)))
+            Zk = w * (Ei @ Y[i] @ Cw @ Ei.T @ E(("tau", k)))
+            Z = Z - (self.ck[k] * Zk if alpha else Zk)
+        self.rk = rk
         phi = phi + Ex.T @ Z + Z.T @ Ex + self.eps * (Exd.T @ Z + Z.T @ Exd)
         phi = (phi + phi.T) / 2
         cons = [phi + t * np.eye(nb * n) << 0]
@@ -198,6 +204,8 @@ class _SynthesisLMI:
         """``(t, gains)`` at ``h``, ``eps``: ``t`` the margin (None if not solved)."""
         self.eps.value = float(eps)
         self.g2.value = float(h - self.h_min) ** 2
+        for k, c in self.ck.items():
+            c.value = math.exp(self.alpha * self.rk[k] * h)
         variables = {"t": self.t, **{f"P2_{i}": b for i, b in enumerate(self.blocks)},
                      **{f"Y_{i}": y for i, y in self.Y.items()}}
         res = sdp.solve_problem(self.prob, variables=variables)
@@ -240,7 +248,8 @@ class GainSynthesis(ResultProtocol):
     reference_certified_h : float or None
         The same analysis on the reference gains (same ``mu``, ``theta``).
     exact_margin, reference_exact_margin : float
-        Exact constant-delay margins (spectral, floating point) of both error systems.
+        End of the exact constant-delay stability window holding ``h_min`` (from 0: the
+        exact delay margin; spectral, floating point) of both error systems.
     bound, reference_bound
         The certificates' results (``DelayBound`` or ``IntervalStability``).
     system : DelaySystem
@@ -311,16 +320,23 @@ def _largest_feasible(lmi: _SynthesisLMI, eps: float, lo: float, hi: float, rtol
     return best
 
 
-def _certify(system: DelaySystem, variation, rate, method, h_min, h_max, h_lo, rtol, exact):
+def _certify(system: DelaySystem, variation, rate, method, h_min, h_max, h_lo, rtol, exact,
+             alpha):
+    """The analysis certificate of an error system (the proposal's ``h`` tried first)."""
+    from .decay import certify_max_delay_at_rate
     from .interval import certify_interval
     from .search import certify_max_delay
 
     if variation == "constant" and h_min > 0:
-        return certify_interval(system, h_min, h_max)
+        return certify_interval(system, h_min, h_max, decay=alpha)
+    top = exact * (1 - 1e-6) if math.isfinite(exact) else 3.0 * h_max
+    if alpha:
+        order = 2 if method == "bessel-legendre" else None
+        return certify_max_delay_at_rate(system, alpha, h_max=top, method=method, order=order,
+                                         rtol=max(rtol, 1e-2), progress=False)
     kw = {"variation": variation, "method": method, "rtol": rtol, "progress": False}
     if variation == "rate":
         kw["rate"] = rate
-    top = exact * (1 - 1e-6) if math.isfinite(exact) else 3.0 * h_max
     if variation != "constant":
         system = DelaySystem(system.A0, system.Ad, ratios=system.ratios, h_min=h_min,
                              name=system.name, meta=system.meta)
@@ -333,9 +349,9 @@ def _certify(system: DelaySystem, variation, rate, method, h_min, h_max, h_lo, r
 def synthesize_observer_gains(corp, mu: float, h_range, *, theta: float = 0.0,
                               delays="common", variation: str = "fast",
                               rate: float | None = None, eps=EPS_GRID,
-                              reference_gains=None, method: str = "jensen",
+                              reference_gains=None, method: str | None = None,
                               rtol: float = 2e-3, gain_bound: float | None = None,
-                              compare: bool = True) -> GainSynthesis:
+                              decay: float = 0.0, compare: bool = True) -> GainSynthesis:
     """Design the leader-measurement gains ``G_i`` of the observer (7.3) for a delay range.
 
     The descriptor synthesis LMI (module docstring) is solved on a grid of ``eps`` with a
@@ -363,12 +379,19 @@ def synthesize_observer_gains(corp, mu: float, h_range, *, theta: float = 0.0,
         Descriptor parameters tried (``P_3 = eps P_2``).
     reference_gains : sequence, optional
         Gains to compare with at the same ``mu``, ``theta`` (e.g. the thesis's ``G_i``).
-    method : str, default "jensen"
-        Analysis method of the re-certification (``certify_max_delay``).
+    method : {"jensen", "wirtinger", "bessel-legendre"}, optional
+        Analysis method of the re-certification: default ``"jensen"`` (Jensen + RCC) for
+        time-varying delays, ``"bessel-legendre"`` (order 2) for constant ones.
     rtol : float, default 2e-3
         Relative width of the bisections.
     gain_bound : float, optional
         Bound on ``||Y_i||_F`` in the synthesis LMI (conditioning of the gains).
+    decay : float, default 0
+        Decay rate ``alpha`` (constant delays only): the synthesis LMI is written for
+        ``z = e^{alpha t} x`` (``A_0 + alpha I``, ``e^{alpha r_k h} A_k``), and the
+        re-certification is :func:`~lmicoop.delay.decay.certify_max_delay_at_rate` (from 0;
+        kind ``delay-decay``) or :func:`~lmicoop.delay.interval.certify_interval` with
+        ``decay`` (``h_min > 0``).
     compare : bool, default True
         Certify the reference gains too.
 
@@ -383,7 +406,6 @@ def synthesize_observer_gains(corp, mu: float, h_range, *, theta: float = 0.0,
     InfeasibleError
         The synthesis LMI is infeasible at every ``eps`` already at the bottom of the range.
     """
-    from .spectrum import exact_delay_margin
 
     if not isinstance(corp, CORP):
         raise InputValueError(f"expected an lmicoop CORP, got {type(corp).__name__}")
@@ -408,12 +430,21 @@ def synthesize_observer_gains(corp, mu: float, h_range, *, theta: float = 0.0,
     if not eps_grid or not all(math.isfinite(e) and e > 0 for e in eps_grid):
         raise InputValueError(f"eps must be a sequence of positive numbers, got {eps!r}")
     rtol = check_scalar(rtol, name="rtol", low=0.0, strict_low=True)
+    decay = check_scalar(decay, name="decay", low=0.0)
+    if decay and variation != "constant":
+        raise InputValueError("decay > 0 needs variation='constant' (the room certifies decay "
+                              "rates at constant delays only)")
+    if method is None:
+        method = "bessel-legendre" if variation == "constant" else "jensen"
+    if method not in ("jensen", "wirtinger", "bessel-legendre"):
+        raise InputValueError(f"method must be 'jensen', 'wirtinger' or 'bessel-legendre', "
+                              f"got {method!r}")
     if gain_bound is not None:
         gain_bound = check_scalar(gain_bound, name="gain_bound", low=0.0, strict_low=True)
     ref = None if reference_gains is None else _check_gains(corp, reference_gains)
     t0 = time.perf_counter()
     st = _structure(corp, mu, theta, delays)
-    lmi = _SynthesisLMI(st, h_min, variation, rate, gain_bound)
+    lmi = _SynthesisLMI(st, h_min, variation, rate, gain_bound, decay)
     log: list = []
     lo = h_min + 0.05 * (h_max - h_min)
     best = None
@@ -439,37 +470,60 @@ def synthesize_observer_gains(corp, mu: float, h_range, *, theta: float = 0.0,
         meta["gains"] = [np.asarray(x, float).tolist() for x in gains]
         return DelaySystem(s.A0, s.Ad, ratios=s.ratios, name=s.name, meta=meta)
 
+    def certified(system, h_lo, who):
+        end = _window_end(system, h_min, h_max)
+        if not end > h_min:
+            log.append({who: f"not certified: unstable at h = {h_min:g} (exact)"})
+            return end, None
+        try:
+            return end, _certify(system, variation, rate, method, h_min, h_max, h_lo, rtol,
+                                 end, decay)
+        except (InfeasibleError, InputValueError, LmicoopError) as exc:
+            log.append({who: f"not certified: {exc}"})
+            return end, None
+
     sys_d = error_system(G)
-    ex_d = exact_delay_margin(sys_d)
-    bound = _certify(sys_d, variation, rate, method, h_min, h_max, h_syn, rtol, ex_d)
-    ref_bound, ex_r, ref_h = None, math.nan, None
+    ex_d, bound = certified(sys_d, h_syn, "designed")
+    ref_bound, ex_r = None, math.nan
     if ref is not None:
-        ex_r = exact_delay_margin(error_system(ref))
         if compare:
-            try:
-                ref_bound = _certify(error_system(ref), variation, rate, method, h_min, h_max,
-                                     None, rtol, ex_r)
-                ref_h = _value(ref_bound, h_max)
-            except (InfeasibleError, InputValueError, RuntimeError) as exc:
-                ref_bound, ref_h = None, None
-                log.append({"reference": f"not certified: {exc}"})
+            ex_r, ref_bound = certified(error_system(ref), None, "reference")
+        else:
+            ex_r = _window_end(error_system(ref), h_min, h_max)
+    ref_h = _value(ref_bound)
     return GainSynthesis(
         gains={"mu": mu, "Gamma": st.gamma, "G": G},
         reference_gains=() if ref is None else tuple(ref), mu=mu, theta=theta, eps=e_best,
         variation=variation, h_range=(h_min, h_max), synthesis_h=float(h_syn),
-        certified_h=_value(bound, h_max), reference_certified_h=ref_h,
+        certified_h=_value(bound), reference_certified_h=ref_h,
         exact_margin=float(ex_d), reference_exact_margin=float(ex_r), bound=bound,
         reference_bound=ref_bound, system=sys_d, time_s=time.perf_counter() - t0,
         info={"synthesis_log": log, "synthesis_s": t_syn, "rate": rate, "delays":
               str(delays) if isinstance(delays, str) else "mapping",
-              "method": getattr(bound, "method", None)})
+              "method": method, "decay": decay})
 
 
-def _value(bound, h_max: float) -> float | None:
-    """The certified ``h`` of a ``DelayBound``, or ``h_max`` for a verified interval."""
+def _window_end(system: DelaySystem, h_min: float, h_max: float) -> float:
+    """End of the exact constant-delay stability window holding ``h_min`` (0 if none)."""
+    from .spectrum import exact_delay_margin, stability_windows
+
+    if h_min == 0.0:
+        return float(exact_delay_margin(system))
+    for lo, hi in stability_windows(system, 3.0 * h_max):
+        if lo <= h_min < hi:
+            return float(hi)
+    return 0.0
+
+
+def _value(bound) -> float | None:
+    """The certified ``h``: a ``DelayBound``'s value, a ``DelayAtRate``'s ``h``, or the top
+    of a verified ``IntervalStability``."""
+    from .decay import DelayAtRate
+    from .interval import IntervalStability
+
     if bound is None:
         return None
-    v = getattr(bound, "value", None)
-    if v is not None:
-        return float(v)
-    return float(h_max) if getattr(bound, "certificate", None) is not None else None
+    if isinstance(bound, IntervalStability):
+        return float(bound.h_hi) if bound.certificate is not None else None
+    v = bound.h if isinstance(bound, DelayAtRate) else bound.value
+    return None if v is None else float(v)

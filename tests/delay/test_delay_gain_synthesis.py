@@ -75,6 +75,16 @@ def test_rate_bounded_and_constant_delays(variation, rate):
     assert r.verify("fast").ok
 
 
+def test_a_decay_rate_at_constant_delays():
+    corp, G = _toy()
+    r = synthesize_observer_gains(corp, 0.5, 3.0, variation="constant", decay=0.05,
+                                  reference_gains=G, eps=(1.0,), rtol=1e-2)
+    assert r.certificate.kind == "delay-decay" and r.bound.alpha == 0.05
+    assert r.certified_h >= r.reference_certified_h
+    assert r.certified_h <= r.bound.exact_h
+    assert r.verify("fast").ok
+
+
 def test_bad_input_is_refused_with_one_line_errors():
     corp, G = _toy()
     cases = [
@@ -88,6 +98,8 @@ def test_bad_input_is_refused_with_one_line_errors():
         ((corp, 0.5, 1.0), {"variation": "slow"}, "variation"),
         ((corp, 0.5, 1.0), {"reference_gains": (G[0],)}, "observer gains"),
         ((corp, 0.5, 1.0), {"gain_bound": -1.0}, "gain_bound"),
+        ((corp, 0.5, 1.0), {"decay": 0.1}, "needs variation='constant'"),
+        ((corp, 0.5, 1.0), {"method": "bessel"}, "method must be"),
     ]
     for args, kw, msg in cases:
         with pytest.raises((lc.InputValueError, lc.DimensionError), match=msg):
@@ -97,3 +109,16 @@ def test_bad_input_is_refused_with_one_line_errors():
                                        for a in corp.agents), corp.graph, name="blind")
     with pytest.raises(lc.InputValueError, match="no follower measures the leader"):
         synthesize_observer_gains(blind, 0.5, 1.0)
+
+
+@pytest.mark.slow
+def test_ch7_observer_designed_gains_raise_the_certified_fast_varying_bound():
+    """Ch. 7 observer, mu = 0.06, four fast-varying delay functions (7.29)ff, Jensen + RCC:
+    the designed G_i's certified bound against the thesis G_i's (both computed here)."""
+    ex = lc.delay.thesis_example_ch7()
+    r = synthesize_observer_gains(ex.corp, 0.06, (0.0, 0.8), delays=ex.delay_groups,
+                                  variation="fast", reference_gains=ex.gains, eps=(1.0,),
+                                  rtol=1e-2)
+    assert r.reference_certified_h is not None and r.certified_h > r.reference_certified_h
+    assert r.certified_h < r.exact_margin and r.reference_certified_h < r.reference_exact_margin
+    assert r.verify("fast").ok

@@ -254,6 +254,11 @@ class GainSynthesis(ResultProtocol):
         The certificates' results (``DelayBound`` or ``IntervalStability``).
     system : DelaySystem
         The designed error system the certificate speaks of.
+
+    Notes
+    -----
+    :meth:`summary` shows the reference gains' certified bound and exact margin in its
+    ``thesis`` column.
     """
 
     _SUMMARY = (("mu", "mu"), ("theta", "theta"), ("eps (descriptor)", "eps"),

@@ -266,7 +266,8 @@ class GainSynthesis(ResultProtocol):
                 ("certified h (designed G)", "certified_h"),
                 ("certified h (reference G)", "reference_certified_h"),
                 ("exact margin (designed G)", "exact_margin"),
-                ("exact margin (reference G)", "reference_exact_margin"))
+                ("exact margin (reference G)", "reference_exact_margin"),
+                ("designed G certify more", "improves"))
 
     gains: dict
     reference_gains: tuple
@@ -290,6 +291,14 @@ class GainSynthesis(ResultProtocol):
     def certificate(self):
         """The analysis certificate of the designed error system."""
         return None if self.bound is None else self.bound.certificate
+
+    @property
+    def improves(self) -> bool | None:
+        """Whether the designed gains certify a larger ``h`` than the reference gains (None
+        when either side has no certified bound)."""
+        if self.certified_h is None or self.reference_certified_h is None:
+            return None
+        return self.certified_h > self.reference_certified_h
 
     def thesis_values(self) -> dict:
         return {"certified_h": self.reference_certified_h,

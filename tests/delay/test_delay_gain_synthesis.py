@@ -35,6 +35,7 @@ def test_synthesised_gains_certify_at_least_the_reference_bound_fast_varying(fas
     corp, G, r = fast
     assert r.certified_h is not None and r.reference_certified_h is not None
     assert r.certified_h >= r.reference_certified_h
+    assert r.improves == (r.certified_h > r.reference_certified_h)
     # the proposal is below the exact constant-delay margin of the designed system
     assert r.synthesis_h < r.exact_margin
     assert r.certified_h < r.exact_margin

@@ -57,6 +57,31 @@ OPTIONS = {"show_progress": False, "abstol": 1e-8, "reltol": 1e-7, "feastol": 1e
            "maxiters": 100, "refinement": 1}
 
 
+#: pairs of decision matrices whose full Kronecker block has more entries are gathered
+#: in the unknowns' coordinates instead (:meth:`CvxoptKktSolver._add_gathered`)
+KRON_MAX = 4_000_000
+
+#: entries of one row chunk of a gathered block
+CHUNK = 2_000_000
+
+
+def _merge(terms: list) -> list:
+    """Terms ``c A^T X B`` of one decision matrix with the same ``A`` (or then the same
+    ``B``) merged into one: ``A^T X (sum c B)``."""
+    by_a: dict = {}
+    for c, A, B in terms:
+        key = (A.shape, A.tobytes())
+        if key in by_a:
+            by_a[key] = (1.0, A, by_a[key][2] + c * B)
+        else:
+            by_a[key] = (1.0, A, c * B)
+    by_b: dict = {}
+    for _c, A, B in by_a.values():
+        key = (B.shape, B.tobytes())
+        by_b[key] = (1.0, by_b[key][1] + A, B) if key in by_b else (1.0, A, B)
+    return list(by_b.values())
+
+
 def available() -> bool:
     """True when CVXOPT imports."""
     try:
@@ -234,7 +259,16 @@ class CvxoptKktSolver:
         return factor
 
     def _add_cone(self, H, S, gr: dict) -> None:
-        """``H += [tr(F_i S F_j S)]`` over the decision-matrix unknowns of one cone."""
+        """``H += [tr(F_i S F_j S)]`` over the decision-matrix unknowns of one cone.
+
+        Per pair of terms (``x`` of ``v``, ``y`` of ``v2``): ``K1 = B_x S A_y^T``,
+        ``K2 = B_y S A_x^T``, ``K3 = B_x S B_y^T``, ``K4 = A_y S A_x^T`` and
+        ``H4[a, b, c, e] = K2[e, a] K1[b, c] + K4[c, a] K3[b, e]`` (module doc).  Small
+        pairs: ``H4`` in full (one ``einsum``), then reduced to the unknowns; pairs whose
+        full block exceeds :data:`KRON_MAX` entries: gathered directly in the unknowns'
+        coordinates, in row chunks (:meth:`_add_gathered`).
+        """
+        gr = {v: _merge(terms) for v, terms in gr.items()}
         names = list(gr)
         SA = {v: [S @ A.T for _c, A, _B in gr[v]] for v in names}
         SB = {v: [S @ B.T for _c, _A, B in gr[v]] for v in names}
@@ -242,24 +276,54 @@ class CvxoptKktSolver:
             off, k, r, c, _s, R, _a, _b = self.vars[v]
             for v2 in names[i:]:
                 off2, k2, r2, c2, _s2, R2, _a2, _b2 = self.vars[v2]
-                # per term pair (x of v, y of v2), weight w_x w_y:
-                # K1 = B_x S A_y^T (c x r2), K2 = B_y S A_x^T (c2 x r),
-                # K3 = B_x S B_y^T (c x c2), K4 = A_y S A_x^T (r2 x r)
                 w1 = np.array([ct for ct, _A, _B in gr[v]])
                 w2 = np.array([ct for ct, _A, _B in gr[v2]])
-                K1 = np.stack([np.stack([B @ sa for sa in SA[v2]]) for _c, _A, B in gr[v]])
-                K2 = np.stack([np.stack([B2 @ sa for sa in SA[v]]) for _c, _A, B2 in gr[v2]])
-                K3 = np.stack([np.stack([B @ sb for sb in SB[v2]]) for _c, _A, B in gr[v]])
-                K4 = np.stack([np.stack([A2 @ sa for sa in SA[v]]) for _c, A2, _B in gr[v2]])
-                K1 = K1 * (w1[:, None, None, None] * w2[None, :, None, None])
-                K3 = K3 * (w1[:, None, None, None] * w2[None, :, None, None])
-                # H4[a, b, c, e] = sum_xy K2[y, x][e, a] K1[x, y][b, c] + K4[y, x][c, a] K3[x, y][b, e]
-                H4 = (np.einsum("yxea,xybc->abce", K2, K1, optimize=True)
-                      + np.einsum("yxca,xybe->abce", K4, K3, optimize=True))
-                blk = 0.5 * (R.T @ (H4.reshape(r * c, r2 * c2) @ R2))
+                if r * c * r2 * c2 > KRON_MAX:
+                    blk = self._add_gathered(v, v2, gr, SA, SB)
+                else:
+                    K1 = np.stack([np.stack([B @ sa for sa in SA[v2]]) for _c, _A, B in gr[v]])
+                    K2 = np.stack([np.stack([B2 @ sa for sa in SA[v]])
+                                   for _c, _A, B2 in gr[v2]])
+                    K3 = np.stack([np.stack([B @ sb for sb in SB[v2]]) for _c, _A, B in gr[v]])
+                    K4 = np.stack([np.stack([A2 @ sa for sa in SA[v]])
+                                   for _c, A2, _B in gr[v2]])
+                    w = w1[:, None, None, None] * w2[None, :, None, None]
+                    H4 = (np.einsum("yxea,xybc->abce", K2, K1 * w, optimize=True)
+                          + np.einsum("yxca,xybe->abce", K4, K3 * w, optimize=True))
+                    blk = 0.5 * (R.T @ (H4.reshape(r * c, r2 * c2) @ R2))
                 H[off:off + k, off2:off2 + k2] += blk
                 if v2 != v:
                     H[off2:off2 + k2, off:off + k] += blk.T
+
+    def _add_gathered(self, v, v2, gr, SA, SB) -> np.ndarray:
+        """The block of ``H`` of the unknowns of ``v`` and ``v2``, gathered entrywise.
+
+        A symmetric unknown ``(a, b)`` is ``E_ab + E_ba`` (``E_aa`` on the diagonal): the
+        sum over both orders of its indices, with weight 1/2 on the diagonal.
+        """
+        _o, k, _r, _c, s1, _R, a1, b1 = self.vars[v]
+        _o2, k2, _r2, _c2, s2, _R2, a2, b2 = self.vars[v2]
+        wr = np.where(a1 == b1, 0.5, 1.0) if s1 else np.ones(k)
+        wc = np.where(a2 == b2, 0.5, 1.0) if s2 else np.ones(k2)
+        cols = [(a2, b2), (b2, a2)] if s2 else [(a2, b2)]
+        out = np.zeros((k, k2))
+        step = max(1, int(CHUNK // max(k2, 1)))
+        for x, (cx, A, B) in enumerate(gr[v]):
+            for y, (cy, A2, B2) in enumerate(gr[v2]):
+                K1 = B @ SA[v2][y]
+                K2T = (B2 @ SA[v][x]).T
+                K3 = B @ SB[v2][y]
+                K4T = (A2 @ SA[v][x]).T
+                for lo in range(0, k, step):
+                    ra, rb = a1[lo:lo + step], b1[lo:lo + step]
+                    rows = [(ra, rb), (rb, ra)] if s1 else [(ra, rb)]
+                    acc = np.zeros((len(ra), k2))
+                    for al, be in rows:
+                        for ga, ep in cols:
+                            acc += K2T[np.ix_(al, ep)] * K1[np.ix_(be, ga)]
+                            acc += K4T[np.ix_(al, ga)] * K3[np.ix_(be, ep)]
+                    out[lo:lo + step] += (0.5 * cx * cy) * acc
+        return out * wr[:, None] * wc[None, :]
 
     # -- one solve ---------------------------------------------------------------------
 
@@ -362,18 +426,18 @@ def _operator(G, sizes: list):
 def memory_estimate(prog: _Program) -> float:
     """Bytes this backend needs: the normal matrix and the per-cone products.
 
-    ``8 m^2`` for the normal matrix (factored in place, ``m`` unknowns), per cone its
-    scaling, ``S`` and the right-hand-side products (``~6 d^2`` doubles), the Kronecker
-    blocks of the largest pair of decision matrices (``3 (r c)(r' c')`` doubles) and the
-    sparse coefficient matrices ``G`` (``~2 x 16`` bytes per nonzero, estimated from the
-    factors' nonzeros).
+    ``8 m^2`` for the normal matrix (factored in place, ``m`` unknowns); per cone its
+    scaling, ``S`` and the right-hand-side products (``~6 d^2`` doubles); the Kronecker
+    blocks of a pair of decision matrices (``3 (r c)(r' c')`` doubles, at most
+    :data:`KRON_MAX` entries) or, for larger ones, the gathered block (``k k'`` doubles,
+    ``k`` unknowns) and its row chunks; and the sparse coefficient matrices ``G``
+    (``~2 x 16`` bytes per nonzero, estimated from the factors' nonzeros).
     """
-    m = 1
-    big = 0
+    m, big, kbig = 1, 0, 0
     for r, c, symm in prog.variables.values():
         k = r * (r + 1) // 2 if symm else r * c
         m += k
-        big = max(big, r * c)
+        big, kbig = max(big, r * c), max(kbig, k)
     nnz = 0
     for lmi in prog.lmis:
         for term in lmi.terms:
@@ -381,7 +445,10 @@ def memory_estimate(prog: _Program) -> float:
                 for _c, La, Rb in pairs:
                     nnz += 2 * np.count_nonzero(La) * np.count_nonzero(Rb)
     cones = sum(6.0 * lmi.size**2 for lmi in prog.lmis)
-    return float(8.0 * m * m + 8.0 * cones + 24.0 * big * big + 32.0 * nnz)
+    pair = 24.0 * min(big * big, KRON_MAX)
+    if big * big > KRON_MAX:
+        pair = max(pair, 8.0 * kbig * kbig + 48.0 * CHUNK)
+    return float(8.0 * m * m + 8.0 * cones + pair + 32.0 * nnz)
 
 
 def guard(prog: _Program) -> None:

@@ -24,7 +24,7 @@ from .cost import TIME_BUDGET, choose_spec
 from .gevp import affine_power, lift_search, make_lift
 from .lk import _program_for, _spec
 from .progress import Progress
-from .solve import _margin_for, _SolverCache, _test_point
+from .solve import _margin_for, _SolverCache, _test_point, check_solver, choose_solver
 from .systems import DelaySystem
 
 __all__ = ["certify_max_delay", "certify_max_gain", "certify_delay"]
@@ -281,6 +281,7 @@ def certify_max_delay(
     time_budget: float | None = None,
     progress: bool | None = None,
     lift: bool = True,
+    solver: str = "auto",
     **unknown,
 ) -> DelayBound:
     """Largest verified delay scale ``h`` of a Lyapunov–Krasovskii LMI.
@@ -369,6 +370,7 @@ def certify_max_delay(
     4.47
     """
     check_options(unknown, (), where="certify_max_delay")
+    check_solver(solver)
     if not isinstance(system, DelaySystem):
         raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
     t0 = time.perf_counter()
@@ -397,7 +399,8 @@ def certify_max_delay(
         h_max, exact_top = _default_h_max(system)
     h_max, h_lo, explicit_lo = search_ends(h_max, h_lo, floor)
     log: list = []
-    cache = _SolverCache(parametrized=True)
+    cache = _SolverCache(parametrized=True, solver=solver)
+    _solver_choice(_program_for(system, h_lo, spec), solver, prog, info)
 
     def test(h):
         out = _test_point(lambda: _program_for(system, h, spec), m, log, h, "h", cache)
@@ -418,6 +421,17 @@ def certify_max_delay(
     out = _make_bound("h", bis.best, bis, log, spec, m, t0, system, search=search, info=info)
     prog(f"certified h = {out.value} ({len(log)} points)")
     return out
+
+
+def _solver_choice(program, solver: str, prog, info: dict) -> None:
+    """Record (``info["solver_choice"]``) and print which backend proposes the points."""
+    parts = program.parts or [(None, program)]
+    chosen = [choose_solver(part, solver) for _idx, part in parts]
+    names = sorted({c for c, _why in chosen})
+    big = max(range(len(parts)), key=lambda i: max(lmi.size for lmi in parts[i][1].lmis))
+    info["solver_choice"] = {"given": solver, "chosen": "+".join(names),
+                             "reason": chosen[big][1]}
+    prog(f"solver {solver} -> {'+'.join(names)} ({chosen[big][1]})")
 
 
 def _report(prog, entry: dict, x: float, what: str = "h") -> None:

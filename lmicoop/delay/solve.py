@@ -19,7 +19,7 @@ import cvxpy as cp
 import numpy as np
 
 from .. import sdp
-from ..errors import SolverError
+from ..errors import InputValueError, SolverError
 from ..validation import check_scalar
 from ..verification.definiteness import decide_constraint
 from ..verification.exact_matrix import ExactMatrix
@@ -186,17 +186,74 @@ def _signature(prog: _Program):
             tuple((lmi.name, lmi.size, lmi.sense, lmi.shift, len(lmi.terms)) for lmi in prog.lmis))
 
 
-class _SolverCache:
-    """Compiled part SDPs of one search (reused while the program structure is the same)."""
+#: solver choices of the LK searches: ``"clarabel"`` (cvxpy, Clarabel then SCS),
+#: ``"ipm"`` (:mod:`lmicoop.delay.ipm`, CVXOPT ``conelp`` with the structured KKT solver),
+#: ``"auto"`` (by size, :func:`choose_solver`)
+SOLVER_CHOICES = ("auto", "clarabel", "ipm")
 
-    def __init__(self, parametrized: bool = True):
+#: ``"auto"`` takes :mod:`lmicoop.delay.ipm` from this many rows of the largest LMI on
+#: (single solves, 2026-12-18, load ~10: 24 rows Clarabel 0.44 s vs 0.58 s, 36 rows
+#: 1.92 s vs 1.64 s, 48 rows 5.6 s vs 2.4 s, 72 rows ~18 s vs ~5 s; docs/delay.md)
+AUTO_IPM_ROWS = 36
+
+
+def check_solver(solver) -> str:
+    """Validate a solver choice (one of :data:`SOLVER_CHOICES`)."""
+    if solver not in SOLVER_CHOICES:
+        raise InputValueError(f"solver must be one of {', '.join(SOLVER_CHOICES)}, "
+                              f"got {solver!r}")
+    return solver
+
+
+def choose_solver(prog: _Program, solver: str = "auto") -> tuple[str, str]:
+    """The backend for ``prog`` (``"clarabel"`` or ``"ipm"``) and why.
+
+    ``"auto"``: the structured interior-point backend when the largest LMI has at least
+    :data:`AUTO_IPM_ROWS` rows, or when Clarabel's dense scaling would not fit the memory
+    limit and the backend's normal matrix does; Clarabel otherwise.
+    """
+    from . import ipm
+
+    check_solver(solver)
+    if solver != "auto":
+        return solver, "given"
+    if not ipm.available():  # pragma: no cover - cvxopt is a dependency
+        return "clarabel", "cvxopt not installed"
+    rows = max(lmi.size for lmi in prog.lmis)
+    fits = ipm.memory_estimate(prog) <= MEMORY_LIMIT
+    if not fits:
+        return "clarabel", "the normal matrix exceeds the memory limit"
+    if rows >= AUTO_IPM_ROWS:
+        return "ipm", (f"largest LMI {rows} rows >= {AUTO_IPM_ROWS}: structured normal "
+                       f"equations ({ipm.NAME})")
+    if ipm_memory_estimate(prog) > MEMORY_LIMIT:
+        return "ipm", "Clarabel's dense scaling exceeds the memory limit"
+    return "clarabel", f"largest LMI {rows} rows < {AUTO_IPM_ROWS}"
+
+
+def _make_solver(prog: _Program, solver: str, parametrized: bool):
+    from . import ipm
+
+    if choose_solver(prog, solver)[0] == "ipm":
+        return ipm.CvxoptKktSolver(prog, parametrized)
+    return _PartSolver(prog, parametrized)
+
+
+class _SolverCache:
+    """Compiled part SDPs of one search (reused while the program structure is the same).
+
+    ``solver``: one of :data:`SOLVER_CHOICES`, chosen per part (:func:`choose_solver`).
+    """
+
+    def __init__(self, parametrized: bool = True, solver: str = "auto"):
         self.parametrized = parametrized
+        self.solver = check_solver(solver)
         self.solvers: dict = {}
 
     def get(self, i: int, prog: _Program) -> _PartSolver:
         s = self.solvers.get(i)
         if s is None or s.signature != _signature(prog):
-            s = _PartSolver(prog, self.parametrized)
+            s = _make_solver(prog, self.solver, self.parametrized)
             self.solvers[i] = s
         return s
 
@@ -210,7 +267,8 @@ def _solve_program(prog: _Program, cache: _SolverCache | None = None):
     parts = prog.parts or [(list(range(prog.n)), prog)]
     part_values, ts, statuses, solvers, attempts, slopes = [], [], [], [], [], []
     for i, (idx, part) in enumerate(parts):
-        solver = cache.get(i, part) if cache is not None else _PartSolver(part, False)
+        solver = (cache.get(i, part) if cache is not None
+                  else _make_solver(part, "auto", False))
         res, vals, tval = solver.solve(part.g)
         part_values.append((idx, vals))
         ts.append(tval)

@@ -83,10 +83,10 @@ def _merge(terms: list) -> list:
 
 
 def available() -> bool:
-    """True when CVXOPT imports."""
+    """True when CVXOPT imports (the optional extra ``lmicoop[ipm]``; GPL-3.0)."""
     try:
         import cvxopt  # noqa: F401
-    except ImportError:  # pragma: no cover - cvxopt is a dependency
+    except ImportError:
         return False
     return True
 
@@ -163,7 +163,7 @@ class CvxoptKktSolver:
         nx = self.nx
         lin = np.zeros((2, nx))
         sym_size = 0
-        for name, (off, _k, r, _c, symm, _R, a, b) in self.vars.items():
+        for _name, (off, _k, r, _c, symm, _R, a, b) in self.vars.items():
             if symm:
                 lin[0, off + np.flatnonzero(a == b)] = 1.0
                 sym_size += r
@@ -202,14 +202,17 @@ class CvxoptKktSolver:
                 gr.setdefault(var, []).append((coef * gf**q, A, B))
             groups.append(gr)
         GT = [G.T.tocsr() for G in Gs]
-        nt, nx = self.nt, self.nx
+        nt = self.nt
         sizes = [c.size for c in self.cones]
         stats = self.stats
+
+        # one buffer for every factorisation of this solve (conelp uses only the newest)
+        H = np.empty((self.nx, self.nx), order="F")
 
         def factor(W):
             t0 = time.perf_counter()
             di2 = np.asarray(W["di"]).ravel() ** 2
-            H = self.G_lin.T @ (di2[:, None] * self.G_lin)
+            H[...] = self.G_lin.T @ (di2[:, None] * self.G_lin)
             Ss = []
             for cone_i, gr in enumerate(groups):
                 rti = np.asarray(W["rti"][cone_i])
@@ -279,36 +282,34 @@ class CvxoptKktSolver:
                 w1 = np.array([ct for ct, _A, _B in gr[v]])
                 w2 = np.array([ct for ct, _A, _B in gr[v2]])
                 if r * c * r2 * c2 > KRON_MAX:
-                    blk = self._add_gathered(v, v2, gr, SA, SB)
-                else:
-                    K1 = np.stack([np.stack([B @ sa for sa in SA[v2]]) for _c, _A, B in gr[v]])
-                    K2 = np.stack([np.stack([B2 @ sa for sa in SA[v]])
-                                   for _c, _A, B2 in gr[v2]])
-                    K3 = np.stack([np.stack([B @ sb for sb in SB[v2]]) for _c, _A, B in gr[v]])
-                    K4 = np.stack([np.stack([A2 @ sa for sa in SA[v]])
-                                   for _c, A2, _B in gr[v2]])
-                    w = w1[:, None, None, None] * w2[None, :, None, None]
-                    H4 = (np.einsum("yxea,xybc->abce", K2, K1 * w, optimize=True)
-                          + np.einsum("yxca,xybe->abce", K4, K3 * w, optimize=True))
-                    blk = 0.5 * (R.T @ (H4.reshape(r * c, r2 * c2) @ R2))
+                    self._add_gathered(H, v, v2, gr, SA, SB)
+                    continue
+                K1 = np.stack([np.stack([B @ sa for sa in SA[v2]]) for _c, _A, B in gr[v]])
+                K2 = np.stack([np.stack([B2 @ sa for sa in SA[v]]) for _c, _A, B2 in gr[v2]])
+                K3 = np.stack([np.stack([B @ sb for sb in SB[v2]]) for _c, _A, B in gr[v]])
+                K4 = np.stack([np.stack([A2 @ sa for sa in SA[v]]) for _c, A2, _B in gr[v2]])
+                w = w1[:, None, None, None] * w2[None, :, None, None]
+                H4 = (np.einsum("yxea,xybc->abce", K2, K1 * w, optimize=True)
+                      + np.einsum("yxca,xybe->abce", K4, K3 * w, optimize=True))
+                blk = 0.5 * (R.T @ (H4.reshape(r * c, r2 * c2) @ R2))
                 H[off:off + k, off2:off2 + k2] += blk
                 if v2 != v:
                     H[off2:off2 + k2, off:off + k] += blk.T
 
-    def _add_gathered(self, v, v2, gr, SA, SB) -> np.ndarray:
-        """The block of ``H`` of the unknowns of ``v`` and ``v2``, gathered entrywise.
+    def _add_gathered(self, H, v, v2, gr, SA, SB) -> None:
+        """Add the block of ``H`` of the unknowns of ``v`` and ``v2``, gathered entrywise.
 
         A symmetric unknown ``(a, b)`` is ``E_ab + E_ba`` (``E_aa`` on the diagonal): the
-        sum over both orders of its indices, with weight 1/2 on the diagonal.
+        sum over both orders of its indices, with weight 1/2 on the diagonal.  Row chunks
+        of :data:`CHUNK` entries are added into ``H`` in place (no block-sized copies).
         """
-        _o, k, _r, _c, s1, _R, a1, b1 = self.vars[v]
-        _o2, k2, _r2, _c2, s2, _R2, a2, b2 = self.vars[v2]
+        off, k, _r, _c, s1, _R, a1, b1 = self.vars[v]
+        off2, k2, _r2, _c2, s2, _R2, a2, b2 = self.vars[v2]
         wr = np.where(a1 == b1, 0.5, 1.0) if s1 else np.ones(k)
         wc = np.where(a2 == b2, 0.5, 1.0) if s2 else np.ones(k2)
         cols = [(a2, b2), (b2, a2)] if s2 else [(a2, b2)]
-        out = np.zeros((k, k2))
         step = max(1, int(CHUNK // max(k2, 1)))
-        for x, (cx, A, B) in enumerate(gr[v]):
+        for x, (cx, _A, B) in enumerate(gr[v]):
             for y, (cy, A2, B2) in enumerate(gr[v2]):
                 K1 = B @ SA[v2][y]
                 K2T = (B2 @ SA[v][x]).T
@@ -322,8 +323,11 @@ class CvxoptKktSolver:
                         for ga, ep in cols:
                             acc += K2T[np.ix_(al, ep)] * K1[np.ix_(be, ga)]
                             acc += K4T[np.ix_(al, ga)] * K3[np.ix_(be, ep)]
-                    out[lo:lo + step] += (0.5 * cx * cy) * acc
-        return out * wr[:, None] * wc[None, :]
+                    acc *= (0.5 * cx * cy) * wr[lo:lo + step, None]
+                    acc *= wc[None, :]
+                    H[off + lo:off + lo + len(ra), off2:off2 + k2] += acc
+                    if v2 != v:
+                        H[off2:off2 + k2, off + lo:off + lo + len(ra)] += acc.T
 
     # -- one solve ---------------------------------------------------------------------
 
@@ -429,15 +433,15 @@ def memory_estimate(prog: _Program) -> float:
     ``8 m^2`` for the normal matrix (factored in place, ``m`` unknowns); per cone its
     scaling, ``S`` and the right-hand-side products (``~6 d^2`` doubles); the Kronecker
     blocks of a pair of decision matrices (``3 (r c)(r' c')`` doubles, at most
-    :data:`KRON_MAX` entries) or, for larger ones, the gathered block (``k k'`` doubles,
-    ``k`` unknowns) and its row chunks; and the sparse coefficient matrices ``G``
+    :data:`KRON_MAX` entries) or, for larger ones, the row chunks of the gathered block
+    (added into the normal matrix in place); and the sparse coefficient matrices ``G``
     (``~2 x 16`` bytes per nonzero, estimated from the factors' nonzeros).
     """
-    m, big, kbig = 1, 0, 0
+    m, big = 1, 0
     for r, c, symm in prog.variables.values():
         k = r * (r + 1) // 2 if symm else r * c
         m += k
-        big, kbig = max(big, r * c), max(kbig, k)
+        big = max(big, r * c)
     nnz = 0
     for lmi in prog.lmis:
         for term in lmi.terms:
@@ -447,7 +451,7 @@ def memory_estimate(prog: _Program) -> float:
     cones = sum(6.0 * lmi.size**2 for lmi in prog.lmis)
     pair = 24.0 * min(big * big, KRON_MAX)
     if big * big > KRON_MAX:
-        pair = max(pair, 8.0 * kbig * kbig + 48.0 * CHUNK)
+        pair = max(pair, 64.0 * CHUNK)
     return float(8.0 * m * m + 8.0 * cones + pair + 32.0 * nnz)
 
 

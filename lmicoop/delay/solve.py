@@ -215,10 +215,13 @@ def choose_solver(prog: _Program, solver: str = "auto") -> tuple[str, str]:
     from . import ipm
 
     check_solver(solver)
+    if solver == "ipm" and not ipm.available():
+        raise InputValueError("solver='ipm' needs CVXOPT: pip install 'lmicoop[ipm]' "
+                              "(or cvxopt>=1.3)")
     if solver != "auto":
         return solver, "given"
-    if not ipm.available():  # pragma: no cover - cvxopt is a dependency
-        return "clarabel", "cvxopt not installed"
+    if not ipm.available():
+        return "clarabel", "cvxopt not installed (pip install 'lmicoop[ipm]')"
     rows = max(lmi.size for lmi in prog.lmis)
     fits = ipm.memory_estimate(prog) <= MEMORY_LIMIT
     if not fits:

@@ -11,6 +11,8 @@ from lmicoop.delay.search import certify_max_delay
 from lmicoop.delay.systems import DelaySystem
 from lmicoop.errors import InputValueError, SolverError
 
+pytest.importorskip("cvxopt")  # the optional extra lmicoop[ipm]
+
 
 @pytest.fixture(scope="module")
 def ex1():
@@ -124,3 +126,11 @@ def test_gathered_blocks_equal_kronecker_blocks(two_delays, method, monkeypatch)
     assert r0.status == r1.status == "optimal"
     assert r0.attempts[0]["iterations"] == r1.attempts[0]["iterations"]
     assert t1 == pytest.approx(t0, rel=1e-7)
+
+
+def test_ipm_without_cvxopt_is_one_line(ex1, monkeypatch):
+    monkeypatch.setattr(ipm, "available", lambda: False)
+    prog = _program_for(ex1, 1.0, _spec("constant", None, "jensen", None))
+    with pytest.raises(InputValueError, match=r"needs CVXOPT: pip install 'lmicoop\[ipm\]'"):
+        solve.choose_solver(prog, "ipm")
+    assert solve.choose_solver(prog)[0] == "clarabel"

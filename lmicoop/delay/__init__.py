@@ -29,7 +29,9 @@ Modules: :mod:`~lmicoop.delay.systems` (delay systems; observer error (7.4), pre
 :mod:`~lmicoop.delay.closed_forms` (the thesis's closed-form bounds of ch. 6-7),
 :mod:`~lmicoop.delay.decouple` (exact decoupling of identical-agent networks, kind
 ``delay-decoupled-max-h``), :mod:`~lmicoop.delay.structured` (agent-block-diagonal LK
-matrices, first-order solvers), :mod:`~lmicoop.delay.spectrum_sparse` (Krylov rightmost
+matrices, first-order solvers), :mod:`~lmicoop.delay.ipm` (CVXOPT's interior-point method with
+a structured normal-matrix KKT solver, ``solver="ipm"``, optional extra ``lmicoop[ipm]``),
+:mod:`~lmicoop.delay.spectrum_sparse` (Krylov rightmost
 roots and margins at network size),
 :mod:`~lmicoop.delay.simulate` (delay-differential simulation), :mod:`~lmicoop.delay.cli`
 (``lmicoop delay-margin`` / ``certify-delay``), :mod:`~lmicoop.delay.thesis` (the ch. 6 and 7

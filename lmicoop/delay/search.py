@@ -424,14 +424,15 @@ def certify_max_delay(
 
 
 def _solver_choice(program, solver: str, prog, info: dict) -> None:
-    """Record (``info["solver_choice"]``) and print which backend proposes the points."""
+    """Print which backend proposes the points; record it (``info["solver_choice"]``)
+    unless it is the default's Clarabel (results and certificates as before there)."""
     parts = program.parts or [(None, program)]
     chosen = [choose_solver(part, solver) for _idx, part in parts]
-    names = sorted({c for c, _why in chosen})
+    names = "+".join(sorted({c for c, _why in chosen}))
     big = max(range(len(parts)), key=lambda i: max(lmi.size for lmi in parts[i][1].lmis))
-    info["solver_choice"] = {"given": solver, "chosen": "+".join(names),
-                             "reason": chosen[big][1]}
-    prog(f"solver {solver} -> {'+'.join(names)} ({chosen[big][1]})")
+    if solver != "auto" or names != "clarabel":
+        info["solver_choice"] = {"given": solver, "chosen": names, "reason": chosen[big][1]}
+    prog(f"solver {solver} -> {names} ({chosen[big][1]})")
 
 
 def _report(prog, entry: dict, x: float, what: str = "h") -> None:

@@ -134,3 +134,18 @@ def test_ipm_without_cvxopt_is_one_line(ex1, monkeypatch):
     with pytest.raises(InputValueError, match=r"needs CVXOPT: pip install 'lmicoop\[ipm\]'"):
         solve.choose_solver(prog, "ipm")
     assert solve.choose_solver(prog)[0] == "clarabel"
+
+
+def test_default_on_small_systems_is_clarabel_and_unrecorded(ex1, capsys):
+    """``"auto"`` keeps Clarabel below the threshold; the result is as before (no
+    ``solver_choice`` in ``info``), the progress line says what was chosen."""
+    from lmicoop import progress
+
+    progress.set_quiet(False)
+    try:
+        b = certify_max_delay(ex1, method="jensen", h_max=5.0, progress=True)
+    finally:
+        progress.set_quiet(None)
+    assert "solver_choice" not in b.info
+    assert {s["solver"] for s in b.steps if s.get("status") != "lifted"} == {"CLARABEL"}
+    assert "solver auto -> clarabel (largest LMI 4 rows < 36)" in capsys.readouterr().err

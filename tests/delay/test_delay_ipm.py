@@ -15,15 +15,11 @@ pytest.importorskip("cvxopt")  # the optional extra lmicoop[ipm]
 
 
 @pytest.fixture(scope="module")
-def ex1():
-    return DelaySystem([[-2.0, 0.0], [0.0, -0.9]], [[[-1.0, 0.0], [-1.0, -1.0]]], name="Ex1")
-
-
-@pytest.fixture(scope="module")
 def two_delays():
-    return DelaySystem([[-2.0, 0.5], [0.0, -1.0]], [[[-0.5, 0.0], [0.2, -0.3]],
-                                                     [[-0.4, 0.1], [0.0, -0.2]]],
-                       ratios=[1.0, 0.5], h_min=0.2, name="two delays")
+    """Two delays (ratios 1, 1/2), h_min = 0.2 for the time-varying programs (Ex1 is the
+    session fixture of conftest)."""
+    A1, A2 = [[-0.5, 0.0], [0.2, -0.3]], [[-0.4, 0.1], [0.0, -0.2]]
+    return DelaySystem([[-2.0, 0.5], [0.0, -1.0]], [A1, A2], ratios=[1.0, 0.5], h_min=0.2)
 
 
 PROGRAMS = [("constant", None, "jensen", 0.8), ("constant", None, "wirtinger", 0.8),

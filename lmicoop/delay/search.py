@@ -344,6 +344,18 @@ def certify_max_delay(
         the next probe by a Newton step on the solver's margin
         (:mod:`lmicoop.delay.gevp`; measured 5-9 solves instead of 8-15).  ``False``: the
         plain bracketing search.  Either way only re-checked points are reported.
+    solver : {"auto", "clarabel", "ipm"}
+        What proposes the points: ``"clarabel"`` (cvxpy; Clarabel, then SCS), ``"ipm"``
+        (:mod:`lmicoop.delay.ipm`: CVXOPT's interior-point method with a KKT solver that
+        forms the normal equations from the LMIs' Kronecker structure; measured 9-10x
+        faster than Clarabel on one solve of the 72-row Jensen LMI of a dense 12-state
+        5-delay system, 6x on its whole search; optional extra ``lmicoop[ipm]``) or
+        ``"auto"``: ``"ipm"`` from :data:`lmicoop.delay.solve.AUTO_IPM_ROWS` rows of the
+        largest LMI on, or where only its memory fits
+        (:func:`lmicoop.delay.solve.choose_solver`).  The choice is printed as a progress
+        line and, unless it is the default's Clarabel, kept in ``info["solver_choice"]``;
+        each step's ``solver`` is in ``steps``.  Either way the rigorous check decides
+        every point.
 
     Returns
     -------

@@ -175,7 +175,8 @@ def _memory_guard(prog: _Program, solvers) -> None:
         big = max(lmi.size for lmi in prog.lmis)
         raise SolverError(
             f"the LK program has a {big}-row LMI: an interior-point solve would need about "
-            f"{need / 2**30:.1f} GB (limit {MEMORY_LIMIT / 2**30:.1f} GB); refused. Use a "
+            f"{need / 2**30:.1f} GB (limit {MEMORY_LIMIT / 2**30:.1f} GB); refused. Use "
+            "solver='ipm' (lmicoop.delay.ipm: normal equations, ~8 m^2 bytes), a "
             "lower Bessel-Legendre order or method='jensen', the decoupled path "
             "(lmicoop.delay.decouple) or the structured first-order path "
             "(lmicoop.delay.structured)")

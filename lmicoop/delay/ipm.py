@@ -275,26 +275,49 @@ class CvxoptKktSolver:
         names = list(gr)
         SA = {v: [S @ A.T for _c, A, _B in gr[v]] for v in names}
         SB = {v: [S @ B.T for _c, _A, B in gr[v]] for v in names}
+        # every K of the cone from three products: rows/columns of term t at ra[t], cb[t]
+        flat = [(v, ct, A, B) for v in names for ct, A, B in gr[v]]
+        ra = np.cumsum([0] + [A.shape[0] for _v, _c, A, _B in flat])
+        cb = np.cumsum([0] + [B.shape[0] for _v, _c, _A, B in flat])
+        Acat = np.vstack([A for _v, _c, A, _B in flat])
+        Bcat = np.vstack([B for _v, _c, _A, B in flat])
+        SAc, SBc = S @ Acat.T, S @ Bcat.T
+        BA, AA, BB = Bcat @ SAc, Acat @ SAc, Bcat @ SBc
+        ids: dict = {}
+        for t, (v, _c, _A, _B) in enumerate(flat):
+            ids.setdefault(v, []).append(t)
+        wt = np.array([ct for _v, ct, _A, _B in flat])
         for i, v in enumerate(names):
-            off, k, r, c, _s, R, _a, _b = self.vars[v]
+            off, k, r, c, _s, _R, _a, _b = self.vars[v]
             for v2 in names[i:]:
-                off2, k2, r2, c2, _s2, R2, _a2, _b2 = self.vars[v2]
-                w1 = np.array([ct for ct, _A, _B in gr[v]])
-                w2 = np.array([ct for ct, _A, _B in gr[v2]])
+                off2, k2, r2, c2, _s2, _R2, _a2, _b2 = self.vars[v2]
                 if r * c * r2 * c2 > KRON_MAX:
                     self._add_gathered(H, v, v2, gr, SA, SB)
                     continue
-                K1 = np.stack([np.stack([B @ sa for sa in SA[v2]]) for _c, _A, B in gr[v]])
-                K2 = np.stack([np.stack([B2 @ sa for sa in SA[v]]) for _c, _A, B2 in gr[v2]])
-                K3 = np.stack([np.stack([B @ sb for sb in SB[v2]]) for _c, _A, B in gr[v]])
-                K4 = np.stack([np.stack([A2 @ sa for sa in SA[v]]) for _c, A2, _B in gr[v2]])
-                w = w1[:, None, None, None] * w2[None, :, None, None]
-                H4 = (np.einsum("yxea,xybc->abce", K2, K1 * w, optimize=True)
-                      + np.einsum("yxca,xybe->abce", K4, K3 * w, optimize=True))
-                blk = 0.5 * (R.T @ (H4.reshape(r * c, r2 * c2) @ R2))
+                X, Y = ids[v], ids[v2]
+                w = np.array([wt[x] * wt[y] for x in X for y in Y])[:, None]
+                # rows (x, y): K2 = B_y S A_x^T [e, a], K1 = B_x S A_y^T [b, c'],
+                # K4 = A_y S A_x^T [c', a], K3 = B_x S B_y^T [b, e]
+                P2 = np.stack([BA[cb[y]:cb[y + 1], ra[x]:ra[x + 1]].ravel() for x in X for y in Y])
+                P1 = np.stack([BA[cb[x]:cb[x + 1], ra[y]:ra[y + 1]].ravel() for x in X for y in Y])
+                P4 = np.stack([AA[ra[y]:ra[y + 1], ra[x]:ra[x + 1]].ravel() for x in X for y in Y])
+                P3 = np.stack([BB[cb[x]:cb[x + 1], cb[y]:cb[y + 1]].ravel() for x in X for y in Y])
+                T1 = (P2.T @ (w * P1)).reshape(c2, r, c, r2).transpose(1, 2, 3, 0)
+                T2 = (P4.T @ (w * P3)).reshape(r2, r, c, c2).transpose(1, 2, 0, 3)
+                H4 = (T1 + T2).reshape(r * c, r2 * c2)
+                blk = 0.5 * self._reduce(self._reduce(H4, v).T, v2).T
                 H[off:off + k, off2:off2 + k2] += blk
                 if v2 != v:
                     H[off2:off2 + k2, off:off + k] += blk.T
+
+    def _reduce(self, M: np.ndarray, v) -> np.ndarray:
+        """``R_v^T M`` (rows: entries of ``v`` -> its unknowns) by index gathers."""
+        _o, _k, r, c, symm, _R, a, b = self.vars[v]
+        if not symm:
+            return M
+        out = M[a * c + b] + M[b * c + a]
+        out[a == b] *= 0.5
+        return out
 
     def _add_gathered(self, H, v, v2, gr, SA, SB) -> None:
         """Add the block of ``H`` of the unknowns of ``v`` and ``v2``, gathered entrywise.

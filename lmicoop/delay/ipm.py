@@ -194,14 +194,13 @@ class CvxoptKktSolver:
 
     # -- the KKT solver ----------------------------------------------------------------
 
-    def _kktsolver(self, gf: float, Gs: list):
+    def _kktsolver(self, gf: float, Gs: list, GT: list):
         groups = []  # per cone: {var: [(coef g^q, A, B)]}
         for cone in self.cones:
             gr: dict = {}
             for var, coef, q, A, B in cone.terms:
                 gr.setdefault(var, []).append((coef * gf**q, A, B))
             groups.append(gr)
-        GT = [G.T.tocsr() for G in Gs]
         nt = self.nt
         sizes = [c.size for c in self.cones]
         stats = self.stats
@@ -361,16 +360,18 @@ class CvxoptKktSolver:
         t0 = time.perf_counter()
         self.stats = {}
         Gs = self._G_at(gf)
-        Gall = sp.vstack([sp.csr_matrix(self.G_lin)] + Gs, format="coo")
+        GT = [G.T.tocsr() for G in Gs]
+        Gall = sp.vstack([sp.csr_matrix(self.G_lin)] + Gs, format="csr")
+        GallT = sp.hstack([sp.csr_matrix(self.G_lin.T)] + GT, format="csr")
         h = np.zeros(Gall.shape[0])
         h[:2] = self.h_lin
         c = np.zeros(self.nx)
         c[self.nt] = -1.0
-        Gf = _operator(Gall.tocsr(), [cone.size for cone in self.cones])
+        Gf = _operator(Gall, GallT, [cone.size for cone in self.cones])
         dims = {"l": 2, "q": [], "s": [cone.size for cone in self.cones]}
         try:
             sol = solvers.conelp(matrix(c), Gf, matrix(h), dims,
-                                 kktsolver=self._kktsolver(gf, Gs), options=dict(OPTIONS))
+                                 kktsolver=self._kktsolver(gf, Gs, GT), options=dict(OPTIONS))
         except (ArithmeticError, ValueError) as exc:
             dt = time.perf_counter() - t0
             attempt = {"solver": NAME, "status": f"error: {exc}", "time_s": round(dt, 4)}
@@ -415,14 +416,14 @@ class CvxoptKktSolver:
         return s
 
 
-def _operator(G, sizes: list):
-    """``G`` as the function CVXOPT calls (``v := alpha G u + beta v``, or with ``G'``).
+def _operator(G, GT, sizes: list):
+    """``G`` (csr, with its transpose ``GT``) as the function CVXOPT calls (``v := alpha G u
+    + beta v``, or with ``G'``).
 
     Passed as a function, not a ``spmatrix`` (building one of two million entries takes
     ~10 s).  ``G'`` reads each ``'s'`` block of ``u`` from its lower triangle (CVXOPT's
     unpacked ``'L'`` storage), as :func:`cvxopt.misc.sgemv` does.
     """
-    GT = G.T.tocsr()
     idx = [np.arange(2)]
     off = 2
     for d in sizes:

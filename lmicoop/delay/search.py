@@ -347,9 +347,9 @@ def certify_max_delay(
     solver : {"auto", "clarabel", "ipm"}
         What proposes the points: ``"clarabel"`` (cvxpy; Clarabel, then SCS), ``"ipm"``
         (:mod:`lmicoop.delay.ipm`: CVXOPT's interior-point method with a KKT solver that
-        forms the normal equations from the LMIs' Kronecker structure; measured 9-10x
+        forms the normal equations from the LMIs' Kronecker structure; measured 8.5-10x
         faster than Clarabel on one solve of the 72-row Jensen LMI of a dense 12-state
-        5-delay system, 6-9.5x on its whole search; optional extra ``lmicoop[ipm]``) or
+        5-delay system, 6-15x on its whole search; optional extra ``lmicoop[ipm]``) or
         ``"auto"``: ``"ipm"`` from :data:`lmicoop.delay.solve.AUTO_IPM_ROWS` rows of the
         largest LMI on, or where only its memory fits
         (:func:`lmicoop.delay.solve.choose_solver`).  The choice is printed as a progress

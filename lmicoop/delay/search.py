@@ -24,7 +24,7 @@ from .cost import TIME_BUDGET, choose_spec
 from .gevp import affine_power, lift_search, make_lift
 from .lk import _program_for, _spec
 from .progress import Progress
-from .solve import _margin_for, _SolverCache, _test_point
+from .solve import _margin_for, _SolverCache, _test_point, check_solver, choose_solver
 from .systems import DelaySystem
 
 __all__ = ["certify_max_delay", "certify_max_gain", "certify_delay"]
@@ -281,6 +281,7 @@ def certify_max_delay(
     time_budget: float | None = None,
     progress: bool | None = None,
     lift: bool = True,
+    solver: str = "auto",
     **unknown,
 ) -> DelayBound:
     """Largest verified delay scale ``h`` of a Lyapunov–Krasovskii LMI.
@@ -343,6 +344,18 @@ def certify_max_delay(
         the next probe by a Newton step on the solver's margin
         (:mod:`lmicoop.delay.gevp`; measured 5-9 solves instead of 8-15).  ``False``: the
         plain bracketing search.  Either way only re-checked points are reported.
+    solver : {"auto", "clarabel", "ipm"}
+        What proposes the points: ``"clarabel"`` (cvxpy; Clarabel, then SCS), ``"ipm"``
+        (:mod:`lmicoop.delay.ipm`: CVXOPT's interior-point method with a KKT solver that
+        forms the normal equations from the LMIs' Kronecker structure; measured 8.5-10x
+        faster than Clarabel on one solve of the 72-row Jensen LMI of a dense 12-state
+        5-delay system, 6-15x on its whole search; optional extra ``lmicoop[ipm]``) or
+        ``"auto"``: ``"ipm"`` from :data:`lmicoop.delay.solve.AUTO_IPM_ROWS` rows of the
+        largest LMI on, or where only its memory fits
+        (:func:`lmicoop.delay.solve.choose_solver`).  The choice is printed as a progress
+        line and, unless it is the default's Clarabel, kept in ``info["solver_choice"]``;
+        each step's ``solver`` is in ``steps``.  Either way the rigorous check decides
+        every point.
 
     Returns
     -------
@@ -369,6 +382,7 @@ def certify_max_delay(
     4.47
     """
     check_options(unknown, (), where="certify_max_delay")
+    check_solver(solver)
     if not isinstance(system, DelaySystem):
         raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
     t0 = time.perf_counter()
@@ -397,7 +411,8 @@ def certify_max_delay(
         h_max, exact_top = _default_h_max(system)
     h_max, h_lo, explicit_lo = search_ends(h_max, h_lo, floor)
     log: list = []
-    cache = _SolverCache(parametrized=True)
+    cache = _SolverCache(parametrized=True, solver=solver)
+    _solver_choice(_program_for(system, h_lo, spec), solver, prog, info)
 
     def test(h):
         out = _test_point(lambda: _program_for(system, h, spec), m, log, h, "h", cache)
@@ -418,6 +433,18 @@ def certify_max_delay(
     out = _make_bound("h", bis.best, bis, log, spec, m, t0, system, search=search, info=info)
     prog(f"certified h = {out.value} ({len(log)} points)")
     return out
+
+
+def _solver_choice(program, solver: str, prog, info: dict) -> None:
+    """Print which backend proposes the points; record it (``info["solver_choice"]``)
+    unless it is the default's Clarabel (results and certificates as before there)."""
+    parts = program.parts or [(None, program)]
+    chosen = [choose_solver(part, solver) for _idx, part in parts]
+    names = "+".join(sorted({c for c, _why in chosen}))
+    big = max(range(len(parts)), key=lambda i: max(lmi.size for lmi in parts[i][1].lmis))
+    if solver != "auto" or names != "clarabel":
+        info["solver_choice"] = {"given": solver, "chosen": names, "reason": chosen[big][1]}
+    prog(f"solver {solver} -> {names} ({chosen[big][1]})")
 
 
 def _report(prog, entry: dict, x: float, what: str = "h") -> None:

@@ -25,13 +25,23 @@ from __future__ import annotations
 from .lk import _program_for, _spec
 from .systems import DelaySystem
 
-__all__ = ["estimate_cost", "choose_spec", "TIME_BUDGET", "MEMORY_BUDGET"]
+__all__ = ["estimate_cost", "estimate_decoupled_cost", "choose_spec", "TIME_BUDGET",
+           "MEMORY_BUDGET"]
 
 #: seconds per unknown^3 and per (cone size)^3 of one interior-point solve (see module doc)
 C_UNKNOWNS = 1.6e-8
 C_CONES = 4.8e-10
 #: solves of a typical bracketing search at rtol 1e-3 (4-13 measured)
 POINTS = 8
+#: the decoupled path (:func:`estimate_decoupled_cost`): blocks searched, fraction of the
+#: other blocks solved in the final pass, seconds per block exact margin and fixed, seconds per
+#: row of the network LMIs in the fast-mode check (measured on the identical ring networks of
+#: ``bench/bench_delay_scale.py``, N = 10-100, load ~8: 7.2 s for 560 rows, 31.6 s for 2800)
+CRITICAL = 2
+REUSE_SOLVES = 0.3
+C_BLOCK_MARGIN = 0.05
+MARGIN_FIXED = 0.5
+C_CHECK_ROW = 0.012
 #: bytes per KKT entry times fill (factor and copies)
 MEMORY_FILL = 3.0
 #: default budgets of the automatic choice: seconds of a whole search, bytes
@@ -59,8 +69,9 @@ def estimate_cost(system: DelaySystem, spec: dict) -> dict:
     h = system.h_min + 1.0 if spec["variation"] != "constant" else 1.0
     prog = _program_for(system, h, spec)
     parts = prog.parts or [(list(range(prog.n)), prog)]
-    solve_s, mem, unknowns, largest, nlmi = 0.0, 0.0, 0, 0, 0
+    solve_s, mem, unknowns, largest, nlmi, rows = 0.0, 0.0, 0, 0, 0, 0
     for _idx, part in parts:
+        rows += sum(lmi.size for lmi in part.lmis)
         m = 1 + sum(r * (r + 1) // 2 if symm else r * c
                     for r, c, symm in part.variables.values())
         sizes = [lmi.size * (lmi.size + 1) // 2 for lmi in part.lmis]
@@ -70,35 +81,94 @@ def estimate_cost(system: DelaySystem, spec: dict) -> dict:
         largest = max([largest] + [lmi.size for lmi in part.lmis])
         nlmi = max(nlmi, len(part.lmis))
     return {"method": _label(spec), "parts": len(parts), "unknowns": unknowns,
-            "largest_lmi": largest, "lmis": nlmi, "solve_s": solve_s,
+            "largest_lmi": largest, "lmis": nlmi, "rows": rows, "solve_s": solve_s,
             "search_s": POINTS * solve_s, "memory_bytes": mem}
 
 
+def estimate_decoupled_cost(system: DelaySystem, decoupling, spec: dict) -> dict:
+    """Estimated cost of :func:`~lmicoop.delay.decouple.certify_max_delay_decoupled`.
+
+    The blocks of ``decoupling`` (an :class:`~lmicoop.delay.decouple.AgentDecoupling`) are
+    estimated by :func:`estimate_cost` (one per block size); the search solves the
+    ``CRITICAL`` dearest blocks at ``POINTS`` points, the final pass solves a fraction
+    ``REUSE_SOLVES`` of the other blocks once (the rest take a neighbour's matrices), the
+    blocks' exact margins cost ``C_BLOCK_MARGIN`` each, and the certificate's fast-mode check
+    of the network LMI ``C_CHECK_ROW`` per row (the network LMI has the blocks' rows).
+    Same keys as :func:`estimate_cost` plus ``path="decoupled"``, ``blocks``, ``agents``.
+    """
+    sz = decoupling.transformed(system)
+    blocks = decoupling.z_blocks()
+    per_size: dict = {}
+    for b in blocks:
+        if len(b) not in per_size:
+            per_size[len(b)] = estimate_cost(sz.subsystem(b), spec)
+    ests = [per_size[len(b)] for b in blocks]
+    solves = sorted((e["solve_s"] for e in ests), reverse=True)
+    rows = sum(e["rows"] for e in ests)
+    search = (POINTS * sum(solves[:CRITICAL]) + REUSE_SOLVES * sum(solves[CRITICAL:])
+              + MARGIN_FIXED + C_BLOCK_MARGIN * len(blocks) + C_CHECK_ROW * rows)
+    big = max(ests, key=lambda e: e["solve_s"])
+    return {"method": _label(spec), "path": "decoupled", "agents": decoupling.N,
+            "blocks": len(blocks), "parts": sum(e["parts"] for e in ests),
+            "unknowns": big["unknowns"], "largest_lmi": big["largest_lmi"],
+            "lmis": big["lmis"], "rows": rows, "solve_s": sum(solves),
+            "search_s": search, "memory_bytes": big["memory_bytes"]}
+
+
 def choose_spec(system: DelaySystem, variation, rate, *, time_budget: float = TIME_BUDGET,
-                memory_budget: float = MEMORY_BUDGET) -> tuple[dict, dict]:
+                memory_budget: float = MEMORY_BUDGET,
+                decoupling=None) -> tuple[dict, dict]:
     """``method="auto"``: the tightest LK method whose estimated search fits the budgets.
 
-    Returns ``(spec, info)``; ``info`` = ``{"chosen", "reason", "candidates": [estimates]}``.
+    With ``decoupling`` (an :class:`~lmicoop.delay.decouple.AgentDecoupling` of ``system``)
+    every method is also estimated on the decoupled path (:func:`estimate_decoupled_cost`);
+    for the tightest method that fits on either path the cheaper path is taken.  When
+    nothing fits, the cheapest candidate (either path).  The methods are estimated
+    cheapest first and a path is not estimated for a tighter method once a cheaper one
+    does not fit on it (``candidates`` lists the estimated ones).
+
+    Returns ``(spec, info)``; ``info`` = ``{"chosen", "path", "reason", "candidates":
+    [estimates]}`` (``path``: ``"monolithic"`` or ``"decoupled"``; ``chosen`` names the
+    decoupled path as ``"decoupled <method>"``).
     """
     kind = "constant" if _spec(variation, rate, "jensen", None)["variation"] == "constant" \
         else "varying"
-    cands = []
-    for method, order in CANDIDATES[kind]:
+
+    def fits(c):
+        return c["search_s"] <= time_budget and c["memory_bytes"] <= memory_budget
+
+    # cheapest method first: a path whose cheaper method does not fit is not built for the
+    # tighter (larger) ones (building a program at hundreds of states takes seconds)
+    cands, live = [], {"monolithic": True, "decoupled": decoupling is not None}
+    for method, order in reversed(CANDIDATES[kind]):
         spec = _spec(variation, rate, method, order)
-        cands.append((spec, estimate_cost(system, spec)))
-    fits = [(s, c) for s, c in cands
-            if c["search_s"] <= time_budget and c["memory_bytes"] <= memory_budget]
-    if fits:
-        spec, est = fits[0]
+        opts = []
+        if live["monolithic"]:
+            opts.append((spec, {**estimate_cost(system, spec), "path": "monolithic"}))
+        if live["decoupled"]:
+            opts.append((spec, estimate_decoupled_cost(system, decoupling, spec)))
+        for _s, c in opts:
+            live[c["path"]] = fits(c)
+        cands.insert(0, opts)
+
+    fitting = [[sc for sc in opts if fits(sc[1])] for opts in cands if opts]
+    first = next((f for f in fitting if f), None)
+    if first:
+        spec, est = min(first, key=lambda sc: sc[1]["search_s"])
         reason = (f"tightest method whose estimated search ({est['search_s']:.3g} s, "
                   f"{est['memory_bytes'] / 1e9:.2g} GB) fits the budget ({time_budget:g} s, "
                   f"{memory_budget / 1e9:g} GB)")
     else:
-        spec, est = min(cands, key=lambda sc: sc[1]["search_s"])
+        spec, est = min((sc for opts in cands for sc in opts),
+                        key=lambda sc: sc[1]["search_s"])
         reason = (f"no method fits the budget ({time_budget:g} s, {memory_budget / 1e9:g} GB); "
                   f"the cheapest is used (estimated {est['search_s']:.3g} s, "
                   f"{est['memory_bytes'] / 1e9:.2g} GB)")
-    info = {"chosen": est["method"], "reason": reason,
+    if est["path"] == "decoupled":
+        reason += (f"; the network decouples exactly ({est['agents']} agents, "
+                   f"{est['blocks']} blocks): lmicoop.delay.decouple")
+    chosen = ("decoupled " if est["path"] == "decoupled" else "") + est["method"]
+    info = {"chosen": chosen, "path": est["path"], "reason": reason,
             "candidates": [{k: (round(v, 4) if isinstance(v, float) else v)
-                            for k, v in c.items()} for _s, c in cands]}
+                            for k, v in c.items()} for opts in cands for _s, c in opts]}
     return spec, info

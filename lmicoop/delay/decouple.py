@@ -64,7 +64,7 @@ from .solve import (
 from .systems import DelaySystem
 
 __all__ = ["AgentDecoupling", "agent_decoupling", "certify_max_delay_decoupled",
-           "decoupled_delay_margin"]
+           "decoupled_delay_margin", "detect_decoupling"]
 
 #: Largest off-block entry of the transformed data (relative to the data norm) accepted as
 #: rounding; above it the system is refused as not exactly decoupled.
@@ -206,6 +206,60 @@ def agent_decoupling(system: DelaySystem, q: int, *, tol: float = DECOUPLING_TOL
     return replace(dec, residual=worst)
 
 
+#: largest ``n`` for which :func:`detect_decoupling` tries every divisor ``q`` (above it only
+#: the ``meta["states_per_agent"]`` hint); smallest ``N`` it reports
+DETECT_MAX_STATES = 2000
+DETECT_MIN_AGENTS = 2
+
+
+def _slices_commute(mats: list, q: int, rng) -> bool:
+    """Cheap pre-test: two random combinations of the ``N x N`` agent slices commute (true
+    for the Kronecker data ``sum C (x) B`` of identical agents on a common delay, whose slices
+    are polynomials in the Laplacian; a non-commutative algebra that still splits into real
+    2x2 blocks is not looked for)."""
+    N = mats[0].shape[0] // q
+    # M[r::q, c::q] for every (r, c) at once: M.reshape(N, q, N, q)[:, r, :, c]
+    stack = np.stack([M.reshape(N, q, N, q) for M in mats])  # (K, N, q, N, q)
+    if not np.any(stack):
+        return False
+    G1, G2 = (np.einsum("kirjc,krc->ij", stack, rng.standard_normal((len(mats), q, q)))
+              for _ in range(2))
+    c = G1 @ G2 - G2 @ G1
+    return float(np.abs(c).max()) <= 1e-9 * max(1.0, float(np.abs(G1).max() *
+                                                           np.abs(G2).max()))
+
+
+def detect_decoupling(system: DelaySystem) -> AgentDecoupling | None:
+    """The exact agent decoupling of ``system``, found from its matrices alone, or ``None``.
+
+    Used by ``method="auto"`` (:func:`lmicoop.delay.certify_max_delay`).  Tries ``q =
+    system.meta["states_per_agent"]`` (set by :func:`~lmicoop.delay.observer_error_system`
+    and :class:`~lmicoop.delay.DelayNetwork`) first, then every divisor ``q`` of ``n`` with at
+    least :data:`DETECT_MIN_AGENTS` agents, smallest ``q`` first (the finest split): a
+    divisor whose agent slices do not commute (:func:`_slices_commute`, two ``N x N``
+    products) is skipped, the others go through :func:`agent_decoupling` (which decides).
+    A floating-point search for the structure ``A_k = sum C_km (x) B_km``; nothing found
+    here is trusted by a certificate (the decoupled certificate proves the network's LMI).
+    """
+    n = system.n
+    hint = system.meta.get("states_per_agent")
+    qs = []
+    if isinstance(hint, int | np.integer) and hint >= 1 and n % int(hint) == 0:
+        qs.append(int(hint))
+    if n <= DETECT_MAX_STATES:
+        qs += [q for q in range(1, n // DETECT_MIN_AGENTS + 1) if n % q == 0 and q not in qs]
+    mats = [system.A0, *system.Ad]
+    rng = np.random.default_rng(1)
+    for q in qs:
+        if n // q < DETECT_MIN_AGENTS or not _slices_commute(mats, q, rng):
+            continue
+        try:
+            return agent_decoupling(system, q)
+        except (AssumptionError, np.linalg.LinAlgError):
+            continue
+    return None
+
+
 def decoupled_delay_margin(system: DelaySystem, q: int, *,
                            decoupling: AgentDecoupling | None = None) -> tuple[float, list]:
     """Exact constant-delay margin of a decoupled network: the smallest margin of its blocks.
@@ -283,6 +337,7 @@ def certify_max_delay_decoupled(
     critical: int = 2,
     verify_mode: str = "auto",
     block_margins: list | None = None,
+    info: dict | None = None,
     **search,
 ) -> DelayBound:
     """Largest verified delay scale ``h`` of a network that decouples exactly.
@@ -319,6 +374,9 @@ def certify_max_delay_decoupled(
         The second value of :func:`decoupled_delay_margin` for this ``decoupling`` (saves
         recomputing the blocks' exact margins; they only order the blocks and set the
         default ``h_max``, they never enter the certificate).
+    info : dict, optional
+        Recorded in the result's ``info`` and the certificate's ``problem["info"]`` (the
+        ``method="auto"`` choice of :func:`lmicoop.delay.certify_max_delay`).
 
     Returns
     -------
@@ -414,7 +472,7 @@ def certify_max_delay_decoupled(
     net = None if best is None else _network_constraints(system, dec, best, spec, m, parts,
                                                            points)
     if net is None:
-        return _uncertified(system, spec, bis, log, m, t0)
+        return _uncertified(system, spec, bis, log, m, t0, info)
     prog, cons, data, zdata = net
     statement = (
         prog.statement.split(". (The system decouples")[0]
@@ -447,6 +505,7 @@ def certify_max_delay_decoupled(
         "blocks": [{"z": list(map(int, idx)), "exact_margin": _jsonable(hm)}
                    for idx, _s, hm in parts],
         "steps": _jsonable(list(log)),
+        "info": _jsonable(dict(info or {})),
         "note": ("the LMIs are the network's own (data A0, A1, ...); the decision matrices "
                  "enter as (I (x) W (x) I_q)^T X_z (I (x) W (x) I_q); W is not trusted: any "
                  "W, X_z for which the network LMIs hold certify the claim"),
@@ -475,8 +534,9 @@ def certify_max_delay_decoupled(
     log.append({"h": best, "network_check": "proved" if rep.ok else "failed",
                 "check_s": round(time.perf_counter() - tc, 3), "mode": verify_mode})
     if not rep.ok:  # the blocks held but the network LMI (through W) is not proved
-        return _uncertified(system, spec, bis, log, m, t0)
-    return replace(bound, certificate=cert, steps=tuple(log), time_s=time.perf_counter() - t0)
+        return _uncertified(system, spec, bis, log, m, t0, info)
+    return replace(bound, certificate=cert, steps=tuple(log), time_s=time.perf_counter() - t0,
+                   info=dict(info or {}))
 
 
 def _neighbour_chain(parts, dec) -> list[int]:
@@ -510,12 +570,12 @@ def _fast_proof(prog, values, m) -> bool:
     return True
 
 
-def _uncertified(system, spec, bis, log, m, t0) -> DelayBound:
+def _uncertified(system, spec, bis, log, m, t0, info=None) -> DelayBound:
     return DelayBound(parameter="h", value=None, h=None, gain=None,
                       variation=spec["variation"], rate=spec["rate"], method=spec["method"],
                       order=spec["order"], delays={}, bracket=tuple(bis.bracket),
                       steps=tuple(log), margin=m, time_s=time.perf_counter() - t0,
-                      system_name=system.name)
+                      system_name=system.name, info=dict(info or {}))
 
 
 def _network_constraints(system, dec, h, spec, m, parts, points):

@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 
 from .. import sdp
-from ..errors import AssumptionError, InputValueError, LmicoopError
+from ..errors import AssumptionError, InputValueError, LmicoopError, SolverError
 from ..validation import Option, check_options, check_scalar, parse_options
 from .bound import DelayBound, _make_bound
 from .cost import TIME_BUDGET, choose_spec
@@ -185,17 +185,52 @@ def _sweep(system, variation, h_max, h_lo, prog, info):
     return replace(b, info={**b.info, **info})
 
 
-def _method_spec(system, variation, rate, method, order, time_budget, prog, info):
-    """The LK spec; ``method="auto"`` (no order) chooses by estimated cost and says so."""
+def _budget(time_budget) -> float:
+    return TIME_BUDGET if time_budget is None else check_scalar(
+        time_budget, name="time_budget", low=0.0, strict_low=True)
+
+
+def _method_spec(system, variation, rate, method, order, time_budget, prog, info,
+                 decoupling=None):
+    """The LK spec; ``method="auto"`` (no order) chooses by estimated cost and says so
+    (``info["method_choice"]``, ``info["method"]``, a progress line)."""
     if method == "auto" and order is None:
-        spec, choice = choose_spec(system, variation, rate,
-                                   time_budget=TIME_BUDGET if time_budget is None else
-                                   check_scalar(time_budget, name="time_budget", low=0.0,
-                                                strict_low=True))
+        spec, choice = choose_spec(system, variation, rate, time_budget=_budget(time_budget),
+                                   decoupling=decoupling)
         info["method_choice"] = choice
+        info["method"] = choice["chosen"]
         prog(f"method auto -> {choice['chosen']} ({choice['reason']})")
         return spec
     return _spec(variation, rate, method, order)
+
+
+def _decoupled(system, dec, spec, h_max, h_lo, rtol, max_steps, margin, prog, info):
+    """``method="auto"`` chose the exact decoupling: the network's own LMI, certified blockwise
+    (:func:`lmicoop.delay.decouple.certify_max_delay_decoupled`, checked in rigorous fast
+    mode)."""
+    from .decouple import certify_max_delay_decoupled
+
+    out = certify_max_delay_decoupled(
+        system, dec.q, decoupling=dec, verify_mode="fast", info=info,
+        variation=spec["variation"], rate=spec["rate"], method=spec["method"],
+        order=spec["order"], h_max=h_max, h_lo=h_lo, rtol=rtol, max_steps=max_steps,
+        margin=margin)
+    prog(f"certified h = {out.value} ({dec.N} agents of {dec.q} states decoupled, "
+         f"{len(out.steps)} steps)")
+    return out
+
+
+def _refuse_over_budget(system, choice: dict, budget: float) -> None:
+    """``method="auto"`` on time-varying delays when even the cheapest LK solve exceeds the
+    budget: a one-line refusal naming the options instead of an hour-long run."""
+    est = min(choice["candidates"], key=lambda c: c["solve_s"])
+    raise SolverError(
+        f"{system.name}: no LK method for time-varying delays fits the time budget "
+        f"({budget:g} s): the cheapest ({est['method']}, {est['parts']} part(s), LMI order "
+        f"{est['largest_lmi']}) needs ~{est['solve_s']:.3g} s per solve (estimate); options: "
+        f"method='{est['method'].split()[0]}' to run it anyway, a larger time_budget=, "
+        "certify_max_delay_structured (agent-block-diagonal, conservative), or "
+        "variation='constant' (the frequency sweep)")
 
 
 #: the search keywords of :func:`certify_max_delay` that the network variants
@@ -376,15 +411,31 @@ def certify_max_delay(
     info: dict = {}
     if method == SWEEP:
         return _sweep(system, variation, h_max, h_lo, prog, info)
-    spec = _method_spec(system, variation, rate, method, order, time_budget, prog, info)
-    if (method == "auto" and order is None and spec["variation"] == "constant" and h_lo is None
-            and info["method_choice"]["reason"].startswith("no method fits")
+    auto = method == "auto" and order is None
+    dec = None
+    if auto:
+        from .decouple import detect_decoupling
+
+        dec = detect_decoupling(system)
+    spec = _method_spec(system, variation, rate, method, order, time_budget, prog, info,
+                        decoupling=dec)
+    over = auto and info["method_choice"]["reason"].startswith("no method fits")
+    if (over and spec["variation"] == "constant" and h_lo is None
             and _delay_free_stable(system)):
         info["method_choice"] = {**info["method_choice"], "chosen": SWEEP, "reason": (
             "no LK method fits the budget; constant delays: the frequency sweep "
             "(lmicoop.delay.sweep, one n x n factorisation per box)")}
+        info["method"] = SWEEP
         prog(f"method auto -> {SWEEP} (no LK method fits the budget)")
         return _sweep(system, variation, h_max, h_lo, prog, info)
+    budget = _budget(time_budget)
+    if over and spec["variation"] != "constant" and min(
+            c["solve_s"] for c in info["method_choice"]["candidates"]) > budget:
+        _refuse_over_budget(system, info["method_choice"], budget)
+    if auto and info["method_choice"]["path"] == "decoupled" and (
+            h_lo is not None or _delay_free_stable(system)
+            or (spec["variation"] != "constant" and system.h_min > 0)):
+        return _decoupled(system, dec, spec, h_max, h_lo, rtol, max_steps, margin, prog, info)
     rtol = _check_rtol(rtol)
     m = _margin_for(system, margin)
     floor = system.h_min if spec["variation"] != "constant" else 0.0
@@ -398,8 +449,14 @@ def certify_max_delay(
     h_max, h_lo, explicit_lo = search_ends(h_max, h_lo, floor)
     log: list = []
     cache = _SolverCache(parametrized=True)
+    # an automatic choice over the budget (time-varying delays): no solve starts after it
+    deadline = t0 + budget if over else None
+    skipped: list = []
 
     def test(h):
+        if deadline is not None and time.perf_counter() > deadline:
+            skipped.append(h)
+            return None, None
         out = _test_point(lambda: _program_for(system, h, spec), m, log, h, "h", cache)
         _report(prog, log[-1], h)
         return out
@@ -415,6 +472,11 @@ def certify_max_delay(
     search = {"h_lo": h_lo, "h_max": h_max, "h_lo_given": explicit_lo, "rtol": rtol,
               "max_steps": max_steps, "h_max_is_exact_margin": exact_top,
               "search": "lift" if lifted else "bracket"}
+    if skipped:
+        info["stopped"] = (f"time budget {budget:g} s reached: {len(skipped)} point(s) not "
+                           "tried; the value is the largest point verified before (the "
+                           "bracket's top is not a failed point)")
+        prog(info["stopped"])
     out = _make_bound("h", bis.best, bis, log, spec, m, t0, system, search=search, info=info)
     prog(f"certified h = {out.value} ({len(log)} points)")
     return out

@@ -335,7 +335,9 @@ def observer_error_system(
     Returns
     -------
     DelaySystem
-        ``meta`` records ``equation="(7.4)"`` and ``groups`` (key -> links).
+        ``meta`` records ``equation="(7.4)"``, ``groups`` (key -> links) and
+        ``states_per_agent`` (the leader's order ``q``; a hint for ``method="auto"``'s
+        exact decoupling, :func:`lmicoop.delay.decouple.detect_decoupling`).
 
     References
     ----------
@@ -405,7 +407,8 @@ def observer_error_system(
         mats,
         ratios=rs,
         name=name or f"{corp.name}: observer error (7.4)",
-        meta={"equation": "(7.4)", "groups": groups, "mu": mu},
+        meta={"equation": "(7.4)", "groups": groups, "mu": mu,
+              "states_per_agent": int(corp.S.shape[0])},
     )
 
 

@@ -220,6 +220,11 @@ def _decoupled(system, dec, spec, h_max, h_lo, rtol, max_steps, margin, prog, in
     return out
 
 
+#: an automatic choice over the budget (time-varying delays) runs, stopping at the budget,
+#: only when the budget affords this many estimated solves; else it refuses
+MIN_SOLVES = 3
+
+
 def _refuse_over_budget(system, choice: dict, budget: float) -> None:
     """``method="auto"`` on time-varying delays when even the cheapest LK solve exceeds the
     budget: a one-line refusal naming the options instead of an hour-long run."""
@@ -227,7 +232,8 @@ def _refuse_over_budget(system, choice: dict, budget: float) -> None:
     raise SolverError(
         f"{system.name}: no LK method for time-varying delays fits the time budget "
         f"({budget:g} s): the cheapest ({est['method']}, {est['parts']} part(s), LMI order "
-        f"{est['largest_lmi']}) needs ~{est['solve_s']:.3g} s per solve (estimate); options: "
+        f"{est['largest_lmi']}) needs ~{est['solve_s']:.3g} s per solve (estimate; "
+        f"{MIN_SOLVES} solves must fit); options: "
         f"method='{est['method'].split()[0]}' to run it anyway, a larger time_budget=, "
         "certify_max_delay_structured (agent-block-diagonal, conservative), or "
         "variation='constant' (the frequency sweep)")
@@ -341,9 +347,16 @@ def certify_max_delay(
         ``"auto"`` (without ``order``): the tightest method whose estimated search fits
         ``time_budget`` (:func:`lmicoop.delay.cost.choose_spec`; constant delays:
         Bessel–Legendre N=2, Wirtinger, Jensen; time-varying: Wirtinger + RCC, Jensen +
-        RCC); when no LK method fits and the delays are constant (delay-free system
-        Hurwitz, no ``h_lo``), the frequency sweep.  The choice and its reason are in
-        ``info["method_choice"]`` and a progress line.  ``"auto"`` with ``order``:
+        RCC), each also on the exact agent decoupling when the system has one
+        (:func:`lmicoop.delay.decouple.detect_decoupling`; the cheaper path is taken, kind
+        ``delay-decoupled-max-h``); constant delays (delay-free system Hurwitz, no
+        ``h_lo``) without decoupling where Bessel–Legendre N=2 does not fit: the frequency
+        sweep.  Time-varying delays where nothing fits: the cheapest method, no solve
+        started after ``time_budget`` (``info["stopped"]``), or a one-line
+        :class:`~lmicoop.errors.SolverError` naming the options when the budget does not
+        afford :data:`MIN_SOLVES` estimated solves.  The choice and its reason are in
+        ``info["method_choice"]``, ``info["method"]`` and a progress line.  ``"auto"`` with
+        ``order``:
         Bessel–Legendre of that order (constant delays).  ``"frequency-sweep"``: constant
         delays only, :func:`lmicoop.delay.sweep.certify_max_delay_sweep` (a
         :class:`~lmicoop.delay.sweep.SweepBound`, kind ``delay-sweep-max-h``: stable for
@@ -420,17 +433,24 @@ def certify_max_delay(
     spec = _method_spec(system, variation, rate, method, order, time_budget, prog, info,
                         decoupling=dec)
     over = auto and info["method_choice"]["reason"].startswith("no method fits")
-    if (over and spec["variation"] == "constant" and h_lo is None
+    # constant delays, one monolithic LMI: when Bessel-Legendre N=2 does not fit, the
+    # frequency sweep (0.999 x exact by construction) beats the Wirtinger / Jensen bound
+    weak = (auto and not over and info["method_choice"]["path"] == "monolithic"
+            and spec["method"] != "bessel-legendre")
+    if ((over or weak) and spec["variation"] == "constant" and h_lo is None
             and _delay_free_stable(system)):
+        why = "no LK method fits the budget" if over else (
+            f"only {info['method_choice']['chosen']} fits the budget (Bessel-Legendre N=2 "
+            "does not)")
         info["method_choice"] = {**info["method_choice"], "chosen": SWEEP, "reason": (
-            "no LK method fits the budget; constant delays: the frequency sweep "
-            "(lmicoop.delay.sweep, one n x n factorisation per box)")}
+            f"{why}; constant delays: the frequency sweep "
+            "(lmicoop.delay.sweep, one n x n factorisation per box, 0.999 x exact)")}
         info["method"] = SWEEP
-        prog(f"method auto -> {SWEEP} (no LK method fits the budget)")
+        prog(f"method auto -> {SWEEP} ({why})")
         return _sweep(system, variation, h_max, h_lo, prog, info)
     budget = _budget(time_budget)
     if over and spec["variation"] != "constant" and min(
-            c["solve_s"] for c in info["method_choice"]["candidates"]) > budget:
+            c["solve_s"] for c in info["method_choice"]["candidates"]) > budget / MIN_SOLVES:
         _refuse_over_budget(system, info["method_choice"], budget)
     if auto and info["method_choice"]["path"] == "decoupled" and (
             h_lo is not None or _delay_free_stable(system)

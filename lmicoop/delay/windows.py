@@ -23,8 +23,11 @@ program is refused) is also certified as an interval, every constant ``h`` in
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from .. import sdp
 from ..errors import InputValueError, SolverError
@@ -257,12 +260,18 @@ def certify_window(system: DelaySystem, a: float, b: float, *, spec: dict, rtol:
 def default_horizon(system: DelaySystem) -> float:
     """``HORIZON_FACTOR`` x the end of the first stability window (searched up to 100).
 
-    The horizon of the window search doubles from 1 until the first window is closed by a
-    crossing (so the windows are classified only where needed).
+    The horizon of the window search doubles until the first window is closed by a crossing
+    (so the windows are classified only where needed), from ``min(1, 2 / (w_max r_max))``,
+    ``w_max = ||A0|| + sum_k ||A_k||`` (every imaginary root lies below it), ``r_max`` the
+    largest delay ratio: below that scale no delayed term turns by two radians, and the exact
+    analysis of a long horizon on a fast system is what costs (measured on the PIETOOLS
+    spring network n = 10: 141 s from 1, load ~11).
     """
     from .spectrum import stability_windows
 
-    H = 1.0
+    wmax = float(np.linalg.norm(system.A0, 2) + sum(np.linalg.norm(A, 2) for A in system.Ad))
+    rmax = max(system.ratios) if len(system.ratios) else 1.0
+    H = 1.0 if wmax * rmax <= 0 else min(1.0, max(1e-3, 2.0 / (wmax * rmax)))
     while True:
         wins = stability_windows(system, H)
         if wins and wins[0][1] < H:
@@ -298,7 +307,10 @@ def certify_windows(system: DelaySystem, *, h_max: float | None = None, method: 
         Also certify each window as an interval (every constant ``h`` of ``[a + d, b - d]``,
         ``d = interval_backoff x (b - a)``); a window whose cover exceeds the box budget is
         noted, not certified.  ``"auto"`` (default): only the windows whose LK end point falls
-        short of ``target`` x the exact end (or certifies nothing).
+        short of ``target`` x the exact end (or certifies nothing).  With ``method="auto"``,
+        when no LK search fits the time budget (:func:`~lmicoop.delay.cost.choose_spec`), the
+        LK end points are not attempted and every window is certified as an interval
+        (``info["method_choice"]["chosen"] == "interval"``).
 
     Returns
     -------
@@ -315,10 +327,20 @@ def certify_windows(system: DelaySystem, *, h_max: float | None = None, method: 
     horizon = default_horizon(system) if h_max is None else check_scalar(
         h_max, name="h_max", low=0.0, strict_low=True)
     info: dict = {}
+    skip_lk = False
     if method == "auto" and order is None:
         spec, info["method_choice"] = choose_spec(system, "constant", None)
         prog(f"method auto -> {info['method_choice']['chosen']} "
              f"({info['method_choice']['reason']})")
+        # no LK search fits the budget: the interval certificate (one n x n factorisation per
+        # box) is the cheaper answer, so the LK end points are not attempted
+        skip_lk = intervals is not False and info["method_choice"]["reason"].startswith(
+            "no method fits")
+        if skip_lk:
+            info["method_choice"] = {**info["method_choice"], "chosen": "interval", "reason": (
+                "no LK method fits the budget; every window certified as an interval "
+                "(lmicoop.delay.interval, small-gain box test)")}
+            prog("method auto -> interval (no LK method fits the budget)")
     else:
         spec = _spec("constant", None, method, order)
     wins = stability_windows(system, horizon)
@@ -329,6 +351,15 @@ def certify_windows(system: DelaySystem, *, h_max: float | None = None, method: 
         if b >= horizon and b < 100.0:  # cut by the horizon: its end is not a crossing
             prog(f"window ({a:.6g}, {b:.6g}) is cut by the horizon; its end is not exact")
         tw = time.perf_counter()
+        if skip_lk:
+            w = WindowBound(a, b, None, None, None, 0.0, ("LK end points not attempted: no LK "
+                                                          "method fits the time budget",))
+            w = _with_interval(system, w, interval_backoff, prog)
+            w = dataclasses.replace(w, time_s=time.perf_counter() - tw)
+            prog(f"window ({a:.6g}, {b:.6g}): interval "
+                 f"{None if w.interval is None else [w.interval.h_lo, w.interval.h_hi]}")
+            out.append(w)
+            continue
         try:
             w = certify_window(system, a, b, spec=spec, rtol=rtol, target=target,
                                time_budget=time_budget, lower=lower, margin=margin,
@@ -350,8 +381,6 @@ def certify_windows(system: DelaySystem, *, h_max: float | None = None, method: 
 
 def _with_interval(system, w: WindowBound, backoff: float, prog) -> WindowBound:
     """``w`` with every constant ``h`` of its backed-off window certified (or a note)."""
-    import dataclasses
-
     from ..errors import CertificateError
     from .interval import certify_interval
 

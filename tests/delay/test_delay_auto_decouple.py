@@ -91,9 +91,13 @@ def test_heterogeneous_agents_are_not_decoupled():
     spec, info = choose_spec(het, "constant", None, decoupling=detect_decoupling(het))
     assert info["path"] == "monolithic"
     assert {c["path"] for c in info["candidates"]} == {"monolithic"}
+    # only Jensen / Wirtinger fit 3 s on the one 12-state LMI: constant delays take the sweep
     b = dl.certify_max_delay(het, rtol=1e-2, time_budget=3.0)
     assert b.info["method_choice"]["path"] == "monolithic"
-    assert b.certificate is not None and b.certificate.kind == "delay-max-h"
+    assert b.info["method"] == "frequency-sweep"
+    assert "Bessel-Legendre N=2 does not" in b.info["method_choice"]["reason"]
+    assert b.certificate is not None and b.certificate.kind == "delay-sweep-max-h"
+    assert b.value <= dl.exact_delay_margin(het)
 
 
 def test_unaffordable_time_varying_default_refuses_in_one_line():

@@ -66,7 +66,7 @@ from .closed_forms import (
     thesis_example_ch6,
     thesis_example_ch7,
 )
-from .cost import choose_spec, estimate_cost
+from .cost import choose_spec, estimate_cost, estimate_decoupled_cost
 from .crossing import CrossingEnclosure, margin_crossing
 from .decay import (
     DecayRate,
@@ -83,6 +83,7 @@ from .decouple import (
     agent_decoupling,
     certify_max_delay_decoupled,
     decoupled_delay_margin,
+    detect_decoupling,
 )
 from .interval import IntervalStability, certify_interval
 from .lk import METHODS, delay_lmi_program, evaluate_expr
@@ -138,7 +139,8 @@ __all__ = [
     "DelayWindows", "METHODS", "WindowBound", "certify_windows", "choose_spec", "estimate_cost",
     "network_links",
     "AgentDecoupling", "agent_decoupling", "certify_max_delay_decoupled",
-    "certify_max_delay_structured", "decoupled_delay_margin", "exact_delay_margin_sparse",
+    "certify_max_delay_structured", "decoupled_delay_margin", "detect_decoupling",
+    "estimate_decoupled_cost", "exact_delay_margin_sparse",
     "rightmost_roots_sparse", "spectral_abscissa_sparse",
     "SweepBound", "certify_max_delay_sweep", "first_crossing_estimate",
     "ThesisDelayExample", "VARIATIONS", "alpha_lmi", "c0_711", "certify_delay",

@@ -42,6 +42,10 @@ REUSE_SOLVES = 0.3
 C_BLOCK_MARGIN = 0.05
 MARGIN_FIXED = 0.5
 C_CHECK_ROW = 0.012
+#: Wirtinger + RCC (time-varying delays) solves measured above the size model: 6-8 s per
+#: 8-state block of the identical ring networks at load ~10 where the model says 2.2 s
+#: (Bessel-Legendre N=2 on the same blocks: 0.5 s measured, 0.9 s modelled)
+WIRTINGER_RCC_FACTOR = 3.0
 #: bytes per KKT entry times fill (factor and copies)
 MEMORY_FILL = 3.0
 #: default budgets of the automatic choice: seconds of a whole search, bytes
@@ -80,6 +84,8 @@ def estimate_cost(system: DelaySystem, spec: dict) -> dict:
         unknowns = max(unknowns, m)
         largest = max([largest] + [lmi.size for lmi in part.lmis])
         nlmi = max(nlmi, len(part.lmis))
+    if spec["method"] == "wirtinger" and spec["variation"] != "constant":
+        solve_s *= WIRTINGER_RCC_FACTOR
     return {"method": _label(spec), "parts": len(parts), "unknowns": unknowns,
             "largest_lmi": largest, "lmis": nlmi, "rows": rows, "solve_s": solve_s,
             "search_s": POINTS * solve_s, "memory_bytes": mem}

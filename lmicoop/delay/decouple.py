@@ -70,6 +70,9 @@ __all__ = ["AgentDecoupling", "agent_decoupling", "certify_max_delay_decoupled",
 #: rounding; above it the system is refused as not exactly decoupled.
 DECOUPLING_TOL = 1e-9
 
+#: Blocks added to the searched set, one per round, before the search takes every block.
+ACTIVE_SET_ROUNDS = 4
+
 #: Kind of the certificate written by :func:`certify_max_delay_decoupled`.
 KIND = "delay-decoupled-max-h"
 
@@ -345,8 +348,9 @@ def certify_max_delay_decoupled(
     The blocks of :func:`agent_decoupling` are certified with the programs of
     :func:`lmicoop.delay.certify_max_delay` (same methods, same solver-free check of every
     block at every point); the search runs first on the ``critical`` blocks of smallest
-    exact margin, then every block is solved at the bound found (and the search goes on
-    over all blocks if one fails there).  The result is then proved on the **network's**
+    exact margin, then every block is solved at the bound found; a block that fails there
+    joins the searched set and the search goes on below (up to :data:`ACTIVE_SET_ROUNDS`
+    rounds, then over all blocks).  The result is then proved on the **network's**
     LMI (rigorous fast mode, :mod:`lmicoop.verification.sparse_decide`) with the network
     decision matrices ``(I (x) W (x) I_q)^T X_z (I (x) W (x) I_q)``, and the structured
     certificate (kind ``delay-decoupled-max-h``) is verified with ``verify_mode`` before it
@@ -453,6 +457,7 @@ def certify_max_delay_decoupled(
             verdict, point = _test_point(lambda prog=prog: prog, m, log, h, "h")
             log[-1]["block"] = i
             if verdict is not True:
+                failed.append(i)
                 return verdict, None
             points[i] = point
             last[size] = point.values
@@ -460,15 +465,28 @@ def certify_max_delay_decoupled(
 
     everything = list(range(len(parts)))
     first = everything[:max(1, int(critical))]
+    failed: list = []
     bis = _search(lambda h: test_parts(h, first), h_lo, h_max, rtol=rtol,
                   max_steps=max_steps, test_hi=not exact_top)
     best, points = bis.best, None
-    if best is not None:
+    # a block that fails at the bound joins the searched set and the search goes on below
+    # it (an active set; measured at N = 100, fast-varying Jensen + RCC: the search over
+    # every block took 126 solves); after ACTIVE_SET_ROUNDS rounds, every block
+    for _round in range(ACTIVE_SET_ROUNDS + 1):
+        if best is None:
+            break
         ok, points = all_blocks(best, bis.best_payload)
-        if ok is not True:
+        if ok is True:
+            break
+        if _round == ACTIVE_SET_ROUNDS or not failed or failed[-1] in first:
             bis = _search(all_blocks, h_lo, best, rtol=rtol, max_steps=max_steps,
                           test_hi=False)
             best, points = bis.best, bis.best_payload
+            break
+        first = first + [failed[-1]]
+        bis = _search(lambda h, which=tuple(first): test_parts(h, which), h_lo, best,
+                      rtol=rtol, max_steps=max_steps, test_hi=False)
+        best = bis.best
     net = None if best is None else _network_constraints(system, dec, best, spec, m, parts,
                                                            points)
     if net is None:

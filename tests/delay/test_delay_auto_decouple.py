@@ -103,3 +103,26 @@ def test_heterogeneous_agents_are_not_decoupled():
 def test_unaffordable_time_varying_default_refuses_in_one_line():
     with pytest.raises(SolverError, match="no LK method for time-varying delays fits"):
         dl.certify_max_delay(hetero(3), variation="fast", time_budget=1e-4)
+
+
+# ------------------------------------------------- certify_windows: defaults within budget
+def test_default_horizon_from_the_system_scale():
+    from lmicoop.delay import benchmarks as B
+    from lmicoop.delay.windows import HORIZON_FACTOR, default_horizon
+
+    s = B.example_B()                         # unstable without delay, window (0.100, 1.718)
+    H = default_horizon(s)
+    (a, b), = dl.stability_windows(s, 2.0)    # the first window, found independently
+    assert H == pytest.approx(HORIZON_FACTOR * b, rel=1e-9)
+
+
+@pytest.mark.slow
+def test_windows_go_to_the_interval_when_no_lk_fits():
+    from lmicoop.delay import benchmarks as B
+
+    res = dl.certify_windows(B.spring_network(5))
+    assert res.info["method_choice"]["chosen"] == "interval"
+    (w,) = res.windows
+    assert w.upper is None and w.interval is not None
+    assert w.interval.h_hi / w.end >= 0.99
+    assert w.interval.certificate.verify(mode="fast").ok

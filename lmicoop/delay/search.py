@@ -220,6 +220,16 @@ def _decoupled(system, dec, spec, h_max, h_lo, rtol, max_steps, margin, prog, in
     return out
 
 
+#: the frequency sweep's cost model for ``method="auto"``: boxes of a cover (400-650
+#: measured on the bench networks) x seconds per box per state^3 (heterogeneous N = 50, 200
+#: states, 645 boxes: 51 s at load ~5); auto refuses the sweep above ``SWEEP_REFUSE`` x the
+#: time budget and above ``SWEEP_MIN_S`` seconds (heterogeneous N = 100, 400 states:
+#: estimated 384 s, killed at 150 s)
+SWEEP_BOXES = 600
+C_SWEEP_BOX = 1.0e-8
+SWEEP_REFUSE = 3.0
+SWEEP_MIN_S = 60.0
+
 #: an automatic choice over the budget (time-varying delays) runs, stopping at the budget,
 #: only when the budget affords this many estimated solves; else it refuses
 MIN_SOLVES = 3
@@ -351,8 +361,11 @@ def certify_max_delay(
         (:func:`lmicoop.delay.decouple.detect_decoupling`; the cheaper path is taken, kind
         ``delay-decoupled-max-h``); constant delays (delay-free system Hurwitz, no
         ``h_lo``) without decoupling where Bessel–Legendre N=2 does not fit: the frequency
-        sweep.  Time-varying delays where nothing fits: the cheapest method, no solve
-        started after ``time_budget`` (``info["stopped"]``), or a one-line
+        sweep (when nothing fits and the sweep is estimated above :data:`SWEEP_REFUSE` x
+        the budget and :data:`SWEEP_MIN_S`, a one-line :class:`~lmicoop.errors.SolverError`
+        naming the options).
+        Time-varying delays where nothing fits: the cheapest method, no solve started
+        after ``time_budget`` (``info["stopped"]``), or a one-line
         :class:`~lmicoop.errors.SolverError` naming the options when the budget does not
         afford :data:`MIN_SOLVES` estimated solves.  The choice and its reason are in
         ``info["method_choice"]``, ``info["method"]`` and a progress line.  ``"auto"`` with
@@ -437,8 +450,19 @@ def certify_max_delay(
     # frequency sweep (0.999 x exact by construction) beats the Wirtinger / Jensen bound
     weak = (auto and not over and info["method_choice"]["path"] == "monolithic"
             and spec["method"] != "bessel-legendre")
+    sweep_s = SWEEP_BOXES * C_SWEEP_BOX * system.n**3
+    sweep_over = sweep_s > max(SWEEP_REFUSE * _budget(time_budget), SWEEP_MIN_S)
+    if weak and sweep_over:
+        weak = False  # the sweep would cost more than the LK method that fits: keep that
     if ((over or weak) and spec["variation"] == "constant" and h_lo is None
             and _delay_free_stable(system)):
+        if sweep_over:
+            raise SolverError(
+                f"{system.name}: no LK method fits the time budget ({_budget(time_budget):g} "
+                f"s) and the frequency sweep on {system.n} states is estimated at "
+                f"~{sweep_s:.3g} s; options: method='frequency-sweep' to run it anyway, "
+                "method='jensen', a larger time_budget=, certify_max_delay_structured "
+                "(agent-block-diagonal, conservative)")
         why = "no LK method fits the budget" if over else (
             f"only {info['method_choice']['chosen']} fits the budget (Bessel-Legendre N=2 "
             "does not)")

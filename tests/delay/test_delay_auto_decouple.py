@@ -126,3 +126,13 @@ def test_windows_go_to_the_interval_when_no_lk_fits():
     assert w.upper is None and w.interval is not None
     assert w.interval.h_hi / w.end >= 0.99
     assert w.interval.certificate.verify(mode="fast").ok
+
+
+def test_unaffordable_constant_default_refuses_in_one_line():
+    # 400 states, no structure: no LK method fits, the sweep is estimated over SWEEP_MIN_S
+    rng = np.random.default_rng(3)
+    n = 400
+    big = dl.DelaySystem(-3 * np.eye(n) + 0.05 * rng.standard_normal((n, n)),
+                         [0.05 * rng.standard_normal((n, n))], name="random 400")
+    with pytest.raises(SolverError, match="frequency sweep on 400 states is estimated"):
+        dl.certify_max_delay(big)

@@ -77,7 +77,7 @@ from .closed_forms import (
 )
 from .corp_design import CorpDelayDesign, agent_decay_gain, design_corp_for_delay
 from .corp_envelope import DecayEnvelope, EnvelopeCheck, check_envelope, decay_envelope
-from .cost import choose_spec, estimate_cost
+from .cost import choose_spec, estimate_cost, estimate_decoupled_cost
 from .crossing import CrossingEnclosure, margin_crossing
 from .decay import (
     DecayRate,
@@ -94,6 +94,7 @@ from .decouple import (
     agent_decoupling,
     certify_max_delay_decoupled,
     decoupled_delay_margin,
+    detect_decoupling,
 )
 from .gain_decay import GainDecayDesign, fastest_certified_gain
 from .gain_synthesis import GainSynthesis, synthesize_observer_gains
@@ -154,7 +155,8 @@ __all__ = [
     "DelayWindows", "METHODS", "WindowBound", "certify_windows", "choose_spec", "estimate_cost",
     "network_links",
     "AgentDecoupling", "agent_decoupling", "certify_max_delay_decoupled",
-    "certify_max_delay_structured", "decoupled_delay_margin", "exact_delay_margin_sparse",
+    "certify_max_delay_structured", "decoupled_delay_margin", "detect_decoupling",
+    "estimate_decoupled_cost", "exact_delay_margin_sparse",
     "rightmost_roots_sparse", "spectral_abscissa_sparse",
     "SweepBound", "certify_max_delay_sweep", "first_crossing_estimate",
     "ThesisDelayExample", "VARIATIONS", "alpha_lmi", "c0_711", "certify_delay",

@@ -515,7 +515,37 @@ def _designed_ch7(out: Path, ex, mu: float, common, prog) -> bool:
         print(f"  range {label}: theta = {d.theta:.6g}, exact window ({d.exact_window[0]:.6g}, "
               f"{d.exact_window[1]:.6g}); certified {what} ({d.certificate.kind}, {path.name}: "
               f"{'VERIFIED' if rep.ok else 'FAILED'})")
-    return ok
+    return ok and _designed_corp_ch7(out, ex, mu, prog)
+
+
+def _g(x) -> str:
+    return "-" if x is None else f"{x:.4g}"
+
+
+def _designed_corp_ch7(out: Path, ex, mu: float, prog) -> bool:
+    """Issue 14: the whole CORP for the range [0, 0.85] (``lc.delay.design_corp_for_delay``:
+    the observer above, ``K1_i`` by an LMI at the observer's certified rate, ``K2_i`` from the
+    regulator equations) beside the thesis's ``K1``; its certificate saved and verified, and
+    the closed loop simulated against the certified envelope of the observer error."""
+    from .corp_design import design_corp_for_delay
+    from .network import DelayNetwork
+
+    prog.step("the whole CORP designed for the delay range [0, 0.85]")
+    net = DelayNetwork(ex.corp, ex.gains, mu, 1.0, name="ch7")
+    d = design_corp_for_delay(net, (0.0, 0.85), mu=mu, thesis={"mu": mu, "K1_first": [[-8, -4]]})
+    rep = d.verify("auto")
+    path = d.certificate.save(out / "designed_ch7_corp_0_0p85.json")
+    prog.step("closed loop simulated against the envelope")
+    chk = d.check_envelope(dt=0.05)
+    K1 = np.asarray(d.gains["K1"][0]).round(4).tolist()
+    K2 = np.asarray(d.gains["K2"][0]).round(4).tolist()
+    print(f"  whole CORP for [0, 0.85] ({d.certificate.kind}, {path.name}: "
+          f"{'VERIFIED' if rep.ok else 'FAILED'}): K1_1 = {K1} (thesis [[-8, -4]]), K2_1 = {K2}; "
+          f"certified rate of the cascade {_g(d.rate)} for every constant delay of the "
+          f"range; envelope kappa up to {_g(d.kappa)} (at the LK points); "
+          f"simulated worst ratio to it {_g(chk.worst_ratio)} "
+          f"({'inside' if chk.inside else 'OUTSIDE'})")
+    return bool(rep.ok and chk.inside)
 
 
 def run_ch7_example(out_dir: Path, *, t_final: float = 300.0) -> bool:

@@ -8,7 +8,9 @@ imaginary axis by shift-and-invert Arnoldi (:func:`scipy.sparse.linalg.eigs` wit
 ``j omega``, ``0 <= omega <= ||A0|| + sum ||A_k||``: every root with ``Re s >= 0`` has ``|s|``
 below that bound) and refines each by Newton's method on ``det Delta(s)``.
 :func:`exact_delay_margin_sparse` scans ``h`` and bisects the first sign change of the
-spectral abscissa.
+spectral abscissa, then cross-checks it with the frequency sweep's first crossing (the
+Arnoldi shifts can miss a root in a packed spectrum; :func:`spectral_abscissa_sparse` has
+that limitation).
 
 Floating-point measurements, not proofs (like :mod:`lmicoop.delay.spectrum`): they rate the
 certificates at network size.  Validated against the dense analysis on small networks
@@ -115,10 +117,41 @@ def _track(B0, Bs, rhos, s0, h):
     return s if ok else None
 
 
+#: box budget of the frequency-sweep cross-check of :func:`exact_delay_margin_sparse`
+CROSSCHECK_BOXES = 200_000
+
+
 def exact_delay_margin_sparse(system: DelaySystem, *, h_start: float | None = None,
                               h_max: float = 100.0, step: float = 0.05,
-                              rtol: float = 1e-7) -> float:
-    """First constant delay scale at which the spectral abscissa becomes non-negative.
+                              rtol: float = 1e-7, crosscheck: bool = True) -> float:
+    """First constant delay scale at which a characteristic root reaches the imaginary axis.
+
+    The Krylov scan (:func:`_krylov_margin`) and, with ``crosscheck`` (default), the
+    frequency sweep's first crossing on ``[0, that margin]``
+    (:func:`lmicoop.delay.sweep.first_crossing_estimate`: ``det(j w I - A0 - sum_k A_k
+    e^{-j w r_k h}) = 0``, branch and bound over ``(w, h)``); the smaller one is returned.
+    The cross-check is there because shift-and-invert Arnoldi with a dozen eigenvalues per
+    shift can miss the root that crosses when the spectrum is packed: on the 100-agent
+    heterogeneous ring of ``bench/bench_delay_scale.py`` the scan alone reported 0.5616,
+    while a root sits on the axis at ``h = 0.41788``, ``w = 2.04595`` (``sigma_min`` of the
+    characteristic matrix 1.2e-9 there).  When the sweep exceeds its box budget the scan's
+    value is returned.
+    """
+    m = _krylov_margin(system, h_start=h_start, h_max=h_max, step=step, rtol=rtol)
+    if not crosscheck or m == 0.0:
+        return m
+    from .sweep import first_crossing_estimate
+
+    top = m if math.isfinite(m) else h_max
+    hc, _w, count = first_crossing_estimate(system, top * (1 + 1e-6),
+                                            tol=min(rtol, 1e-9), max_boxes=CROSSCHECK_BOXES)
+    return float(hc) if count <= CROSSCHECK_BOXES and hc < m else m
+
+
+def _krylov_margin(system: DelaySystem, *, h_start: float | None = None,
+                   h_max: float = 100.0, step: float = 0.05,
+                   rtol: float = 1e-7) -> float:
+    """First constant delay scale at which the Krylov spectral abscissa becomes non-negative.
 
     ``A0 + sum A_k`` must be Hurwitz (else ``0.0``).  From ``h_start`` (a delay known to be
     stable, e.g. a certified bound; default ``1e-2 / (||A0|| + sum ||A_k||)``) the spectral

@@ -45,3 +45,18 @@ def test_margin_agrees_with_dense():
                                                                                 rel=1e-6)
     with pytest.raises(InputValueError, match="not a stable"):
         exact_delay_margin_sparse(s, h_start=1.5 * h_dense)
+
+
+def test_a_root_the_arnoldi_shifts_miss_is_caught_by_the_sweep(monkeypatch):
+    """The 100-agent ring's failure, reproduced small: when the shift-and-invert scan misses
+    the crossing root (here: it is made to see only roots left of the axis), the frequency
+    sweep's first crossing still gives the margin; without the cross-check the miss shows."""
+    import lmicoop.delay.spectrum_sparse as ss
+
+    s = _hetero3()
+    h_dense = dl.exact_delay_margin(s)
+    monkeypatch.setattr(ss, "rightmost_roots_sparse",
+                        lambda *a, **k: np.array([complex(-1.0, 0.0)]))
+    monkeypatch.setattr(ss, "spectral_abscissa_sparse", lambda *a, **k: -1.0)
+    assert ss.exact_delay_margin_sparse(s, h_max=2.0, crosscheck=False) == float("inf")
+    assert ss.exact_delay_margin_sparse(s, h_max=2.0) == pytest.approx(h_dense, rel=1e-6)

@@ -374,10 +374,13 @@ def _test_point(prog_fn: Callable[[], _Program], margin: float, log: list, x: fl
     entry = {label: x, "status": res.status, "t": tval}
     verdict: bool | None
     slack: dict = {}
-    if res.status != "optimal" or tval is None:
+    # the solver only proposes: a point it calls "inaccurate" (CVXOPT stopping short of its
+    # tolerances) is still checked, and passes only by the rigorous check; only an accurate
+    # solve says "infeasible" (t < 0)
+    if tval is None or not values or res.status not in ("optimal", "inaccurate"):
         verdict = None
     elif tval < 0:
-        verdict = False
+        verdict = False if res.status == "optimal" else None
     elif tval < SAFETY * margin:
         verdict = None
     else:

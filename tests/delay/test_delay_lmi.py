@@ -252,7 +252,10 @@ def test_decoupled_parts_are_assembled(thesis, tree_evaluator):
 # ---------------------------------------------------------------------------
 
 
-def test_non_optimal_status_is_never_verified(ex1, monkeypatch):
+def test_an_inaccurate_status_counts_only_through_the_rigorous_check(ex1, monkeypatch):
+    """The solver only proposes: a point whose solve is "inaccurate" is verified only by the
+    solver-free check (and an inaccurate solve never says "infeasible"), so the searches
+    stay sound and are not cut short by a backend that stops shy of its tolerances."""
     real = sdp.solve_problem
 
     def fake(prob, **kw):
@@ -270,19 +273,14 @@ def test_non_optimal_status_is_never_verified(ex1, monkeypatch):
 
     monkeypatch.setattr(solve.sdp, "solve_problem", fake)
     monkeypatch.setattr(search, "_program_for", build)
-    b = certify_max_delay(ex1, method="jensen", h_max=4.4, rtol=1e-2, lift=False)
-    assert b.value <= 3.0
-    assert all(s["verdict"] is None for s in b.steps if s["h"] > 3.0)
-    # the lift search: a point above 3 is verified only as the lift of an optimal solve
-    # at h <= 3 (its decision matrices re-checked at the larger h), never from a solve there
-    b = certify_max_delay(ex1, method="jensen", h_max=4.4, rtol=1e-2, lift=True)
-    solved = {s["h"]: s for s in b.steps if s["status"] != "lifted"}
-    assert all(s["verdict"] is None for s in solved.values() if s["h"] > 3.0)
-    for s in b.steps:
-        if s["status"] == "lifted" and s["verdict"]:
-            src = solved[s["lifted_from"]]
-            assert src["h"] <= 3.0 and src["status"] == "optimal" and s["h"] > src["h"]
-    assert b.value == max(s["h"] for s in b.steps if s["verdict"])
+    for lift in (False, True):
+        b = certify_max_delay(ex1, method="jensen", h_max=4.4, rtol=1e-2, lift=lift)
+        above = [s for s in b.steps if s["h"] > 3.0 and s["status"] == "inaccurate"]
+        assert above, "the search must have probed above 3"
+        assert all(s["verdict"] is not False for s in above)      # never "infeasible"
+        assert all("check_s" in s for s in above if s["verdict"])  # verified by the check
+        assert b.value > 3.0 and b.value <= 4.4716                # Jensen's bound: sound
+        assert b.certificate.verify(mode="fast").ok
 
 
 def test_failed_check_is_never_verified(ex1, monkeypatch):

@@ -44,6 +44,7 @@ import numpy as np
 
 from ..errors import InputValueError
 from ..results import ResultProtocol
+from ..verification.expr import map_matrices
 
 __all__ = ["DecayEnvelope", "EnvelopeCheck", "check_envelope", "decay_envelope", "envelope_claims"]
 
@@ -144,13 +145,7 @@ def decay_envelope(cert) -> DecayEnvelope:
 
 def _renamed(tree, prefix: str):
     """``tree`` with every stored matrix ``name`` read as ``prefix + name``."""
-    if isinstance(tree, dict):
-        if tree.get("op") == "mat":
-            return {**tree, "name": prefix + tree["name"]}
-        return {k: _renamed(v, prefix) for k, v in tree.items()}
-    if isinstance(tree, list):
-        return [_renamed(v, prefix) for v in tree]
-    return tree
+    return map_matrices(tree, lambda node: {**node, "name": prefix + node["name"]})
 
 
 def prefixed(cert, prefix: str) -> tuple[list, dict]:

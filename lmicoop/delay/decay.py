@@ -29,7 +29,6 @@ each ``h`` of that search is its own program).
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 from dataclasses import dataclass, field
@@ -116,20 +115,14 @@ def exact_delay_at_rate(system: DelaySystem, alpha: float, h_max: float, *,
 
 def _substitute(tree, n: int, shifts: dict):
     """``tree`` with ``A0 -> A0 + kron(alpha, I)`` and ``A_k -> kron(expm(s_k alpha), A_k)``."""
-    def walk(node):
-        if isinstance(node, dict):
-            if node.get("op") == "mat":
-                name = node["name"]
-                if name == "A0":
-                    return E.add(E.mat("A0"), E.kron(E.mat("alpha"), E.eye(n)))
-                if name in shifts:
-                    return E.kron(E.expm(E.mat("alpha"), shifts[name]), E.mat(name))
-                return node
-            return {k: walk(v) for k, v in node.items()}
-        if isinstance(node, list):
-            return [walk(v) for v in node]
-        return node
-    return walk(copy.deepcopy(tree))
+    def shifted(node):
+        name = node["name"]
+        if name == "A0":
+            return E.add(E.mat("A0"), E.kron(E.mat("alpha"), E.eye(n)))
+        if name in shifts:
+            return E.kron(E.expm(E.mat("alpha"), shifts[name]), E.mat(name))
+        return None
+    return E.map_matrices(tree, shifted)
 
 
 def _statement(system: DelaySystem, alpha: float, h: float, base: str) -> str:

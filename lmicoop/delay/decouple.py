@@ -286,13 +286,7 @@ def decoupled_delay_margin(system: DelaySystem, q: int, *,
 
 def _substitute(tree, repl: dict):
     """Copy of ``tree`` with every ``mat(name)`` in ``repl`` replaced by ``repl[name]``."""
-    if isinstance(tree, dict):
-        if tree.get("op") == "mat" and tree.get("name") in repl:
-            return repl[tree["name"]]
-        return {k: _substitute(v, repl) for k, v in tree.items()}
-    if isinstance(tree, list):
-        return [_substitute(v, repl) for v in tree]
-    return tree
+    return E.map_matrices(tree, lambda node: repl.get(node.get("name")))
 
 
 def _network_variable(name: str, rows: int, cols: int, n: int, q: int) -> dict:

@@ -95,13 +95,9 @@ def weighted_lyapunov_claim(name: str, reference: str, statement: str, W_tree, M
 
 
 def rename(tree, old, new):
-    if isinstance(tree, dict):
-        if tree.get("op") == "mat" and tree.get("name") == old:
-            return {"op": "mat", "name": new}
-        return {k: rename(v, old, new) for k, v in tree.items()}
-    if isinstance(tree, list):
-        return [rename(v, old, new) for v in tree]
-    return tree
+    """``tree`` with the stored matrix ``old`` read as ``new``."""
+    return E.map_matrices(tree, lambda node: {"op": "mat", "name": new}
+                        if node.get("name") == old else None)
 
 
 def sparse_norm2_upper(C: sp.csr_matrix) -> float:

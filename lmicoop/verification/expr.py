@@ -73,8 +73,9 @@ from .numbers import format_fraction, parse_number
 __all__ = [
     "MAX_DEPTH", "MAX_NODES", "MAX_RESULT_DIM", "MAX_RESULT_ENTRIES", "OPS", "SPECIAL_OPS",
     "infer_shape", "delay_char", "segment", "delay_sweep", "delay_interval",
-    "eval_exact", "matrix_names", "mat", "eye", "zeros", "add", "sub", "neg", "matmul", "scale",
-    "T", "sym", "kron", "blkdiag", "block", "expm", "contains_expm", "UNIT_ROUNDOFF", "ETA",
+    "eval_exact", "matrix_names", "map_matrices", "mat", "eye", "zeros", "add", "sub", "neg",
+    "matmul", "scale", "T", "sym", "kron", "blkdiag", "block", "expm", "contains_expm",
+    "UNIT_ROUNDOFF", "ETA",
 ]
 
 
@@ -615,6 +616,20 @@ def _nodes(tree: Any):
 def matrix_names(tree: Any) -> set[str]:
     """Names of all matrices referenced by a (validated) tree."""
     return {node.get("name") for node in _nodes(tree) if node.get("op") == "mat"}
+
+
+def map_matrices(tree: Any, fn) -> Any:
+    """A copy of ``tree`` with every ``mat`` node ``node`` replaced by ``fn(node)`` (kept, as
+    a copy, where ``fn`` returns None): renaming stored matrices, or substituting a tree for
+    one."""
+    if isinstance(tree, dict):
+        if tree.get("op") == "mat":
+            out = fn(tree)
+            return dict(tree) if out is None else out
+        return {k: map_matrices(v, fn) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [map_matrices(v, fn) for v in tree]
+    return tree
 
 
 def _shapes_of(env: Mapping[str, ExactMatrix]) -> dict[str, tuple[int, int]]:

@@ -29,6 +29,7 @@ import numpy as np
 from ..errors import InfeasibleError, InputValueError
 from ..results import ResultProtocol
 from ..validation import check_scalar
+from .systems import DelaySystem
 
 __all__ = ["GainDecayDesign", "fastest_certified_gain"]
 
@@ -233,8 +234,12 @@ def fastest_certified_gain(family: Callable, h: float, *, mus, thesis_mu: float 
         raise InputValueError(f'method must be "auto", "lk" or "interval", got {method!r}')
     refine = int(check_scalar(refine, name="refine", low=0.0))
     gm = check_scalar(gain_margin, name="gain_margin", low=0.0)
+    first = family(grid[0])
+    if not isinstance(first, DelaySystem):
+        raise InputValueError(f"family(mu) must return a DelaySystem, got "
+                              f"{type(first).__name__}")
     if method == "auto":
-        method = "interval" if family(grid[0]).n > 12 else "lk"
+        method = "interval" if first.n > 12 else "lk"
     if method == "interval":
         return _by_interval(family, h, grid, thesis_mu, refine, time_varying, t0, gm)
 
@@ -257,9 +262,7 @@ def fastest_certified_gain(family: Callable, h: float, *, mus, thesis_mu: float 
         for mu in np.geomspace(lo, hi, refine + 2)[1:-1]:
             if float(mu) not in rates:
                 rates[float(mu)] = rate(float(mu))
-    cands = tuple({"mu": mu, "certified": rates[mu].alpha if mu in rates else None,
-                   "exact": rates[mu].exact if mu in rates else exact[mu]}
-                  for mu in sorted(set(rates) | set(exact)))
+    cands = _candidates(exact, rates)
     thesis = rate(thesis_mu) if thesis_mu is not None else None
     order_ = sorted((m for m, r in rates.items() if r.alpha is not None),
                     key=lambda m: -rates[m].alpha)
@@ -322,7 +325,8 @@ def _by_interval(family, h, grid, thesis_mu, refine, time_varying, t0,
 
         def neg(x):
             mu = float(np.exp(x))
-            exact.setdefault(mu, exact_decay(family(mu), h))
+            if mu not in exact:
+                exact[mu] = exact_decay(family(mu), h)
             return -exact[mu]
 
         minimize_scalar(neg, bounds=(lo, hi), method="bounded",
@@ -342,10 +346,12 @@ def _by_interval(family, h, grid, thesis_mu, refine, time_varying, t0,
         e = exact_decay(family(thesis_mu), h)
         thesis = _interval_rate(family(thesis_mu), h, e)
     return _first_design(family, h, ranked, rate_of, thesis_mu, thesis,
-                         lambda: _interval_candidates(exact, rates), time_varying, t0,
+                         lambda: _candidates(exact, rates), time_varying, t0,
                          "interval", len(exact), gain_margin)
 
 
-def _interval_candidates(exact: dict, rates: dict) -> tuple:
+def _candidates(exact: dict, rates: dict) -> tuple:
+    """Every gain tried (by the spectrum in ``exact``, by a certificate in ``rates``)."""
     return tuple({"mu": mu, "certified": rates[mu].alpha if mu in rates else None,
-                  "exact": exact[mu]} for mu in sorted(exact))
+                  "exact": rates[mu].exact if mu in rates else exact[mu]}
+                 for mu in sorted(set(rates) | set(exact)))

@@ -32,6 +32,8 @@ def test_screened_design_certifies_few_gains_and_picks_the_best():
 def test_bad_input_is_one_clear_error():
     with pytest.raises(InputValueError, match="mus"):
         dl.fastest_certified_gain(family, 1.0, mus=[])
+    with pytest.raises(InputValueError, match="DelaySystem"):
+        dl.fastest_certified_gain(lambda mu: [[mu]], 1.0, mus=[1.0])
     with pytest.raises(InputValueError, match="callable"):
         dl.fastest_certified_gain("x", 1.0, mus=[1.0])
     with pytest.raises(InputValueError):

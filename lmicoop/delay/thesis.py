@@ -533,8 +533,10 @@ def _designed_corp_ch7(out: Path, ex, mu: float, prog) -> bool:
     prog.step("the whole CORP designed for the delay range [0, 0.85]")
     net = DelayNetwork(ex.corp, ex.gains, mu, 1.0, name="ch7")
     d = design_corp_for_delay(net, (0.0, 0.85), mu=mu, thesis={"mu": mu, "K1_first": [[-8, -4]]})
-    rep = d.verify("auto")
+    from ..certificate import Certificate
+
     path = d.certificate.save(out / "designed_ch7_corp_0_0p85.json")
+    rep = Certificate.load(path).verify(mode="auto")
     prog.step("closed loop simulated against the envelope")
     chk = d.check_envelope(dt=0.05)
     K1 = np.asarray(d.gains["K1"][0]).round(4).tolist()

@@ -179,6 +179,17 @@ def _delay_decay():
     return certify_max_decay(sys, 1.0, rtol=5e-2, progress=False).certificate
 
 
+def _delay_decay_fast():
+    """Ex1, every fast-varying delay in [0, 1]: a certified decay rate (the exponentially
+    weighted Jensen functional; its weights exp(-2 alpha tau) are expm trees over alpha)."""
+    from lmicoop.delay import DelaySystem
+    from lmicoop.delay.decay import certify_max_decay
+
+    sys = DelaySystem([[-2, 0], [0, -0.9]], [[[-1, 0], [-1, -1]]])
+    return certify_max_decay(sys, 1.0, rtol=5e-2, progress=False,
+                             variation="fast").certificate
+
+
 def _delay_instability():
     """Ex1 just above its delay margin (6.172581): a verified root with Re s > 0."""
     from lmicoop.delay import DelaySystem
@@ -239,6 +250,25 @@ def _corp_delay_design():
     net = DelayNetwork(corp, [np.array([[1.0], [0.0]]), np.zeros((2, 1))], 1.0, 1.0)
     return design_corp_for_delay(net, (0.0, 0.5), mu=1.0, thetas=(0.0,),
                                  points=(0.5,)).certificate
+
+
+def _corp_delay_design_rate():
+    """The toy CORP of ``_corp_delay_design`` for rate-bounded delays (tau' <= 0.3) in
+    [0, 0.3]: the observer's stability certificate and the weighted-Jensen decay point with
+    its envelope, beside the agents' claims."""
+    from lmicoop.delay.corp_design import design_corp_for_delay
+    from lmicoop.delay.network import DelayNetwork
+    from lmicoop.model import CORP, Agent, Digraph, Exosystem
+
+    S = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    kw = dict(A=[[0.0, 1.0], [0.0, 0.0]], B=[[0.0], [1.0]], C=[[1.0, 0.0]], D=0,
+              E=np.zeros((2, 2)), F=[[-1.0, 0.0]])
+    agents = [Agent(Cw=[[1.0, 0.0]], **kw), Agent(Cw=[[1.0, 0.0]], **kw)]
+    corp = CORP(Exosystem(S), agents, Digraph.from_edges(2, [(0, 1), (1, 2)]), name="toy")
+    net = DelayNetwork(corp, [np.array([[1.0], [0.0]]), np.zeros((2, 1))], 1.0, 1.0,
+                       variation="rate", rate=0.3)
+    return design_corp_for_delay(net, (0.0, 0.3), mu=1.0, thetas=(0.0,), method="jensen",
+                                 rtol=5e-2).certificate
 
 
 def _hurwitz_segment():
@@ -316,12 +346,14 @@ SUITE = {
     "delay-ex1-instability": (_delay_instability, "delay-instability", ALL_MODES, 10),
     "delay-sweep": (_delay_sweep, "delay-sweep-max-h", ALL_MODES, 6),
     "delay-ex1-decay": (_delay_decay, "delay-decay", ALL_MODES, 10),
+    "delay-ex1-decay-fast": (_delay_decay_fast, "delay-decay", ALL_MODES, 10),
     "ch8-instability-block": (_ch8_instability_block, "delay-instability-block", EXACT_ONLY,
                               6),
     "matrix-instability": (_matrix_instability, "matrix-instability", ALL_MODES, 10),
     "ch3-hurwitz-segment": (_hurwitz_segment, "hurwitz-segment", ALL_MODES, 6),
     "delay-interval": (_delay_interval, "delay-interval-stability", ALL_MODES, 10),
     "corp-delay-design": (_corp_delay_design, "corp-delay-design", ALL_MODES, 6),
+    "corp-delay-design-rate": (_corp_delay_design_rate, "corp-delay-design", ALL_MODES, 6),
 
 
     "delay-decoupled": (_delay_decoupled, "delay-decoupled-max-h", ALL_MODES, 6),

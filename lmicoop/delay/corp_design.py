@@ -65,6 +65,9 @@ OPTIONS = {
     "interval_fraction": Option(0.9, low=0.0, strict_low=True, high=1.0),
     "max_leaves": Option(60_000, low=1.0),
     "thesis": Option(None),
+    "varying_decay": Option(True),
+    "varying_rtol": Option(2e-2, low=0.0, strict_low=True, high=0.5),
+    "varying_backoff": Option(0.9, low=0.0, strict_low=True, high=1.0),
 }
 
 
@@ -347,6 +350,16 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
         larger, docs/delay.md). Without a certified observer rate (time-varying delays) the
         rate is ``agent_factor`` x the observer's exact worst decay over constant delays of
         the range, or this floor.
+    varying_decay : bool, default True
+        Time-varying delays: certify a decay rate for every delay function of ``[h_min,
+        h_top]`` (the exponentially weighted Jensen functional,
+        :func:`~lmicoop.delay.certify_max_decay` with ``variation``), and its envelope; the
+        rate is then the observer's certified rate. ``h_top = h_max`` when the stability
+        certificate covers the range, else ``varying_backoff`` x ``certified_h`` (the rate
+        at the stability edge is ~0); ``info["varying_decay"]["h"]`` says which.
+    varying_rtol : float, default 0.02
+        Relative bracket of that rate's bisection.
+    varying_backoff : float, default 0.9
     interval : bool, default True
         Constant delays: certify a rate for every constant delay of the range
         (``certify_interval`` at ``interval_fraction`` x the smaller of the smallest point
@@ -404,6 +417,24 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
                      if r.certificate is not None]
     observer_rate = min(certified_pts) if certified_pts and len(certified_pts) == len(
         point_rates) else None
+    varying_decay = None
+    if var != "constant" and o["varying_decay"] and obs.certified_h:
+        # a certified rate for every time-varying delay of [h_min, h_top] (the weighted Jensen
+        # functional, lmicoop.delay.decay), with its envelope
+        from dataclasses import replace as _replace
+
+        from .corp_envelope import decay_envelope
+        from .decay import certify_max_decay
+
+        # the asked range when it is certified; else below the stability edge (a rate at
+        # the edge is ~0: on ch. 7, fast delays, 1.4e-5 at the edge 0.3208)
+        h_top = h_max if obs.certified_h >= h_max else o["varying_backoff"] * obs.certified_h
+        sys_v = _replace(obs.system, h_min=h_min)
+        varying_decay = certify_max_decay(sys_v, h_top, variation=var, rate=network.rate,
+                                          rtol=o["varying_rtol"], progress=False)
+        if varying_decay.certificate is not None:
+            envelopes = [decay_envelope(varying_decay.certificate)]
+            observer_rate = varying_decay.alpha
     if objective == "delay" and var == "constant" and h_min > 0:
         observer_rate = obs.bound.decay if obs.bound.decay > 0 else None
     interval, info = None, {"interval_tries": []}
@@ -440,13 +471,17 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
                              "kappa": e.kappa} for j, e in enumerate(envelopes, start=1)]
     # the LK points come in (prefixed, with their envelope claims); the observer's own
     # certificate only when it is not one of them (an interval or a delay certificate)
-    own = None if interval is None and envelopes else primary
+    own = None if interval is None and envelopes and var == "constant" else primary
     cert = _combined_certificate(own, claims, mats, title, problem, envelopes)
     rep = cert.verify(mode="auto")
     if not rep.ok:
         raise CertificateError(f"the {KIND} certificate does not verify "
                                f"({', '.join(rep.failed) or 'hash'}); please report this")
     info.update({"agents": infos, "objective": objective, "exact_worst_decay": obs.exact_decay})
+    if varying_decay is not None:
+        info["varying_decay"] = {"alpha": varying_decay.alpha, "h": varying_decay.h,
+                                 "exact_constant_upper": varying_decay.exact,
+                                 "time_s": varying_decay.time_s}
     if o["thesis"] is not None:
         info["thesis"] = dict(o["thesis"])
     return CorpDelayDesign(

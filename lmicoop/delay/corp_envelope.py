@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 import numpy as np
 
@@ -63,6 +64,10 @@ class DecayEnvelope(ResultProtocol):
         ``V(z_0) <= a ||z_0||^2 + b ||z_0'||^2`` and ``V >= c |z|^2``.
     order, segments : int
         Bessel-Legendre order ``N`` and number ``J`` of distinct delays.
+    variation : str
+        ``"constant"`` (transformed functional: ``b`` multiplies ``(alpha ||phi|| +
+        ||phi'||)^2``) or ``"rate"`` / ``"fast"`` (weighted functional on ``x`` itself:
+        ``b`` multiplies ``||phi'||^2``, so ``kappa = sqrt(a / c)``).
     """
 
     _SUMMARY = (("decay rate alpha", "alpha"), ("delay scale h", "h"), ("kappa", "kappa"),
@@ -79,11 +84,13 @@ class DecayEnvelope(ResultProtocol):
     certificate: object = None
     #: the ``lambda_max`` bounds of ``P``, ``S_j``, ``R_j`` used in ``a`` and ``b``
     betas: dict = field(default_factory=dict)
+    variation: str = "constant"
+    h_min: float = 0.0
 
     def bound(self, t, phi_norm: float, dphi_norm: float = 0.0):
         """The envelope at times ``t`` for ``||phi|| = phi_norm``, ``||phi'|| = dphi_norm``."""
-        k = math.sqrt((self.a * phi_norm**2 + self.b * (self.alpha * phi_norm + dphi_norm)**2)
-                      / self.c)
+        d = dphi_norm if self.variation != "constant" else self.alpha * phi_norm + dphi_norm
+        k = math.sqrt((self.a * phi_norm**2 + self.b * d**2) / self.c)
         return k * np.exp(-self.alpha * np.asarray(t, dtype=float))
 
 
@@ -112,6 +119,8 @@ def decay_envelope(cert) -> DecayEnvelope:
     if getattr(cert, "kind", None) != "delay-decay":
         raise InputValueError("decay_envelope needs a delay-decay certificate, got "
                               f"{getattr(cert, 'kind', type(cert).__name__)!r}")
+    if cert.problem.get("variation", "constant") != "constant":
+        return _varying_envelope(cert)
     claim = cert.claim("delay_decay")
     pos = next((c for c in claim.constraints if c.name == "lk_positivity"), None)
     order = int(cert.problem.get("order") or 0)
@@ -141,6 +150,60 @@ def decay_envelope(cert) -> DecayEnvelope:
     kappa = math.sqrt((a + b * alpha**2) / c)
     return DecayEnvelope(alpha=alpha, h=h, kappa=kappa, a=a, b=b, c=c, order=order,
                          segments=J, certificate=cert, betas=betas)
+
+
+def _varying_envelope(cert) -> DecayEnvelope:
+    """The envelope of a time-varying ``delay-decay`` certificate (weighted Jensen functional,
+    :func:`lmicoop.delay.lk._build_varying` with ``alpha``).
+
+    ``V = x'Px + sum_k [int_{t-tau_k}^{t-hm_k} e^{2 alpha (s-t)} x'Q1_k x + int_{t-hM_k}^{t-hm_k}
+    (.) x'Q2_k x + int_{t-hm_k}^t (.) x'U_k x + hm_k int_{-hm_k}^0 int_{t+theta}^t (.) x''R1_k x'
+    + (hM_k - hm_k) int_{-hM_k}^{-hm_k} int_{t+theta}^t (.) x''R2_k x']`` with the weights at
+    most 1: ``V(x_0) <= a ||phi||^2 + b ||phi'||^2``, ``a = beta_P + sum_k [(hM_k - hm_k)
+    (beta_Q1_k + beta_Q2_k) + hm_k beta_U_k]``, ``b = sum_k [hm_k^3 beta_R1_k + (hM_k - hm_k)^2
+    hM_k beta_R2_k]``; ``V >= x'Px >= c |x|^2``; ``dV/dt + 2 alpha V < 0``.
+    """
+    from .lk import evaluate_expr
+
+    claim = cert.claim("delay_decay")
+    pos = next((c for c in claim.constraints if c.name == "P_pos"), None)
+    if pos is None:
+        raise InputValueError("the time-varying delay-decay certificate has no P_pos constraint")
+    vals = {name: cert.matrix(name) for name in cert.matrices}
+    c = _lam(evaluate_expr(pos.expr, vals), largest=False)
+    if not c > 0:
+        raise InputValueError("the certificate's P is not positive definite")
+    alpha = float(cert.matrix("alpha")[0, 0])
+    h = float(cert.matrix("h")[0, 0])
+    sysd = cert.problem["system"]
+    ratios = [float.fromhex(r) if isinstance(r, str) else float(r)
+              for r in sysd.get("ratios", ())]
+    hmin = cert.problem.get("h_min", sysd.get("h_min", 0.0))
+    h_min = float(Fraction(hmin)) if isinstance(hmin, str) else float(hmin)
+    betas = {"P": _lam(vals["P"], largest=True)}
+    a, b = betas["P"], 0.0
+
+    def beta(name):
+        betas[name] = max(_lam(vals[name], largest=True), 0.0)
+        return betas[name]
+
+    for k, r in enumerate(ratios, start=1):
+        if r <= 0:
+            continue
+        hm, hM = r * h_min, r * h
+        # rounding of the products is covered by the 1 % room of the betas
+        a += (hM - hm) * beta(f"Q2_{k}")
+        if f"Q1_{k}" in vals:
+            a += (hM - hm) * beta(f"Q1_{k}")
+        if f"U_{k}" in vals:
+            a += hm * beta(f"U_{k}")
+        if f"R1_{k}" in vals:
+            b += hm**3 * beta(f"R1_{k}")
+        b += (hM - hm) ** 2 * hM * beta(f"R2_{k}")
+    kappa = math.sqrt(a / c)
+    return DecayEnvelope(alpha=alpha, h=h, kappa=kappa, a=a, b=b, c=c, order=0,
+                         segments=sum(r > 0 for r in ratios), certificate=cert, betas=betas,
+                         variation=str(cert.problem["variation"]), h_min=h_min)
 
 
 def _renamed(tree, prefix: str):
@@ -176,7 +239,8 @@ def envelope_claims(env: DecayEnvelope, prefix: str) -> tuple[list, dict]:
     cert = env.certificate
     claims, mats = prefixed(cert, prefix)
     vals = {name: cert.matrix(name) for name in cert.matrices}
-    pos = next(c for c in cert.claim("delay_decay").constraints if c.name == "lk_positivity")
+    pos_name = "lk_positivity" if env.variation == "constant" else "P_pos"
+    pos = next(c for c in cert.claim("delay_decay").constraints if c.name == pos_name)
     M = evaluate_expr(pos.expr, vals)
     n = M.shape[0]
     cons = [Constraint("positivity_lower", E.sub(_renamed(pos.expr, prefix),
@@ -187,17 +251,31 @@ def envelope_claims(env: DecayEnvelope, prefix: str) -> tuple[list, dict]:
         cons.append(Constraint(f"{name}_upper", E.sub(E.scale(Fraction(beta), E.eye(
             X.shape[0])), E.mat(prefix + name)), ">",
             number_str(margin_gt(beta * np.eye(X.shape[0]) - X))))
-    stmt = (f"At the constant delay scale h = {env.h:.10g} (claim {prefix}delay_decay): every "
-            f"solution of the observer error obeys |x(t)| <= kappa exp(-alpha t) sup|phi| for "
-            f"a constant initial history phi, alpha = {env.alpha:.10g}, kappa = sqrt((a + b "
-            f"alpha^2) / c) = {env.kappa:.6g}; generally |x(t)|^2 <= exp(-2 alpha t) (a |phi|^2 "
-            "+ b (alpha |phi| + |phi'|)^2) / c. Here V(z_t) >= x_N' M x_N >= c |z(t)|^2 (M the "
-            "lk_positivity matrix), V(z_0) <= a |z_0|^2 + b |z_0'|^2 with a = (1 + J N) "
-            "beta_P + sum_j delta_j beta_Sj, b = sum_j delta_j^2 tau_j beta_Rj (Legendre "
-            "moments are at most sup|z|), V does not increase (lk_derivative), z = exp(alpha t)"
-            f" x; J = {env.segments}, N = {env.order}.")
-    claims.append(Claim(name=f"{prefix}envelope", reference="bounds of the Bessel-Legendre LK "
-                        "functional (Seuret & Gouaisbaut 2015); lmicoop.delay.corp_envelope",
+    if env.variation != "constant":
+        stmt = (f"For every {env.variation}-varying delay tau_k(t) in [r_k {env.h_min:.10g}, "
+                f"r_k {env.h:.10g}] (claim {prefix}delay_decay): every solution of the observer "
+                f"error obeys |x(t)| <= kappa exp(-alpha t) sup|phi| for a constant initial "
+                f"history phi, alpha = {env.alpha:.10g}, kappa = sqrt(a / c) = {env.kappa:.6g}; "
+                "generally |x(t)|^2 <= exp(-2 alpha t) (a |phi|^2 + b |phi'|^2) / c. Here V >= "
+                "x'Px >= c |x|^2, V(x_0) <= a |phi|^2 + b |phi'|^2 with a = beta_P + sum_k "
+                "[(hM_k - hm_k)(beta_Q1_k + beta_Q2_k) + hm_k beta_U_k], b = sum_k [hm_k^3 "
+                "beta_R1_k + (hM_k - hm_k)^2 hM_k beta_R2_k] (the weights exp(2 alpha (s - t)) "
+                "are at most 1), and dV/dt + 2 alpha V < 0 (lk_derivative).")
+    else:
+        stmt = (f"At the constant delay scale h = {env.h:.10g} (claim {prefix}delay_decay): "
+                "every "
+                f"solution of the observer error obeys |x(t)| <= kappa exp(-alpha t) sup|phi| for "
+                f"a constant initial history phi, alpha = {env.alpha:.10g}, kappa = sqrt((a + b "
+                f"alpha^2) / c) = {env.kappa:.6g}; generally |x(t)|^2 <= exp(-2 alpha t) (a "
+                "|phi|^2 + b (alpha |phi| + |phi'|)^2) / c. Here V(z_t) >= x_N' M x_N >= c "
+                "|z(t)|^2 (M the lk_positivity matrix), V(z_0) <= a |z_0|^2 + b |z_0'|^2 with "
+                "a = (1 + J N) beta_P + sum_j delta_j beta_Sj, b = sum_j delta_j^2 tau_j beta_Rj "
+                "(Legendre moments are at most sup|z|), V does not increase (lk_derivative), "
+                f"z = exp(alpha t) x; J = {env.segments}, N = {env.order}.")
+    ref = ("bounds of the Bessel-Legendre LK functional (Seuret & Gouaisbaut 2015)"
+           if env.variation == "constant" else "bounds of the exponentially weighted Jensen LK "
+           "functional")
+    claims.append(Claim(name=f"{prefix}envelope", reference=ref + "; lmicoop.delay.corp_envelope",
                         statement=stmt, constraints=tuple(cons), kind="bound",
                         values={"kappa": env.kappa, "a": env.a, "b": env.b, "c": env.c,
                                 "alpha": env.alpha, "h": env.h}))
@@ -249,9 +327,11 @@ def check_envelope(design, *, hs=None, t_final: float | None = None, dt: float =
     design : CorpDelayDesign
     hs : sequence of float, optional
         Constant delay scales simulated (default: the design's certified points and the
-        range's ends; time-varying designs: the certified ``h``). A scale with a certified
-        envelope (an LK decay point of the design) is checked against it; other scales report
-        convergence only.
+        range's ends; time-varying designs: ``h_min`` and the top of the certified decay
+        range). A scale with a certified envelope (an LK decay point of the design, or inside
+        a time-varying design's decay range, which covers constant delays too) is checked
+        against it; other scales report convergence only. The time-varying runs are checked
+        against the time-varying envelope.
     t_final : float, optional
         Horizon (default ``min(4 / alpha, 4000)`` with ``alpha`` the slowest certified rate,
         or the exact worst decay when no rate is certified; at least 20 delay lengths).
@@ -292,10 +372,23 @@ def check_envelope(design, *, hs=None, t_final: float | None = None, dt: float =
         z[q + N * q:] = x0
         return z
 
-    envs = {round(env.h, 12): env for env in design.envelopes}
+    envs = {round(env.h, 12): env for env in design.envelopes if env.variation == "constant"}
+    # a time-varying envelope covers every delay function of [h_min, h], constant ones too
+    tv_env = next((env for env in design.envelopes if env.variation != "constant"), None)
     if hs is None:
-        top = design.h_range if design.variation == "constant" else (design.certified_h or 0,)
+        if design.variation == "constant":
+            top = design.h_range
+        else:
+            top = (design.h_range[0], tv_env.h if tv_env is not None else
+                   design.certified_h or 0.0)
         hs = sorted({*envs, *top} - {0.0})
+
+    def env_at(h):
+        if round(h, 12) in envs:
+            return envs[round(h, 12)]
+        if tv_env is not None and tv_env.h_min - 1e-12 <= h <= tv_env.h + 1e-12:
+            return tv_env
+        return None
     rates = [env.alpha for env in design.envelopes] or [design.observer_rate or 0.0]
     slow = min([r for r in rates if r and r > 0]
                or [max(design.info.get("exact_worst_decay", 0.05), 1e-3)])
@@ -304,9 +397,10 @@ def check_envelope(design, *, hs=None, t_final: float | None = None, dt: float =
         t_final = max(min(4.0 / slow, 4000.0), 20.0 * h_top)
     runs = []
     cases = [(f"constant h = {float(h):.6g}", [r * float(h) for r in sysc.ratios],
-              envs.get(round(float(h), 12))) for h in hs]
+              env_at(float(h))) for h in hs]
     if varying and design.variation in ("rate", "fast") and design.certified_h:
-        lo, hi = design.h_range[0], design.certified_h
+        lo = design.h_range[0]
+        hi = tv_env.h if tv_env is not None else design.certified_h
         mid, amp = 0.5 * (lo + hi), 0.5 * (hi - lo)
         if design.variation == "rate":
             rate = float(design.network.rate or 0.0)
@@ -314,11 +408,11 @@ def check_envelope(design, *, hs=None, t_final: float | None = None, dt: float =
             taus = [(lambda t, r=r, p=k: r * (mid + amp * math.sin(om * t + p)))
                     for k, r in enumerate(sysc.ratios)]
             cases.append((f"sinusoidal delays in [{lo:.4g}, {hi:.4g}], rate <= {rate:g}",
-                          taus, None))
+                          taus, tv_env))
         else:
             taus = [(lambda t, r=r, p=k: r * (lo if int(t / (0.37 + 0.11 * p)) % 2 else hi))
                     for k, r in enumerate(sysc.ratios)]
-            cases.append((f"switching delays in {{{lo:.4g}, {hi:.4g}}}", taus, None))
+            cases.append((f"switching delays in {{{lo:.4g}, {hi:.4g}}}", taus, tv_env))
     for label, delays, env in cases:
         delays = [d if callable(d) else float(d) for d in delays]
         traj = simulate_delay(sysc, t_final=t_final, dt=dt, delays=delays, history=history)

@@ -25,6 +25,17 @@ rate by bisection (every accepted point verified), :func:`exact_decay` is the ex
 point, not a certificate), and :func:`certify_max_delay_at_rate` the largest ``h`` certified
 with a required rate (the transformed system depends on ``h`` through ``e^{alpha r_k h}``, so
 each ``h`` of that search is its own program).
+
+**Time-varying delays** (``variation="rate"`` or ``"fast"``, ``tau_k(t) in [r_k h_min,
+r_k h]``): the change of variables would give time-varying factors ``e^{alpha tau_k(t)}``, so
+the certificate uses the exponentially weighted Jensen functional instead (every integral of
+the time-varying LK functional of :mod:`lmicoop.delay.lk` weighted by ``e^{2 alpha (s - t)}``;
+e.g. Fridman, *Introduction to Time-Delay Systems*, 2014, sec. 4.4): its LMIs prove ``dV/dt +
+2 alpha V < 0``, hence ``|x(t)| <= c e^{-alpha t} ||phi||``. The weights ``e^{-2 alpha hm_k}``,
+``e^{-2 alpha hM_k}`` are written over the stored ``alpha`` (``expm`` of a 1x1 matrix) and
+enclosed by the verifier. The exact rate is not known for time-varying delays; ``exact`` is
+then the smallest exact rate over constant delays of the range (an upper bound: a constant
+delay is one of the admissible delay functions).
 """
 
 from __future__ import annotations
@@ -45,7 +56,8 @@ from ..verification import expr as E
 from .systems import DelaySystem
 
 __all__ = ["DecayRate", "DelayAtRate", "certify_decay", "certify_max_decay",
-           "certify_max_delay_at_rate", "decay_system", "exact_decay", "exact_delay_at_rate"]
+           "certify_max_delay_at_rate", "decay_system", "exact_decay", "exact_decay_over",
+           "exact_delay_at_rate"]
 
 #: certificate kind of a certified decay rate
 KIND = "delay-decay"
@@ -125,7 +137,15 @@ def _substitute(tree, n: int, shifts: dict):
     return E.map_matrices(tree, shifted)
 
 
-def _statement(system: DelaySystem, alpha: float, h: float, base: str) -> str:
+def _statement(system: DelaySystem, alpha: float, h: float, base: str,
+               variation: str = "constant") -> str:
+    if variation != "constant":
+        return (f"{system.name}: exponentially stable with decay rate alpha = {alpha:.10g} for "
+                "every admissible time-varying delay of the range: |x(t)| <= c exp(-alpha t) "
+                "max|x| on the initial interval. Proof: the exponentially weighted LK "
+                "functional whose LMIs are below (built from the stored A0, A_k and alpha, the "
+                f"weights exp(-2 alpha tau) enclosed rigorously) obeys dV/dt + 2 alpha V < 0: "
+                f"{base}")
     return (f"{system.name}: exponentially stable with decay rate alpha = {alpha:.10g} at the "
             f"constant delays r_k h, h = {h:.10g}: |x(t)| <= c exp(-alpha t) max|x| on the "
             "initial interval. Proof: z = exp(alpha t) x solves z' = (A0 + alpha I) z + "
@@ -144,9 +164,14 @@ def _certificate(system: DelaySystem, alpha: float, h: float, point, margin: flo
     prog = point.program
     a_exact = Fraction(alpha)
     hq = Fraction(h)
-    shifts = {f"A{k}": Fraction(r) * hq for k, r in enumerate(system.ratios, start=1)}
-    cons = tuple(Constraint(lmi.name, _substitute(lmi.tree(), system.n, shifts), lmi.sense,
-                            Fraction(margin) * prog.g**lmi.shift) for lmi in prog.lmis)
+    variation = spec["variation"]
+    if variation == "constant":
+        shifts = {f"A{k}": Fraction(r) * hq for k, r in enumerate(system.ratios, start=1)}
+        cons = tuple(Constraint(lmi.name, _substitute(lmi.tree(), system.n, shifts), lmi.sense,
+                                Fraction(margin) * prog.g**lmi.shift) for lmi in prog.lmis)
+    else:  # the weighted functional's trees read alpha already
+        cons = tuple(Constraint(lmi.name, lmi.tree(), lmi.sense,
+                                Fraction(margin) * prog.g**lmi.shift) for lmi in prog.lmis)
     data = {k: np.array(v) for k, v in prog.data.items()}
     for k, A in enumerate([system.A0, *system.Ad]):  # the original data, not the transformed
         data[f"A{k}"] = np.array(A, dtype=float)
@@ -154,16 +179,26 @@ def _certificate(system: DelaySystem, alpha: float, h: float, point, margin: flo
     mats = {**data, **{k: np.array(v) for k, v in point.values.items()}}
     values = {**{k: v for k, v in prog.delays.items()}, "alpha": a_exact, "h": hq,
               "margin": margin}
-    claim = Claim(name="delay_decay", reference=prog.reference + "; exponential transform "
-                  "z = exp(alpha t) x", statement=_statement(system, alpha, h, prog.statement),
+    how = ("exponential transform z = exp(alpha t) x" if variation == "constant" else
+           "LK functional weighted by exp(2 alpha (s - t)) (Fridman 2014, sec. 4.4)")
+    claim = Claim(name="delay_decay", reference=prog.reference + "; " + how,
+                  statement=_statement(system, alpha, h, prog.statement, variation),
                   constraints=cons, kind="lmi", values=values)
     order = f" N={spec['order']}" if spec["method"] == "bessel-legendre" else ""
-    title = (f"{system.name}: certified decay rate {alpha:.10g} at constant delay scale "
-             f"h = {h:.10g} ({spec['method']}{order})")
-    problem = {"system": _system_dict(system), "variation": "constant", "alpha": number_str(
+    if variation == "constant":
+        where = f"at constant delay scale h = {h:.10g}"
+    else:
+        where = (f"for {variation}-varying delays tau_k(t) in [r_k {system.h_min:.10g}, "
+                 f"r_k {h:.10g}]")
+    title = (f"{system.name}: certified decay rate {alpha:.10g} {where} "
+             f"({spec['method']}{order})")
+    problem = {"system": _system_dict(system), "variation": variation, "alpha": number_str(
         a_exact), "h": number_str(hq), "method": spec["method"], "order": spec["order"],
-        "transform": "z = exp(alpha t) x: A0 -> A0 + alpha I, A_k -> exp(alpha r_k h) A_k",
+        "transform": ("z = exp(alpha t) x: A0 -> A0 + alpha I, A_k -> exp(alpha r_k h) A_k"
+                      if variation == "constant" else "none (weighted functional)"),
         "search": _jsonable(search), "steps": _jsonable(list(steps))}
+    if variation != "constant":
+        problem.update({"rate": spec["rate"], "h_min": number_str(Fraction(system.h_min))})
     provenance = {"generator": "lmicoop.delay.decay", "solver_versions": sdp.solver_versions(),
                   "solver_settings": _jsonable(SOLVER_SETTINGS),
                   "margin_t_at_certified_point": _jsonable(point.t),
@@ -232,13 +267,36 @@ class DecayRate(ResultProtocol):
 # ---------------------------------------------------------------------------
 
 
-def _spec_of(method: str, order):
+def _spec_of(method: str | None, order, variation="constant", rate=None):
     from .lk import _spec
+    from .systems import check_variation
 
+    variation, rate = check_variation(variation, rate)
+    if variation != "constant":
+        if method not in (None, "jensen"):
+            raise InputValueError(f"time-varying delays: the decay certificate is Jensen-based "
+                                  f"(method='jensen'), got method={method!r}")
+        return _spec(variation, rate, "jensen", None)
+    method = "bessel-legendre" if method is None else method
     if method not in ("jensen", "wirtinger", "bessel-legendre"):
         raise InputValueError(f"method must be 'jensen', 'wirtinger' or 'bessel-legendre' for "
                               f"a decay certificate, got {method!r}")
     return _spec("constant", None, method, order if method == "bessel-legendre" else None)
+
+
+def exact_decay_over(system: DelaySystem, h: float, points: int = 5) -> float:
+    """Smallest exact decay rate over constant delays ``r_k s``, ``s`` on ``points`` points of
+    ``[h_min, h]`` (``h_min = system.h_min``; floating point). For time-varying delays in that
+    range it bounds the rate from above (a constant delay is admissible)."""
+    lo = max(system.h_min, 0.0)
+    ss = np.linspace(lo, h, points) if h > lo else np.array([h])
+    out = math.inf
+    for s_ in ss:
+        if s_ > 0:
+            out = min(out, exact_decay(system, float(s_)))
+        else:
+            out = min(out, -float(np.max(np.linalg.eigvals(system.delay_free_matrix()).real)))
+    return out
 
 
 def _tester(system: DelaySystem, spec: dict, margin: float, log: list, prog=None):
@@ -249,9 +307,14 @@ def _tester(system: DelaySystem, spec: dict, margin: float, log: list, prog=None
     from .solve import _test_point
 
     def test(alpha: float, h: float, label: str, x: float):
-        tsys = decay_system(system, alpha, h)
-        verdict, point = _test_point(lambda: _program_for(tsys, h, spec), margin, log, x,
-                                     label)
+        if spec["variation"] == "constant":
+            tsys = decay_system(system, alpha, h)
+            verdict, point = _test_point(lambda: _program_for(tsys, h, spec), margin, log, x,
+                                         label)
+        else:  # the weighted functional at alpha, on the original system
+            verdict, point = _test_point(
+                lambda: _program_for(system, h, {**spec, "alpha": float(alpha)}), margin, log,
+                x, label)
         cert = None
         if verdict is True:
             try:
@@ -272,6 +335,12 @@ def _tester(system: DelaySystem, spec: dict, margin: float, log: list, prog=None
     return test
 
 
+def _check_range(system: DelaySystem, h: float, spec: dict) -> None:
+    if spec["variation"] != "constant" and not h > system.h_min:
+        raise InputValueError(f"time-varying delays tau_k(t) in [r_k h_min, r_k h] need h > "
+                              f"h_min = {system.h_min:g}, got h = {h:g}")
+
+
 def _finish(system, alpha: float, h: float, payload, log, spec, margin, search):
     """The certificate of the best point (with the search's steps), verified in auto mode."""
     from ..errors import CertificateError
@@ -289,12 +358,16 @@ def _finish(system, alpha: float, h: float, payload, log, spec, margin, search):
 
 
 def certify_decay(system: DelaySystem, alpha: float, h: float, *,
-                  method: str = "bessel-legendre", order: int | None = 2,
-                  margin: float | None = None) -> DecayRate:
-    """Certify the decay rate ``alpha`` at constant delays ``r_k h`` (one point).
+                  method: str | None = None, order: int | None = 2,
+                  margin: float | None = None, variation="constant",
+                  rate: float | None = None) -> DecayRate:
+    """Certify the decay rate ``alpha`` at delays up to scale ``h`` (one point).
 
-    Returns a :class:`DecayRate` with ``alpha`` set when the LK program of the transformed
-    system is feasible and its ``delay-decay`` certificate verifies, else ``alpha=None``.
+    Constant delays ``r_k h`` (default; Bessel-Legendre of ``order``) or, with
+    ``variation="rate"`` / ``"fast"``, every delay function ``tau_k(t) in [r_k h_min, r_k h]``
+    (exponentially weighted Jensen functional; module docstring). Returns a
+    :class:`DecayRate` with ``alpha`` set when the LK program is feasible and its
+    ``delay-decay`` certificate verifies, else ``alpha=None``.
     """
     from .solve import _margin_for
 
@@ -302,40 +375,52 @@ def certify_decay(system: DelaySystem, alpha: float, h: float, *,
         raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
     alpha = check_scalar(alpha, name="alpha", low=0.0, strict_low=True)
     h = check_scalar(h, name="h", low=0.0, strict_low=True)
-    spec = _spec_of(method, order)
+    spec = _spec_of(method, order, variation, rate)
+    _check_range(system, h, spec)
     m = _margin_for(decay_system(system, alpha, h), margin)
     t0 = time.perf_counter()
     log: list = []
     ok, payload = _tester(system, spec, m, log)(alpha, h, "alpha", alpha)
     cert = _finish(system, alpha, h, payload if ok else None, log, spec, m,
                    {"alpha": alpha, "h": h})
-    return DecayRate(alpha=alpha if ok else None, exact=exact_decay(system, h), h=h,
+    exact = exact_decay(system, h) if spec["variation"] == "constant" else \
+        exact_decay_over(system, h)
+    return DecayRate(alpha=alpha if ok else None, exact=exact, h=h,
                      method=spec["method"], order=spec["order"], bracket=(alpha, alpha),
                      steps=tuple(log), margin=m,
                      system_name=system.name, certificate=cert,
                      time_s=time.perf_counter() - t0)
 
 
-def certify_max_decay(system: DelaySystem, h: float, *, method: str = "bessel-legendre",
+def certify_max_decay(system: DelaySystem, h: float, *, method: str | None = None,
                       order: int | None = 2, rtol: float = 1e-2, max_steps: int = 20,
                       alpha_max: float | None = None, margin: float | None = None,
-                      progress=None) -> DecayRate:
-    """Largest certified decay rate at constant delays ``r_k h`` (bisection on ``alpha``).
+                      progress=None, variation="constant",
+                      rate: float | None = None) -> DecayRate:
+    """Largest certified decay rate at delays of scale ``h`` (bisection on ``alpha``).
 
     The search runs over ``(0, alpha_max)``, ``alpha_max`` the exact rate
-    (:func:`exact_decay`, never tried: no strict LMI holds at the exact limit); every accepted
-    rate is an LK program of :func:`decay_system` solved and its ``delay-decay`` certificate
+    (:func:`exact_decay`, never tried: no strict LMI holds at the exact limit; time-varying
+    delays: :func:`exact_decay_over`, the smallest exact rate over constant delays of the
+    range); every accepted rate is an LK program solved and its ``delay-decay`` certificate
     verified without the solver, so the result is the largest verified rate, never
     interpolated.
 
     Parameters
     ----------
     system : DelaySystem
+        For time-varying delays, ``system.h_min`` is the lower end of the range.
     h : float
-        Delay scale (constant delays ``r_k h``).
-    method : {"bessel-legendre", "wirtinger", "jensen"}
+        Delay scale (constant delays ``r_k h``; time-varying ``tau_k(t) in [r_k h_min,
+        r_k h]``).
+    method : {"bessel-legendre", "wirtinger", "jensen"}, optional
+        Default Bessel-Legendre (constant delays); time-varying delays: Jensen (the
+        exponentially weighted functional, module docstring), the only choice.
     order : int, default 2
         Bessel-Legendre order.
+    variation : {"constant", "rate", "fast"}, default "constant"
+    rate : float, optional
+        Rate bound ``tau_k' <= rate < 1`` (``variation="rate"``).
     rtol : float, default 1e-2
         Relative width of the final bracket.
     alpha_max : float, optional
@@ -362,9 +447,11 @@ def certify_max_decay(system: DelaySystem, h: float, *, method: str = "bessel-le
         raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
     h = check_scalar(h, name="h", low=0.0, strict_low=True)
     rtol = check_scalar(rtol, name="rtol", low=0.0, strict_low=True, high=0.5)
-    spec = _spec_of(method, order)
+    spec = _spec_of(method, order, variation, rate)
+    _check_range(system, h, spec)
     t0 = time.perf_counter()
-    exact = exact_decay(system, h)
+    exact = exact_decay(system, h) if spec["variation"] == "constant" else \
+        exact_decay_over(system, h)
     top = exact if alpha_max is None else check_scalar(alpha_max, name="alpha_max", low=0.0,
                                                        strict_low=True)
     log: list = []
@@ -380,7 +467,7 @@ def certify_max_decay(system: DelaySystem, h: float, *, method: str = "bessel-le
     bis = _search(lambda a: test(a, h, "alpha", a), 1e-3 * top, top, rtol=rtol,
                   max_steps=max_steps, test_hi=alpha_max is not None)
     search = {"h": h, "alpha_lo": 1e-3 * top, "alpha_max": top, "alpha_max_is_exact":
-              alpha_max is None, "rtol": rtol}
+              alpha_max is None, "rtol": rtol, "variation": spec["variation"]}
     cert = _finish(system, bis.best, h, bis.best_payload if bis.best is not None else None,
                    log, spec, m, search)
     prog(f"certified decay rate {bis.best} (exact {exact:.6g}, {len(log)} points)")

@@ -125,9 +125,12 @@ def evaluate_expr(tree: dict, values: dict) -> np.ndarray:
 class _Ctx:
     """The scalar ``g`` of a builder: exact value and tree (over the 1x1 matrix ``h``)."""
 
-    def __init__(self, h: float, h_min: float = 0.0):
+    def __init__(self, h: float, h_min: float = 0.0, alpha: float = 0.0):
         self.h = float(h)
         self.h_min = float(h_min)
+        #: decay rate of an exponentially weighted functional (0: none); the trees read it as
+        #: the stored 1x1 matrix ``alpha``
+        self.alpha = float(alpha)
         self.g = Fraction(self.h) - Fraction(self.h_min)
         if self.g <= 0:
             raise InputValueError(f"need h > h_min, got h = {h}, h_min = {h_min}")
@@ -231,7 +234,13 @@ def _row(nblk: int, n: int, entries: dict) -> _C:
 
 @dataclass
 class _Term:
-    """``coef * g^p * L^T X R`` (``he``: plus its transpose); ``R is None`` means ``L^T X L``."""
+    """``coef * g^p * L^T X R`` (``he``: plus its transpose); ``R is None`` means ``L^T X L``.
+
+    Exponentially weighted functionals (``ctx.alpha > 0``) multiply a term by
+    ``alpha^la * exp(ef * alpha)`` (``ef`` an exact rational, ``la`` 0 or 1): the tree writes
+    the factor over the stored 1x1 matrix ``alpha`` (``kron(expm(ef alpha), .)``,
+    ``kron(alpha, .)``), so the verifier encloses it rigorously.
+    """
 
     coef: Fraction
     p: int
@@ -240,6 +249,16 @@ class _Term:
     R: _C | None
     he: bool
     ctx: _Ctx
+    ef: Fraction | None = None
+    la: int = 0
+
+    def _factor(self) -> float:
+        f = float(self.coef)
+        if self.ef is not None:
+            f *= float(np.exp(float(self.ef) * self.ctx.alpha))
+        if self.la:
+            f *= self.ctx.alpha
+        return f
 
     def value(self, X):
         """Numeric value at the builder's ``g`` (for tests and inspection)."""
@@ -248,7 +267,7 @@ class _Term:
         out = self.L.value(gf).T @ X @ R.value(gf)
         if self.he:
             out = out + out.T
-        return float(self.coef) * gf**self.p * out
+        return self._factor() * gf**self.p * out
 
     def parts(self):
         """``{power: constant pairs (c, La, Rb)}`` with ``term = sum g^power c La^T X Rb``."""
@@ -260,7 +279,7 @@ class _Term:
             for b, Rb in R.pw.items():
                 if not Rb.any():
                     continue
-                out.setdefault(self.p + a + b, []).append((float(self.coef), La, Rb))
+                out.setdefault(self.p + a + b, []).append((self._factor(), La, Rb))
         return out
 
     def tree(self):
@@ -268,6 +287,10 @@ class _Term:
         t = E.matmul(E.T(self.L.tree), E.mat(self.var), R.tree)
         if self.he:
             t = E.sym(t)
+        if self.ef is not None:
+            t = E.kron(E.expm(E.mat("alpha"), self.ef), t)
+        if self.la:
+            t = E.kron(E.mat("alpha"), t)
         return self.ctx.factor(self.coef, self.p, t)
 
 
@@ -315,8 +338,9 @@ class _Builder:
         self.variables[name] = (r, c, False)
         return name
 
-    def term(self, coef, p, L, var, R=None, he=False):
-        return _Term(Fraction(coef), int(p), L, var, R, he, self.ctx)
+    def term(self, coef, p, L, var, R=None, he=False, ef=None, la=0):
+        ef = None if ef is None or Fraction(ef) == 0 else Fraction(ef)
+        return _Term(Fraction(coef), int(p), L, var, R, he, self.ctx, ef, int(la))
 
 
 # ---------------------------------------------------------------------------
@@ -454,11 +478,24 @@ def _build_constant(system: _View, h: float, order: int) -> _Program:
 
 
 def _build_varying(
-    system: _View, h: float, method: str, variation: str, rate: float | None
+    system: _View, h: float, method: str, variation: str, rate: float | None,
+    alpha: float = 0.0,
 ) -> _Program:
+    """The time-varying delay LMIs at ``h`` (module docstring).
+
+    ``alpha > 0`` (Jensen only): the exponentially weighted functional, every integral
+    weighted by ``e^{2 alpha (s - t)}``; the LMIs then prove ``dV/dt + 2 alpha V < 0``
+    (:mod:`lmicoop.delay.decay`, time-varying delays): the boundary and Jensen terms of a
+    piece ending at ``t - hm_k`` (``t - hM_k``) carry ``e^{-2 alpha hm_k}``
+    (``e^{-2 alpha hM_k}``, a lower bound of the weight on the piece), and ``2 alpha P`` joins
+    the ``x' P x`` block.
+    """
     n = system.n
     wirt = method == "wirtinger"
-    ctx = _Ctx(h, system.h_min)
+    if alpha and wirt:
+        raise InputValueError("the exponentially weighted (decay-rate) LK functional for "
+                              "time-varying delays is Jensen-based: use method='jensen'")
+    ctx = _Ctx(h, system.h_min, alpha)
     B = _Builder(ctx)
     s = 1 if wirt else 0  # Wirtinger: the derivative LMIs are multiplied by g
     zero = [k for k, r in enumerate(system.ratios, start=1) if r == 0.0]
@@ -511,9 +548,15 @@ def _build_varying(
 
     I_n = _C.eye(n)
     extra: list[_Lmi] = []
+    # exponential weights: e^{-2 alpha hm_k} on pieces ending at t - hm_k, e^{-2 alpha hM_k}
+    # on pieces ending at t - hM_k (exact exponents; None without a weight)
+    w_m = {k: (-2 * hm[k] if alpha else None) for k in active}
+    w_M = {k: (-2 * rk[k] * Fraction(ctx.h) if alpha else None) for k in active}
     if not wirt:
         P = B.sym("P", n)
         vertex_terms = [[B.term(1, 0, E("x"), P, F0, he=True)]]
+        if alpha:
+            vertex_terms[0].append(B.term(2, 0, E("x"), P, la=1))
         extra.append(_Lmi("P_pos", n, ">", [B.term(1, 0, I_n, P)]))
         pos = None
     else:
@@ -547,23 +590,23 @@ def _build_varying(
     for k in active:
         ph, pM = pt_hm(k), pt_hM(k)
         Q2 = B.sym(f"Q2_{k}", n)
-        phi += [B.term(1, s, E(ph), Q2), B.term(-1, s, E(pM), Q2)]
+        phi += [B.term(1, s, E(ph), Q2, ef=w_m[k]), B.term(-1, s, E(pM), Q2, ef=w_M[k])]
         extra.append(_Lmi(f"Q2_{k}_pos", n, ">", [B.term(1, 0, I_n, Q2)]))
         if wirt:
             sel = _row(na, n, {1 + active.index(k): 1})
             pos.append(B.term(rk[k], 1, sel, Q2))
         if variation == "rate":
             Q1 = B.sym(f"Q1_{k}", n)
-            phi += [B.term(1, s, E(ph), Q1),
-                    B.term(-(1 - Fraction(rate)), s, E(("tau", k)), Q1)]
+            phi += [B.term(1, s, E(ph), Q1, ef=w_m[k]),
+                    B.term(-(1 - Fraction(rate)), s, E(("tau", k)), Q1, ef=w_M[k])]
             extra.append(_Lmi(f"Q1_{k}_pos", n, ">", [B.term(1, 0, I_n, Q1)]))
         if hm[k] > 0:
             U = B.sym(f"U_{k}", n)
             R1 = B.sym(f"R1_{k}", n)
-            phi += [B.term(1, s, E("x"), U), B.term(-1, s, E(ph), U)]
+            phi += [B.term(1, s, E("x"), U), B.term(-1, s, E(ph), U, ef=w_m[k])]
             phi.append(B.term(hm[k] ** 2, s, F0, R1))
             for c, v in enumerate(pieces("x", ph, ("nu0", k))):
-                phi.append(B.term(-(2 * c + 1), s, v, R1))
+                phi.append(B.term(-(2 * c + 1), s, v, R1, ef=w_m[k]))
             extra.append(_Lmi(f"U_{k}_pos", n, ">", [B.term(1, 0, I_n, U)]))
             if wirt:
                 sel = _row(na, n, {aug.index(("J", k)) + 1: 1})
@@ -575,9 +618,9 @@ def _build_varying(
         xi1 = pieces(ph, ("tau", k), ("nu1", k))
         xi2 = pieces(("tau", k), pM, ("nu2", k))
         for c in range(m):
-            phi.append(B.term(-(2 * c + 1), s, xi1[c], R2))
-            phi.append(B.term(-(2 * c + 1), s, xi2[c], R2))
-        phi.append(B.term(-1, s, _C.vstack(xi1), X, _C.vstack(xi2), he=True))
+            phi.append(B.term(-(2 * c + 1), s, xi1[c], R2, ef=w_M[k]))
+            phi.append(B.term(-(2 * c + 1), s, xi2[c], R2, ef=w_M[k]))
+        phi.append(B.term(-1, s, _C.vstack(xi1), X, _C.vstack(xi2), he=True, ef=w_M[k]))
         # reciprocally convex matrix [[R~, X], [X', R~]] >= 0, R~ = diag(R, 3R) (Wirtinger)
         rcc = []
         for c in range(2 * m):
@@ -587,7 +630,7 @@ def _build_varying(
         rcc.append(B.term(1, 0, sel1, X, sel2, he=True))
         extra.append(_Lmi(f"rcc_{k}", 2 * m * n, ">", rcc, "reciprocally convex combination"))
         extra.append(_Lmi(f"R2_{k}_pos", n, ">", [B.term(1, 0, I_n, R2)]))
-    what_v = "h * dV/dt" if wirt else "dV/dt"
+    what_v = "h * dV/dt" if wirt else ("dV/dt + 2 alpha V" if alpha else "dV/dt")
     if len(vertex_terms) == 1:
         lmis = [_Lmi("lk_derivative", nblk * n, "<", vertex_terms[0] + phi,
                      f"{what_v} <= zeta' Phi zeta", shift=s)]
@@ -617,6 +660,10 @@ def _build_varying(
         f"x' = A0 x + sum_k A_k x(t - tau_k(t)) is exponentially stable for {what}, {rng}"
     )
     data = {**system.data, "h": np.array([[ctx.h]])}
+    if alpha:
+        statement += (f", with decay rate alpha = {alpha:.10g}: the functional V (every "
+                      "integral weighted by exp(2 alpha (s - t))) obeys dV/dt + 2 alpha V < 0")
+        data["alpha"] = np.array([[ctx.alpha]])
     return _Program(B.variables, lmis, data, delays, statement,
                     REFERENCES[("varying", method)], ctx.g, n)
 
@@ -686,7 +733,8 @@ def _program_for(system: DelaySystem, h: float, spec: dict) -> _Program:
     def build(view):
         if spec["variation"] == "constant":
             return _build_constant(view, h, spec["order"])
-        return _build_varying(view, h, spec["method"], spec["variation"], spec["rate"])
+        return _build_varying(view, h, spec["method"], spec["variation"], spec["rate"],
+                              spec.get("alpha", 0.0))
 
     full = build(_View(system))
     comps = system.components()

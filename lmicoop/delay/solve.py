@@ -23,6 +23,7 @@ from ..errors import InputValueError, SolverError
 from ..validation import check_scalar
 from ..verification.definiteness import decide_constraint
 from ..verification.exact_matrix import ExactMatrix
+from ..verification.expr import contains_expm
 from .gevp import affine_power, margin_slope
 from .lk import _assemble, _Program
 from .systems import DelaySystem
@@ -183,8 +184,13 @@ def _memory_guard(prog: _Program, solvers) -> None:
 
 
 def _signature(prog: _Program):
+    # an exponentially weighted program's coefficients depend on alpha and h beyond powers
+    # of g: a compiled problem is reused only at the same (alpha, h)
+    weights = (float(prog.data["alpha"][0, 0]), float(prog.data["h"][0, 0])) \
+        if "alpha" in prog.data else ()
     return (tuple(sorted(prog.variables.items())),
-            tuple((lmi.name, lmi.size, lmi.sense, lmi.shift, len(lmi.terms)) for lmi in prog.lmis))
+            tuple((lmi.name, lmi.size, lmi.sense, lmi.shift, len(lmi.terms)) for lmi in prog.lmis),
+            weights)
 
 
 #: solver choices of the LK searches: ``"clarabel"`` (cvxpy, Clarabel then SCS),
@@ -338,8 +344,15 @@ def _check_point(prog: _Program, values: dict, margin: float, *,
         d = decide_constraint(tree, env, lmi.sense, Fraction(margin) * scale, mode=mode,
                               context=f"LMI '{lmi.name}'")
         if d.status != "proved" and mode == "fast":
-            d = decide_constraint(tree, env, lmi.sense, Fraction(margin) * scale, mode="exact",
-                                  context=f"LMI '{lmi.name}'")
+            if contains_expm(tree):  # weighted functionals: expm has no exact value, a ball
+                from types import SimpleNamespace
+
+                from ..verify import _decide_ball
+                d = _decide_ball(SimpleNamespace(expr=tree, sense=lmi.sense), env,
+                                 Fraction(margin) * scale, f"LMI '{lmi.name}'")
+            else:
+                d = decide_constraint(tree, env, lmi.sense, Fraction(margin) * scale,
+                                      mode="exact", context=f"LMI '{lmi.name}'")
         if d.certified_margin is not None:
             s = float(d.certified_margin / scale)
         elif d.estimate is not None:

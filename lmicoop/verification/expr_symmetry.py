@@ -78,6 +78,8 @@ def _sym(node: Any, names: frozenset[str]) -> bool:
         return node["name"] in names
     if op in ("neg", "T", "scale", "permute"):
         return _sym(node["arg"], names)
+    if op == "expm":  # expm(t A) of a symmetric A is symmetric (a power series in A)
+        return _sym(node["arg"], names)
     if op == "add":
         return _sym_sum(node["args"], names)
     if op in ("sub", "blkdiag", "kron", "blkdiag_index"):
@@ -112,7 +114,7 @@ def structurally_symmetric(
 
     True is returned only when symmetry follows from the structure: ``sym``,
     ``eye``, square ``zeros``, exactly symmetric named matrices, sums / scalar
-    multiples / Kronecker products / block-diagonals of symmetric terms, principal
+    multiples / Kronecker products / block-diagonals / exponentials of symmetric terms, principal
     submatrices (``select`` with equal row and column indices) of symmetric terms,
     palindromic products ``X1 ... Xk`` with ``X_{k+1-i} = X_i^T`` and a
     symmetric middle factor, and block matrices with symmetric diagonal

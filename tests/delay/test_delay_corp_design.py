@@ -116,17 +116,33 @@ def test_decay_envelope_rejects_other_kinds(toy_design):
         decay_envelope(toy_design.certificate)
 
 
-def test_time_varying_toy_is_stability_only_and_converges():
-    d = design_corp_for_delay(toy_network("fast"), (0.0, 0.3), mu=1.0, thetas=(0.0,),
+@pytest.mark.parametrize("variation,rate", [("fast", None), ("rate", 0.3)])
+def test_time_varying_toy_has_a_certified_rate_and_stays_in_its_envelope(variation, rate):
+    """Time-varying delays: stability up to ``certified_h`` and a decay rate with an envelope
+    for every delay function of the range (weighted Jensen), simulated with switching /
+    sinusoidal delays and with constant delays inside it."""
+    d = design_corp_for_delay(toy_network(variation, rate), (0.0, 0.3), mu=1.0, thetas=(0.0,),
                               method="jensen", rtol=2e-2)
-    assert d.observer_rate is None and d.rate is None and not d.envelopes
-    assert d.certified_h is not None and d.certified_h > 0.0
-    assert d.verify("fast").ok
-    chk = d.check_envelope(dt=0.02, hs=(d.certified_h,), t_final=40.0)
-    assert chk.worst_ratio is None  # no envelope is certified for time-varying delays
-    assert [r["delays"].split()[0] for r in chk.runs] == ["constant", "switching"]
+    assert d.certified_h is not None and d.certified_h > 0.3 and d.covers_range
+    assert d.observer_rate is not None and d.rate == min(d.observer_rate, d.agent_rate)
+    (env,) = d.envelopes
+    assert env.variation == variation and env.h == pytest.approx(0.3)
+    # never above the exact rate at a constant delay of the range
+    sysc = d.observer.system
+    assert d.observer_rate < -spectral_abscissa(sysc, 0.3)
+    names = {c.name for c in d.certificate.claims}
+    assert "pt1_envelope" in names and any(n.startswith("obs_") for n in names)
+    assert d.verify("fast").ok and d.verify("exact").ok
+    chk = d.check_envelope(dt=0.02, t_final=40.0)
+    kinds = [r["delays"].split()[0] for r in chk.runs]
+    assert kinds == ["constant", "switching" if variation == "fast" else "sinusoidal"]
+    assert chk.inside and all(r["worst_ratio"] is not None for r in chk.runs)
     for r in chk.runs:
         assert r["final_error"] < 0.1 * r["initial_error"]
+    # the design without the decay step: stability only, no envelope
+    d0 = design_corp_for_delay(toy_network(variation, rate), (0.0, 0.3), mu=1.0,
+                               thetas=(0.0,), method="jensen", rtol=2e-2, varying_decay=False)
+    assert d0.observer_rate is None and not d0.envelopes
 
 
 def test_bad_input_is_one_line():

@@ -198,3 +198,81 @@ def test_ch7_front_designed_certified_vs_thesis_exact():
             assert r["certified"] <= r["exact"] * (1 + 1e-9)
     assert f.verify("fast").ok
     assert f.target_holds, f.summary()
+
+
+# ---------------------------------------------------------------------------
+# time-varying delays: the exponentially weighted Jensen functional
+# ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def ex1_fast():
+    return certify_max_decay(EX1, 1.0, variation="fast", rtol=2e-2, progress=False)
+
+
+def test_time_varying_decay_is_below_every_constant_rate_and_verifies(ex1_fast, tmp_path):
+    r = ex1_fast
+    assert r.certified and r.certificate.kind == "delay-decay"
+    assert r.certificate.problem["variation"] == "fast"
+    # a constant delay in [0, 1] is one of the admissible delay functions
+    for h in (0.25, 0.5, 1.0):
+        assert r.alpha < exact_decay(EX1, h)
+    assert r.exact == pytest.approx(min(exact_decay(EX1, h) for h in (0.25, 0.5, 0.75, 1.0)))
+    path = r.certificate.save(tmp_path / "fast.json")
+    back = lc.Certificate.load(path)
+    for mode in ("exact", "fast"):
+        assert back.verify(mode=mode).ok
+    tree = json.dumps(back.to_dict()["claims"][0]["constraints"])
+    assert "expm" in tree  # the weights exp(-2 alpha tau) are enclosed by the verifier
+
+
+def test_time_varying_decay_rejects_a_raised_alpha(ex1_fast, tmp_path):
+    data = ex1_fast.certificate.to_dict()
+    data["matrices"]["alpha"]["data"] = [str(3.0 * ex1_fast.alpha)]
+    data["sha256"] = canonical_hash(data)
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(data))
+    for mode in ("exact", "fast"):
+        assert not lc.Certificate.load(bad).verify(mode=mode).ok
+
+
+def test_time_varying_envelope_holds_for_switching_and_sinusoidal_delays(ex1_fast):
+    """|x(t)| <= kappa e^{-alpha t} ||phi|| (constant history) along delays that jump between
+    the range's ends and along a fast sinusoid; and the rate-bounded certificate is at least
+    as good on the sinusoid's rate bound."""
+    import math
+
+    from lmicoop.delay import simulate_delay
+    from lmicoop.delay.corp_envelope import decay_envelope
+
+    env = decay_envelope(ex1_fast.certificate)
+    assert env.variation == "fast" and env.kappa > 1.0 and env.alpha == ex1_fast.alpha
+    x0 = np.array([1.0, -1.0])
+    for tau in (lambda t: 1.0 if int(t / 0.7) % 2 else 0.0,
+                lambda t: 0.5 + 0.5 * math.sin(5.0 * t)):
+        tr = simulate_delay(EX1, t_final=25.0, dt=0.005, delays=[tau], x0=x0)
+        n = np.linalg.norm(tr.x, axis=1)
+        assert np.all(n <= env.bound(tr.t, float(np.linalg.norm(x0))))
+        assert n[-1] < 1e-3 * n[0]
+    rr = certify_max_decay(EX1, 1.0, variation="rate", rate=0.5, rtol=2e-2, progress=False)
+    assert rr.alpha >= 0.97 * ex1_fast.alpha
+    assert decay_envelope(rr.certificate).variation == "rate"
+
+
+def test_time_varying_decay_with_a_lower_delay_bound():
+    """tau(t) in [0.4, 1] (h_min = 0.4): its own certificate, never above the constant rates."""
+    from dataclasses import replace
+
+    sys = replace(EX1, h_min=0.4)
+    r = certify_max_decay(sys, 1.0, variation="fast", rtol=5e-2, progress=False)
+    assert r.certified and r.alpha < min(exact_decay(EX1, 0.4), exact_decay(EX1, 1.0))
+    assert r.verify("exact").ok
+    with pytest.raises(lc.InputValueError, match="h_min"):
+        certify_max_decay(sys, 0.4, variation="fast", progress=False)
+
+
+def test_time_varying_decay_bad_method_is_one_line():
+    with pytest.raises(lc.InputValueError, match="Jensen"):
+        certify_max_decay(EX1, 1.0, variation="fast", method="wirtinger", progress=False)
+    with pytest.raises(lc.InputValueError, match="rate"):
+        certify_max_decay(EX1, 1.0, variation="rate", rate=1.5, progress=False)

@@ -202,6 +202,32 @@ def _decay_points(points, h_min: float, h_max: float) -> tuple:
     return pts
 
 
+#: multiples ``k`` of ``1 / (c h_max)`` tried as ``mu`` by default (:func:`default_mus`)
+MU_MULTIPLES = (0.025, 0.05, 0.1, 0.2, 0.4)
+
+
+def default_mus(system_of_mu, h_max: float) -> tuple:
+    """Default gains of the design: ``mu = k / (c h_max)`` for ``k`` in :data:`MU_MULTIPLES`.
+
+    ``c = ||sum_k A_k(2) + A0(2) - sum_k A_k(1) - A0(1)||_2`` is the delay-free coupling per
+    unit ``mu`` (the error system is affine in ``mu``), so ``mu c h_max`` -- the phase the
+    coupling accumulates over one delay, the quantity the delay margin depends on -- runs over
+    ``k``: the grid follows the problem's own scale (on ch. 7, ``c = 2.46``, ``h_max = 0.85``:
+    ``0.012 ... 0.19``, around the thesis's 0.06), not fixed numbers.
+    """
+    try:
+        s1, s2 = system_of_mu(1.0), system_of_mu(2.0)
+        D = (s2.A0 + sum(s2.Ad)) - (s1.A0 + sum(s1.Ad))
+        c = float(np.linalg.norm(D, 2))
+    except Exception as exc:  # a family that rejects these mus: say so in one line
+        raise InputValueError(f"default mus: the family failed at mu = 1, 2 ({exc}); pass "
+                              "mus=... explicitly") from None
+    if not (math.isfinite(c) and c > 0):
+        raise InputValueError("default mus: the error system does not depend on mu (zero "
+                              "coupling); pass mus=... explicitly")
+    return tuple(float(k / (c * h_max)) for k in MU_MULTIPLES)
+
+
 def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayDesign:
     """Design ``mu`` and the phase advance ``theta`` of the observer (7.3) for a delay range.
 
@@ -217,7 +243,9 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
     h_range : (float, float)
         ``(h_min, h_max)``: the delays the design must tolerate (``h_min = 0``: from 0).
     mu : float, optional
-        Fix ``mu``; otherwise ``mus`` (default ``(0.03, 0.06, 0.12)``) are tried.
+        Fix ``mu``; otherwise ``mus`` are tried (default :func:`default_mus`: five gains
+        scaled to the problem, ``k / (c h_max)`` for ``k`` in ``(0.025, ..., 0.4)``, ``c``
+        the norm of the delay-free coupling per unit ``mu``).
     thetas : sequence of float, optional
         Phase advances tried (default 7 points in ``[0, 1.2 h_max]``, refined around the
         best by golden-section search).
@@ -271,7 +299,8 @@ def design_delay_observer(system_of_mu, S, N: int, h_range, **options) -> DelayD
                               "z = exp(alpha t) x keeps a time-varying delay's system "
                               "time-varying); use variation='constant'")
     mus = (o["mu"],) if o["mu"] is not None else (
-        (0.03, 0.06, 0.12) if o["mus"] is None else _candidates(o["mus"], "mus", True))
+        default_mus(system_of_mu, h_max) if o["mus"] is None
+        else _candidates(o["mus"], "mus", True))
     thetas = (tuple(np.linspace(0.0, 1.2 * h_max, 7)) if o["thetas"] is None
               else _candidates(o["thetas"], "thetas", False))
     t0 = time.perf_counter()

@@ -95,3 +95,21 @@ def test_ch7_observer_certified_for_every_constant_delay_in_0p6_1p6():
     assert d.verify("fast").ok
     r = lc.delay.certify_interval(d.system, 0.6, 1.6, decay=0.002)
     assert r.exact_worst_decay > 0.002 and r.verify("fast").ok
+
+
+def test_default_mus_follow_the_problem_scale():
+    """The default mu grid scales with the coupling and the range (ch. 7: around 0.06), so a
+    problem in other units gets the same design up to that scale."""
+    from lmicoop.delay.synthesis import MU_MULTIPLES, default_mus
+
+    ex = lc.delay.thesis_example_ch6()
+    fam = lambda mu: ex.observer_error(mu, delays="common")  # noqa: E731
+    mus = default_mus(fam, 0.85)
+    assert len(mus) == len(MU_MULTIPLES) and min(mus) < 0.06 < max(mus)
+    assert default_mus(fam, 8.5) == pytest.approx([m / 10 for m in mus])
+    # one agent, eta~' = S eta~ - mu eta~(t - h): coupling norm 1
+    assert default_mus(_toy, 1.0) == pytest.approx(MU_MULTIPLES)
+    d = lc.delay.design(_toy, S_TOY, 1, (0.0, 1.0), thetas=(0.0, 0.5))
+    assert min(abs(d.mu - m) for m in MU_MULTIPLES) < 1e-12 and d.verify("fast").ok
+    with pytest.raises(lc.InputValueError, match="does not depend on mu"):
+        default_mus(lambda mu: DelaySystem(S_TOY, [-np.eye(2)]), 1.0)

@@ -66,6 +66,7 @@ OPTIONS = {
     "max_leaves": Option(60_000, low=1.0),
     "thesis": Option(None),
     "varying_decay": Option(True),
+    "synthesize_gains": Option(False),
     "varying_rtol": Option(2e-2, low=0.0, strict_low=True, high=0.5),
     "varying_backoff": Option(0.9, low=0.0, strict_low=True, high=1.0),
 }
@@ -357,6 +358,14 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
         rate is then the observer's certified rate. ``h_top = h_max`` when the stability
         certificate covers the range, else ``varying_backoff`` x ``certified_h`` (the rate
         at the stability edge is ~0); ``info["varying_decay"]["h"]`` says which.
+    synthesize_gains : bool, default False
+        Also design the observer gains ``G_i``
+        (:func:`~lmicoop.delay.gain_synthesis.synthesize_observer_gains` at the chosen ``mu``,
+        ``theta``; links with equal delays only): when the designed gains certify a larger
+        delay than the given ones, the observer is re-designed with them (same ``mu``,
+        ``theta``) and kept if it is better by the objective (time-varying or ``"delay"``:
+        the certified ``h``; ``"decay"``: the smallest certified point rate).
+        ``info["gain_synthesis"]`` reports both sides and which gains were kept.
     varying_rtol : float, default 0.02
         Relative bracket of that rate's bisection.
     varying_backoff : float, default 0.9
@@ -407,6 +416,9 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
 
     obs = design_delay_observer(system_of_mu, corp.S, corp.N, h_range, **kw)
     h_min, h_max = obs.h_range
+    synthesis = None
+    if o["synthesize_gains"]:
+        network, obs, synthesis = _with_synthesized_gains(network, obs, kw, (h_min, h_max))
     point_rates = tuple((r.h, r.alpha) for r in obs.decay)
     certified_pts = [a for _, a in point_rates if a is not None]
     envelopes = []
@@ -478,6 +490,8 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
         raise CertificateError(f"the {KIND} certificate does not verify "
                                f"({', '.join(rep.failed) or 'hash'}); please report this")
     info.update({"agents": infos, "objective": objective, "exact_worst_decay": obs.exact_decay})
+    if synthesis is not None:
+        info["gain_synthesis"] = synthesis
     if varying_decay is not None:
         info["varying_decay"] = {"alpha": varying_decay.alpha, "h": varying_decay.h,
                                  "exact_constant_upper": varying_decay.exact,
@@ -489,6 +503,48 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
         variation=var, observer_rate=observer_rate, point_rates=point_rates,
         agent_rate=alpha_c, envelopes=tuple(envelopes), interval=interval, certificate=cert,
         time_s=time.perf_counter() - t0, info=info)
+
+
+def _observer_score(obs) -> float:
+    """The objective value of an observer design (larger is better)."""
+    if obs.decay:
+        rates = [r.alpha for r in obs.decay]
+        return -math.inf if any(a is None for a in rates) else min(rates)
+    return obs.certified_h or -math.inf
+
+
+def _with_synthesized_gains(network: DelayNetwork, obs, kw: dict, h_range):
+    """``(network, observer design, report)``: the given gains' design, or the one with the
+    synthesised ``G_i`` when it scores better (:func:`_observer_score`)."""
+    from dataclasses import replace
+
+    from .gain_synthesis import synthesize_observer_gains
+
+    _order, key_of, ratios = network._terms()
+    if any(abs(r - 1.0) > 1e-12 for r in ratios.values()):
+        raise InputValueError("synthesize_gains needs equal delays on every link (the "
+                              "synthesis LMI scales one delay h); got delay ratios "
+                              f"{sorted(set(ratios.values()))}")
+    t0 = time.perf_counter()
+    syn = synthesize_observer_gains(network.problem, obs.mu, h_range, theta=obs.theta,
+                                    delays=key_of, variation=network.variation,
+                                    rate=network.rate, reference_gains=network.gains)
+    report = {"synthesis_h": syn.synthesis_h, "certified_h": syn.certified_h,
+              "reference_certified_h": syn.reference_certified_h, "improves": syn.improves,
+              "kept": "given", "G": [np.asarray(G).tolist() for G in syn.gains["G"]]}
+    if syn.improves:
+        net2 = replace(network, gains=tuple(np.asarray(G) for G in syn.gains["G"]))
+        kw2 = {k: v for k, v in kw.items() if k not in ("mus", "thetas")}
+        kw2.update(mu=obs.mu, thetas=(obs.theta,))
+        obs2 = design_delay_observer(lambda mu: net2.with_mu(mu).observer_system(),
+                                     network.problem.S, network.problem.N, h_range, **kw2)
+        report["score_given"], report["score_synthesized"] = (_observer_score(obs),
+                                                               _observer_score(obs2))
+        if _observer_score(obs2) > _observer_score(obs):
+            network, obs = net2, obs2
+            report["kept"] = "synthesized"
+    report["time_s"] = time.perf_counter() - t0
+    return network, obs, report
 
 
 def _interval(system, h_min, h_max, alpha, max_leaves, tries):

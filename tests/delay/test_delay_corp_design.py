@@ -172,3 +172,27 @@ def test_ch7_design_certified_on_the_range_and_inside_the_envelope(lo, hi):
     assert d.verify("auto").ok
     chk = d.check_envelope(dt=0.05)
     assert chk.inside and chk.worst_ratio <= 1.0
+
+
+def test_synthesized_observer_gains_are_compared_and_the_better_design_kept():
+    """synthesize_gains=True: G_i by the descriptor LMI, re-certified; the design keeps the
+    gains that score better by the objective and says which (toy, constant delays)."""
+    d = design_corp_for_delay(toy_network(), (0.0, 0.5), mu=1.0, thetas=(0.0,),
+                              synthesize_gains=True)
+    rep = d.info["gain_synthesis"]
+    assert rep["kept"] in ("given", "synthesized") and rep["synthesis_h"] > 0
+    assert rep["certified_h"] is not None and rep["reference_certified_h"] is not None
+    if rep["improves"]:
+        kept = rep["score_synthesized"] if rep["kept"] == "synthesized" else rep["score_given"]
+        assert kept == max(rep["score_given"], rep["score_synthesized"])
+    G_used = np.asarray(d.gains["G"][0])
+    G_syn = np.asarray(rep["G"][0])
+    assert np.allclose(G_used, G_syn) == (rep["kept"] == "synthesized")
+    assert d.verify("fast").ok
+    net = toy_network()
+    from dataclasses import replace
+
+    uneven = replace(net, delays={**net.delays, (2, 1): 0.5 * net.delays[(2, 1)]})
+    with pytest.raises(lc.InputValueError, match="equal delays"):
+        design_corp_for_delay(uneven, (0.0, 0.5), mu=1.0, thetas=(0.0,),
+                              synthesize_gains=True)

@@ -353,11 +353,13 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
         the range, or this floor.
     varying_decay : bool, default True
         Time-varying delays: certify a decay rate for every delay function of ``[h_min,
-        h_top]`` (the exponentially weighted Jensen functional,
-        :func:`~lmicoop.delay.certify_max_decay` with ``variation``), and its envelope; the
-        rate is then the observer's certified rate. ``h_top = h_max`` when the stability
-        certificate covers the range, else ``varying_backoff`` x ``certified_h`` (the rate
-        at the stability edge is ~0); ``info["varying_decay"]["h"]`` says which.
+        h_top]`` (:func:`~lmicoop.delay.certify_max_decay` with ``variation``, by the
+        observer's ``method``: Wirtinger on ``z = e^{alpha t} x`` at the coefficient vertices
+        when there are few delay functions, else the weighted Jensen functional), and its
+        envelope; the rate is then the observer's certified rate. ``h_top = h_max`` when
+        the stability certificate covers the range, else ``varying_backoff`` x
+        ``certified_h`` (the rate at the stability edge is ~0); ``info["varying_decay"]["h"]``
+        says which.
     synthesize_gains : bool, default False
         Also design the observer gains ``G_i``
         (:func:`~lmicoop.delay.gain_synthesis.synthesize_observer_gains` at the chosen ``mu``,
@@ -442,8 +444,16 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
         # the edge is ~0: on ch. 7, fast delays, 1.4e-5 at the edge 0.3208)
         h_top = h_max if obs.certified_h >= h_max else o["varying_backoff"] * obs.certified_h
         sys_v = _replace(obs.system, h_min=h_min)
+        # the observer's method (Wirtinger: on z = e^{alpha t} x at the coefficient vertices
+        # when they are few, else the weighted Jensen functional; lmicoop.delay.decay)
+        dm = kw.get("method") if kw.get("method") in ("jensen", "wirtinger") else "auto"
+        if dm == "wirtinger":
+            from .decay import MAX_VERTEX_LMIS, _vertex_count
+
+            if _vertex_count(sys_v, "wirtinger") > MAX_VERTEX_LMIS:
+                dm = "auto"
         varying_decay = certify_max_decay(sys_v, h_top, variation=var, rate=network.rate,
-                                          rtol=o["varying_rtol"], progress=False)
+                                          method=dm, rtol=o["varying_rtol"], progress=False)
         if varying_decay.certificate is not None:
             envelopes = [decay_envelope(varying_decay.certificate)]
             observer_rate = varying_decay.alpha

@@ -86,10 +86,15 @@ class DecayEnvelope(ResultProtocol):
     betas: dict = field(default_factory=dict)
     variation: str = "constant"
     h_min: float = 0.0
+    #: the functional is on ``z = e^{alpha t} x`` (``b`` multiplies ``(alpha ||phi|| +
+    #: ||phi'||)^2``); False: weighted functional on ``x`` (``b`` multiplies ``||phi'||^2``)
+    transform: bool = True
+    #: the constraint whose matrix bounds ``V`` from below (``c`` is its smallest eigenvalue)
+    positivity: str = "lk_positivity"
 
     def bound(self, t, phi_norm: float, dphi_norm: float = 0.0):
         """The envelope at times ``t`` for ``||phi|| = phi_norm``, ``||phi'|| = dphi_norm``."""
-        d = dphi_norm if self.variation != "constant" else self.alpha * phi_norm + dphi_norm
+        d = self.alpha * phi_norm + dphi_norm if self.transform else dphi_norm
         k = math.sqrt((self.a * phi_norm**2 + self.b * d**2) / self.c)
         return k * np.exp(-self.alpha * np.asarray(t, dtype=float))
 
@@ -166,9 +171,13 @@ def _varying_envelope(cert) -> DecayEnvelope:
     from .lk import evaluate_expr
 
     claim = cert.claim("delay_decay")
-    pos = next((c for c in claim.constraints if c.name == "P_pos"), None)
+    transform = cert.problem.get("functional", "weighted") == "vertex"
+    names = {c.name for c in claim.constraints}
+    pos_name = "lk_positivity" if "lk_positivity" in names else "P_pos"
+    pos = next((c for c in claim.constraints if c.name == pos_name), None)
     if pos is None:
-        raise InputValueError("the time-varying delay-decay certificate has no P_pos constraint")
+        raise InputValueError("the time-varying delay-decay certificate has no positivity "
+                              "constraint (lk_positivity or P_pos)")
     vals = {name: cert.matrix(name) for name in cert.matrices}
     c = _lam(evaluate_expr(pos.expr, vals), largest=False)
     if not c > 0:
@@ -180,8 +189,10 @@ def _varying_envelope(cert) -> DecayEnvelope:
               for r in sysd.get("ratios", ())]
     hmin = cert.problem.get("h_min", sysd.get("h_min", 0.0))
     h_min = float(Fraction(hmin)) if isinstance(hmin, str) else float(hmin)
-    betas = {"P": _lam(vals["P"], largest=True)}
-    a, b = betas["P"], 0.0
+    n = int(np.asarray(cert.matrix("A0")).shape[0])
+    betas = {"P": max(_lam(vals["P"], largest=True), 0.0)}
+    # Wirtinger: P is over x~ = [x; means of x over the pieces], |x~|^2 <= (rows / n) sup|x|^2
+    a, b = betas["P"] * (vals["P"].shape[0] // n), 0.0
 
     def beta(name):
         betas[name] = max(_lam(vals[name], largest=True), 0.0)
@@ -200,10 +211,11 @@ def _varying_envelope(cert) -> DecayEnvelope:
         if f"R1_{k}" in vals:
             b += hm**3 * beta(f"R1_{k}")
         b += (hM - hm) ** 2 * hM * beta(f"R2_{k}")
-    kappa = math.sqrt(a / c)
+    kappa = math.sqrt((a + (b * alpha**2 if transform else 0.0)) / c)
     return DecayEnvelope(alpha=alpha, h=h, kappa=kappa, a=a, b=b, c=c, order=0,
                          segments=sum(r > 0 for r in ratios), certificate=cert, betas=betas,
-                         variation=str(cert.problem["variation"]), h_min=h_min)
+                         variation=str(cert.problem["variation"]), h_min=h_min,
+                         transform=transform, positivity=pos_name)
 
 
 def _renamed(tree, prefix: str):
@@ -239,8 +251,7 @@ def envelope_claims(env: DecayEnvelope, prefix: str) -> tuple[list, dict]:
     cert = env.certificate
     claims, mats = prefixed(cert, prefix)
     vals = {name: cert.matrix(name) for name in cert.matrices}
-    pos_name = "lk_positivity" if env.variation == "constant" else "P_pos"
-    pos = next(c for c in cert.claim("delay_decay").constraints if c.name == pos_name)
+    pos = next(c for c in cert.claim("delay_decay").constraints if c.name == env.positivity)
     M = evaluate_expr(pos.expr, vals)
     n = M.shape[0]
     cons = [Constraint("positivity_lower", E.sub(_renamed(pos.expr, prefix),
@@ -252,15 +263,24 @@ def envelope_claims(env: DecayEnvelope, prefix: str) -> tuple[list, dict]:
             X.shape[0])), E.mat(prefix + name)), ">",
             number_str(margin_gt(beta * np.eye(X.shape[0]) - X))))
     if env.variation != "constant":
+        if env.transform:
+            how = ("the functional V of z = exp(alpha t) x does not increase (lk_derivative at "
+                   "every vertex), V(z_t) >= x~' M x~ >= c |z(t)|^2 (M the matrix of "
+                   f"{env.positivity}), z_0 = exp(alpha theta) phi; so the general bound is "
+                   "exp(-2 alpha t) (a |phi|^2 + b (alpha |phi| + |phi'|)^2) / c and kappa = "
+                   "sqrt((a + b alpha^2) / c)")
+        else:
+            how = ("dV/dt + 2 alpha V < 0 (lk_derivative) and V >= x'Px >= c |x|^2; the "
+                   "weights exp(2 alpha (s - t)) are at most 1; so the general bound is "
+                   "exp(-2 alpha t) (a |phi|^2 + b |phi'|^2) / c and kappa = sqrt(a / c)")
         stmt = (f"For every {env.variation}-varying delay tau_k(t) in [r_k {env.h_min:.10g}, "
                 f"r_k {env.h:.10g}] (claim {prefix}delay_decay): every solution of the observer "
                 f"error obeys |x(t)| <= kappa exp(-alpha t) sup|phi| for a constant initial "
-                f"history phi, alpha = {env.alpha:.10g}, kappa = sqrt(a / c) = {env.kappa:.6g}; "
-                "generally |x(t)|^2 <= exp(-2 alpha t) (a |phi|^2 + b |phi'|^2) / c. Here V >= "
-                "x'Px >= c |x|^2, V(x_0) <= a |phi|^2 + b |phi'|^2 with a = beta_P + sum_k "
-                "[(hM_k - hm_k)(beta_Q1_k + beta_Q2_k) + hm_k beta_U_k], b = sum_k [hm_k^3 "
-                "beta_R1_k + (hM_k - hm_k)^2 hM_k beta_R2_k] (the weights exp(2 alpha (s - t)) "
-                "are at most 1), and dV/dt + 2 alpha V < 0 (lk_derivative).")
+                f"history phi, alpha = {env.alpha:.10g}, kappa = {env.kappa:.6g}. V(0) <= a "
+                "|phi|^2 + b |phi'|^2 with a = m beta_P + sum_k [(hM_k - hm_k)(beta_Q1_k + "
+                "beta_Q2_k) + hm_k beta_U_k] (m = rows of P / n: the augmented state's blocks, "
+                "each at most sup|phi|), b = sum_k [hm_k^3 beta_R1_k + (hM_k - hm_k)^2 hM_k "
+                f"beta_R2_k]; {how}.")
     else:
         stmt = (f"At the constant delay scale h = {env.h:.10g} (claim {prefix}delay_decay): "
                 "every "

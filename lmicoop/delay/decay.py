@@ -137,8 +137,84 @@ def _substitute(tree, n: int, shifts: dict):
     return E.map_matrices(tree, shifted)
 
 
+#: largest number of derivative LMIs (coefficient vertices x delay vertices) of the
+#: vertex functional for time-varying delays; beyond it the weighted Jensen functional is used
+MAX_VERTEX_LMIS = 16
+
+
+def _vertex_count(system: DelaySystem, method: str) -> int:
+    K = sum(r > 0 for r in system.ratios)
+    return 2**K * (2**K if method == "wirtinger" else 1)
+
+
+def _vertex_program(system: DelaySystem, h: float, spec: dict, alpha: float):
+    """The transformed system's time-varying LK program at its coefficient vertices.
+
+    ``z = e^{alpha t} x`` solves ``z' = (A0 + alpha I) z + sum_k c_k(t) A_k z(t - tau_k(t))``
+    with ``c_k(t) = e^{alpha tau_k(t)}`` in ``[e^{alpha r_k h_min}, e^{alpha r_k h}]``. The
+    derivative LMI of :func:`lmicoop.delay.lk._build_varying` is affine in the system matrices
+    but for the terms ``F0' R F0`` (``R > 0``), so it is matrix-convex in ``c``: holding at
+    the ``2^K`` vertices of the box it holds for every ``c(t)`` in it. Every vertex's
+    derivative LMIs (``lk_derivative_c<v>...``; the Wirtinger delay vertices inside) share
+    the decision matrices; their trees build ``A0 + kron(alpha, I)`` and
+    ``kron(expm(s alpha), A_k)`` (``s = r_k h_min`` or ``r_k h``) from the stored data.
+    """
+    import itertools
+    from dataclasses import dataclass as _dc
+
+    from .lk import _build_varying, _Lmi, _View
+
+    @_dc
+    class _Fixed(_Lmi):
+        fixed: dict | None = None
+
+        def tree(self):
+            return self.fixed
+
+    hq, hmq = Fraction(h), Fraction(system.h_min)
+    active = [k for k, r in enumerate(system.ratios, start=1) if r > 0]
+    lmis, base = [], None
+    for v, corner in enumerate(itertools.product((0, 1), repeat=len(active))):
+        ends = dict(zip(active, corner))
+        shifts = {f"A{k}": Fraction(r) * (hq if ends.get(k) else hmq)
+                  for k, r in enumerate(system.ratios, start=1) if k in ends}
+        Ad = [math.exp(alpha * float(shifts[f"A{k}"])) * A if f"A{k}" in shifts else A
+              for k, A in enumerate(system.Ad, start=1)]
+        vsys = DelaySystem(system.A0 + alpha * np.eye(system.n), Ad, ratios=system.ratios,
+                           h_min=system.h_min, name=system.name)
+        prog = _build_varying(_View(vsys), h, spec["method"], spec["variation"], spec["rate"])
+        if base is None:
+            base = prog
+        for lmi in prog.lmis:
+            deriv = lmi.name.startswith("lk_derivative")
+            if not deriv and v > 0:
+                continue
+            name = f"{lmi.name}_c{v}" if deriv and active else lmi.name
+            lmis.append(_Fixed(name, lmi.size, lmi.sense, lmi.terms,
+                               lmi.meaning + (f" at coefficient vertex {v}" if deriv else ""),
+                               lmi.shift, _substitute(lmi.tree(), system.n, shifts)))
+    base.lmis = lmis
+    base.data = {**{f"A{k}": np.array(A, dtype=float)
+                    for k, A in enumerate([system.A0, *system.Ad])},
+                 "h": np.array([[float(h)]]), "alpha": np.array([[float(alpha)]])}
+    base.statement += (f", for z = exp(alpha t) x with decay rate alpha = {alpha:.10g} (the "
+                       "factors exp(alpha tau_k(t)) of the delayed terms at the vertices of "
+                       "their ranges; the LMIs are convex in them)")
+    base.parts = [(list(range(system.n)), base)]
+    return base
+
+
 def _statement(system: DelaySystem, alpha: float, h: float, base: str,
-               variation: str = "constant") -> str:
+               variation: str = "constant", functional: str | None = None) -> str:
+    if functional == "vertex":
+        return (f"{system.name}: exponentially stable with decay rate alpha = {alpha:.10g} for "
+                "every admissible time-varying delay of the range: |x(t)| <= c exp(-alpha t) "
+                "max|x| on the initial interval. Proof: z = exp(alpha t) x solves z' = (A0 + "
+                "alpha I) z + sum_k c_k(t) A_k z(t - tau_k(t)) with c_k(t) = exp(alpha "
+                "tau_k(t)) in [exp(alpha r_k h_min), exp(alpha r_k h)]; the LK LMIs below hold "
+                "at every vertex of that box (built from the stored A0, A_k and alpha, the "
+                "factors enclosed rigorously) and are convex in c, so they prove the stability "
+                f"of z for every c(t) and delay of the range: {base}")
     if variation != "constant":
         return (f"{system.name}: exponentially stable with decay rate alpha = {alpha:.10g} for "
                 "every admissible time-varying delay of the range: |x(t)| <= c exp(-alpha t) "
@@ -180,9 +256,12 @@ def _certificate(system: DelaySystem, alpha: float, h: float, point, margin: flo
     values = {**{k: v for k, v in prog.delays.items()}, "alpha": a_exact, "h": hq,
               "margin": margin}
     how = ("exponential transform z = exp(alpha t) x" if variation == "constant" else
+           "exponential transform z = exp(alpha t) x, LMIs at the vertices of the factors "
+           "exp(alpha tau_k(t))" if spec.get("functional") == "vertex" else
            "LK functional weighted by exp(2 alpha (s - t)) (Fridman 2014, sec. 4.4)")
     claim = Claim(name="delay_decay", reference=prog.reference + "; " + how,
-                  statement=_statement(system, alpha, h, prog.statement, variation),
+                  statement=_statement(system, alpha, h, prog.statement, variation,
+                                       spec.get("functional")),
                   constraints=cons, kind="lmi", values=values)
     order = f" N={spec['order']}" if spec["method"] == "bessel-legendre" else ""
     if variation == "constant":
@@ -198,7 +277,11 @@ def _certificate(system: DelaySystem, alpha: float, h: float, point, margin: flo
                       if variation == "constant" else "none (weighted functional)"),
         "search": _jsonable(search), "steps": _jsonable(list(steps))}
     if variation != "constant":
-        problem.update({"rate": spec["rate"], "h_min": number_str(Fraction(system.h_min))})
+        problem.update({"rate": spec["rate"], "h_min": number_str(Fraction(system.h_min)),
+                        "functional": spec.get("functional", "weighted")})
+        if spec.get("functional") == "vertex":
+            problem["transform"] = ("z = exp(alpha t) x: A0 -> A0 + alpha I, A_k -> "
+                                    "exp(alpha s) A_k at s = r_k h_min and s = r_k h")
     provenance = {"generator": "lmicoop.delay.decay", "solver_versions": sdp.solver_versions(),
                   "solver_settings": _jsonable(SOLVER_SETTINGS),
                   "margin_t_at_certified_point": _jsonable(point.t),
@@ -273,10 +356,11 @@ def _spec_of(method: str | None, order, variation="constant", rate=None):
 
     variation, rate = check_variation(variation, rate)
     if variation != "constant":
-        if method not in (None, "jensen"):
-            raise InputValueError(f"time-varying delays: the decay certificate is Jensen-based "
-                                  f"(method='jensen'), got method={method!r}")
-        return _spec(variation, rate, "jensen", None)
+        if method not in (None, "auto", "jensen", "wirtinger"):
+            raise InputValueError(f"time-varying delays: method must be 'auto', 'jensen' or "
+                                  f"'wirtinger' for a decay certificate, got {method!r}")
+        return {**_spec(variation, rate, "jensen" if method in (None, "auto") else method,
+                        None), "requested": method or "auto"}
     method = "bessel-legendre" if method is None else method
     if method not in ("jensen", "wirtinger", "bessel-legendre"):
         raise InputValueError(f"method must be 'jensen', 'wirtinger' or 'bessel-legendre' for "
@@ -311,6 +395,9 @@ def _tester(system: DelaySystem, spec: dict, margin: float, log: list, prog=None
             tsys = decay_system(system, alpha, h)
             verdict, point = _test_point(lambda: _program_for(tsys, h, spec), margin, log, x,
                                          label)
+        elif spec.get("functional") == "vertex":  # z = e^{alpha t} x at coefficient vertices
+            verdict, point = _test_point(
+                lambda: _vertex_program(system, h, spec, float(alpha)), margin, log, x, label)
         else:  # the weighted functional at alpha, on the original system
             verdict, point = _test_point(
                 lambda: _program_for(system, h, {**spec, "alpha": float(alpha)}), margin, log,
@@ -335,10 +422,32 @@ def _tester(system: DelaySystem, spec: dict, margin: float, log: list, prog=None
     return test
 
 
-def _check_range(system: DelaySystem, h: float, spec: dict) -> None:
-    if spec["variation"] != "constant" and not h > system.h_min:
+def _check_range(system: DelaySystem, h: float, spec: dict) -> dict:
+    """The spec completed with the time-varying functional: ``"vertex"`` (``z = e^{alpha t}
+    x``, Wirtinger by default, when the vertex LMIs are at most :data:`MAX_VERTEX_LMIS`) or
+    ``"weighted"`` (Jensen)."""
+    if spec["variation"] == "constant":
+        return spec
+    if not h > system.h_min:
         raise InputValueError(f"time-varying delays tau_k(t) in [r_k h_min, r_k h] need h > "
                               f"h_min = {system.h_min:g}, got h = {h:g}")
+    req = spec.pop("requested", "auto")
+    if req == "auto":
+        # Wirtinger at the vertices when they are few (K <= 2 delays), else the single
+        # weighted Jensen LMI (the Jensen vertex form is no tighter and 2^K times larger)
+        method = "wirtinger" if _vertex_count(system, "wirtinger") <= MAX_VERTEX_LMIS \
+            else "jensen"
+        functional = "vertex" if method == "wirtinger" else "weighted"
+    elif req == "wirtinger":
+        if _vertex_count(system, "wirtinger") > MAX_VERTEX_LMIS:
+            raise InputValueError(
+                f"time-varying decay with Wirtinger needs {_vertex_count(system, 'wirtinger')} "
+                f"vertex LMIs (4^K, K = {sum(r > 0 for r in system.ratios)} delays; at most "
+                f"{MAX_VERTEX_LMIS}); use method='jensen' (the weighted functional)")
+        method, functional = "wirtinger", "vertex"
+    else:
+        method, functional = "jensen", "weighted"
+    return {**spec, "method": method, "functional": functional}
 
 
 def _finish(system, alpha: float, h: float, payload, log, spec, margin, search):
@@ -375,8 +484,7 @@ def certify_decay(system: DelaySystem, alpha: float, h: float, *,
         raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
     alpha = check_scalar(alpha, name="alpha", low=0.0, strict_low=True)
     h = check_scalar(h, name="h", low=0.0, strict_low=True)
-    spec = _spec_of(method, order, variation, rate)
-    _check_range(system, h, spec)
+    spec = _check_range(system, h, _spec_of(method, order, variation, rate))
     m = _margin_for(decay_system(system, alpha, h), margin)
     t0 = time.perf_counter()
     log: list = []
@@ -447,8 +555,7 @@ def certify_max_decay(system: DelaySystem, h: float, *, method: str | None = Non
         raise InputValueError(f"expected a DelaySystem, got {type(system).__name__}")
     h = check_scalar(h, name="h", low=0.0, strict_low=True)
     rtol = check_scalar(rtol, name="rtol", low=0.0, strict_low=True, high=0.5)
-    spec = _spec_of(method, order, variation, rate)
-    _check_range(system, h, spec)
+    spec = _check_range(system, h, _spec_of(method, order, variation, rate))
     t0 = time.perf_counter()
     exact = exact_decay(system, h) if spec["variation"] == "constant" else \
         exact_decay_over(system, h)

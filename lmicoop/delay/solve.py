@@ -216,7 +216,8 @@ def choose_solver(prog: _Program, solver: str = "auto") -> tuple[str, str]:
     """The backend for ``prog`` (``"clarabel"`` or ``"ipm"``) and why.
 
     ``"auto"``: the structured interior-point backend when the largest LMI has at least
-    :data:`AUTO_IPM_ROWS` rows, or when Clarabel's dense scaling would not fit the memory
+    :data:`AUTO_IPM_ROWS` rows (or the LMIs' ``sum rows^4`` is at least its fourth power:
+    many vertex LMIs), or when Clarabel's dense scaling would not fit the memory
     limit and the backend's normal matrix does; Clarabel otherwise.
     """
     from . import ipm
@@ -236,6 +237,12 @@ def choose_solver(prog: _Program, solver: str = "auto") -> tuple[str, str]:
     if rows >= AUTO_IPM_ROWS:
         return "ipm", (f"largest LMI {rows} rows >= {AUTO_IPM_ROWS}: structured normal "
                        f"equations ({ipm.NAME})")
+    # many LMIs below that size (vertex conditions): Clarabel's scaling blocks cost ~ d^4 each
+    # (16 derivative LMIs of 32 rows, 2026-12-18: Clarabel 11.1 s, the ipm backend 3.3 s)
+    quartic = sum(lmi.size**4 for lmi in prog.lmis)
+    if quartic >= AUTO_IPM_ROWS**4:
+        return "ipm", (f"{len(prog.lmis)} LMIs with sum of rows^4 >= {AUTO_IPM_ROWS}^4: "
+                       f"structured normal equations ({ipm.NAME})")
     if ipm_memory_estimate(prog) > MEMORY_LIMIT:
         return "ipm", "Clarabel's dense scaling exceeds the memory limit"
     return "clarabel", f"largest LMI {rows} rows < {AUTO_IPM_ROWS}"

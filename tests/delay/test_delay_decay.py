@@ -247,6 +247,7 @@ def test_time_varying_envelope_holds_for_switching_and_sinusoidal_delays(ex1_fas
 
     env = decay_envelope(ex1_fast.certificate)
     assert env.variation == "fast" and env.kappa > 1.0 and env.alpha == ex1_fast.alpha
+    assert env.transform  # the default functional: z = e^{alpha t} x at the vertices
     x0 = np.array([1.0, -1.0])
     for tau in (lambda t: 1.0 if int(t / 0.7) % 2 else 0.0,
                 lambda t: 0.5 + 0.5 * math.sin(5.0 * t)):
@@ -271,8 +272,34 @@ def test_time_varying_decay_with_a_lower_delay_bound():
         certify_max_decay(sys, 0.4, variation="fast", progress=False)
 
 
+def test_time_varying_decay_functionals_vertex_and_weighted():
+    """auto: Wirtinger on z = e^{alpha t} x at the coefficient vertices (one delay: 2 x 2
+    derivative LMIs); method='jensen': the single weighted Jensen LMI, smaller and weaker."""
+    from lmicoop.delay.corp_envelope import decay_envelope
+
+    v = certify_max_decay(EX1, 1.0, variation="fast", rtol=2e-2, progress=False)
+    w = certify_max_decay(EX1, 1.0, variation="fast", method="jensen", rtol=2e-2,
+                          progress=False)
+    assert v.certificate.problem["functional"] == "vertex" and v.method == "wirtinger"
+    assert w.certificate.problem["functional"] == "weighted" and w.method == "jensen"
+    names = [c.name for c in v.certificate.claim("delay_decay").constraints]
+    assert sum(n.startswith("lk_derivative") for n in names) == 4
+    assert w.alpha < v.alpha < exact_decay(EX1, 1.0)
+    for r in (v, w):
+        assert r.verify("fast").ok and r.verify("exact").ok
+    ev, ew = decay_envelope(v.certificate), decay_envelope(w.certificate)
+    assert ev.transform and ev.positivity == "lk_positivity"
+    assert not ew.transform and ew.positivity == "P_pos"
+
+
 def test_time_varying_decay_bad_method_is_one_line():
-    with pytest.raises(lc.InputValueError, match="Jensen"):
-        certify_max_decay(EX1, 1.0, variation="fast", method="wirtinger", progress=False)
+    with pytest.raises(lc.InputValueError, match="method must be"):
+        certify_max_decay(EX1, 1.0, variation="fast", method="bessel-legendre",
+                          progress=False)
+    many = DelaySystem(-3 * np.eye(2), [0.1 * np.eye(2)] * 3, ratios=(1.0, 0.7, 0.4))
+    with pytest.raises(lc.InputValueError, match="vertex LMIs"):
+        certify_max_decay(many, 1.0, variation="fast", method="wirtinger", progress=False)
+    r = certify_max_decay(many, 1.0, variation="fast", rtol=5e-2, progress=False)
+    assert r.method == "jensen" and r.certificate.problem["functional"] == "weighted"
     with pytest.raises(lc.InputValueError, match="rate"):
         certify_max_decay(EX1, 1.0, variation="rate", rate=1.5, progress=False)

@@ -547,7 +547,34 @@ def _designed_corp_ch7(out: Path, ex, mu: float, prog) -> bool:
           f"range; envelope kappa up to {_g(d.kappa)} (at the LK points); "
           f"simulated worst ratio to it {_g(chk.worst_ratio)} "
           f"({'inside' if chk.inside else 'OUTSIDE'})")
-    return bool(rep.ok and chk.inside)
+    return bool(rep.ok and chk.inside) and _designed_corp_ch7_fast(out, ex, mu, prog)
+
+
+def _designed_corp_ch7_fast(out: Path, ex, mu: float, prog) -> bool:
+    """Issue 14: the whole CORP for fast-varying delays in [0, 0.6] (one delay function on
+    every link): stability certified beyond the range, a decay rate for *every* delay function
+    of the range (Wirtinger on ``z = e^{alpha t} x`` at the coefficient vertices) and its
+    envelope, against switching delays in the simulation."""
+    from ..certificate import Certificate
+    from .corp_design import design_corp_for_delay
+    from .network import DelayNetwork, network_links
+
+    prog.step("the whole CORP designed for fast-varying delays in [0, 0.6]")
+    groups = {lk: "all" for lk in network_links(ex.corp)}
+    net = DelayNetwork(ex.corp, ex.gains, mu, 1.0, name="ch7 fast", variation="fast",
+                       groups=groups)
+    d = design_corp_for_delay(net, (0.0, 0.6), mu=mu, method="wirtinger")
+    path = d.certificate.save(out / "designed_ch7_corp_fast_0_0p6.json")
+    rep = Certificate.load(path).verify(mode="auto")
+    chk = d.check_envelope(dt=0.05)
+    print(f"  fast-varying delays in [0, 0.6] ({d.certificate.kind}, {path.name}: "
+          f"{'VERIFIED' if rep.ok else 'FAILED'}): theta = {d.theta:.4g}, stable for every "
+          f"delay function in [0, {_g(d.certified_h)}]; certified rate {_g(d.rate)} for every "
+          f"delay function of the range (constant-delay exact rates >= "
+          f"{_g(d.info['varying_decay']['exact_constant_upper'])}); envelope kappa "
+          f"{_g(d.kappa)}; switching delays: worst ratio {_g(chk.worst_ratio)} "
+          f"({'inside' if chk.inside else 'OUTSIDE'})")
+    return bool(rep.ok and chk.inside and d.rate is not None)
 
 
 def run_ch7_example(out_dir: Path, *, t_final: float = 300.0) -> bool:

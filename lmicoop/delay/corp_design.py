@@ -85,7 +85,10 @@ def agent_decay_gain(A, B, alpha: float, *, who: str = "agent") -> tuple[np.ndar
     -------
     K1 : ndarray
     info : dict
-        ``norm_bound`` (``sqrt(k)``), ``norm`` (``||K1||_2``), ``abscissa`` of ``A + B K1``.
+        ``norm_bound`` (``sqrt(k)``), ``norm`` (``||K1||_2``), ``abscissa`` of ``A + B K1``,
+        ``method`` (``"lmi"``, or the shifted LQR design of
+        :func:`lmicoop.corp.gain_design.lqr_gain` when the LMI's gain misses the rate, e.g.
+        a badly scaled pair; ``norm_bound`` is then None).
 
     Raises
     ------
@@ -107,18 +110,34 @@ def agent_decay_gain(A, B, alpha: float, *, who: str = "agent") -> tuple[np.ndar
     big = cp.bmat([[k * np.eye(m), Y], [Y.T, Q]])
     cons = [sdp.lmi_lt(F, 1e-9), sdp.lmi_gt(Q - np.eye(n)), sdp.lmi_gt(big)]
     res = sdp.solve(cp.Minimize(k), cons, variables={"Q": Q, "Y": Y, "k": k})
-    if "Q" not in res.values or res.status not in ("optimal", "inaccurate"):
-        raise InfeasibleError(f"{who}: no K1 gives A + B K1 the decay rate {alpha:.6g} "
-                              f"(LMI of Remark 2.4.3: {res.status}); an uncontrollable mode "
-                              "may be slower than that rate")
-    Qv = (res.values["Q"] + res.values["Q"].T) / 2
-    K1 = np.linalg.solve(Qv, res.values["Y"].T).T
-    ab = float(np.max(np.linalg.eigvals(A + B @ K1).real))
+    why = f"LMI of Remark 2.4.3: {res.status}"
+    if "Q" in res.values and res.status in ("optimal", "inaccurate"):
+        Qv = (res.values["Q"] + res.values["Q"].T) / 2
+        try:
+            K1 = np.linalg.solve(Qv, res.values["Y"].T).T
+            ab = float(np.max(np.linalg.eigvals(A + B @ K1).real))
+        except np.linalg.LinAlgError:
+            ab = math.inf
+        if ab < -alpha:
+            return K1, {"norm_bound": math.sqrt(max(float(res.values["k"]), 0.0)),
+                        "norm": float(np.linalg.norm(K1, 2)), "abscissa": ab,
+                        "status": res.status, "method": "lmi"}
+        why = f"the LMI's gain reaches the rate {-ab:.6g} only (solver {res.status})"
+    # a badly scaled pair can defeat the LMI (random agents: 'inaccurate' at a reachable
+    # rate); the balanced, shifted Riccati design reaches every rate the pair allows
+    from ..corp.gain_design import lqr_gain
+
+    try:
+        K1 = lqr_gain(A, B, decay=1.05 * float(alpha), who=who)
+        ab = float(np.max(np.linalg.eigvals(A + B @ K1).real))
+    except (InfeasibleError, np.linalg.LinAlgError, ValueError):
+        ab = math.inf
     if not ab < -alpha:
-        raise InfeasibleError(f"{who}: the designed K1 gives the rate {-ab:.6g} < {alpha:.6g} "
-                              f"(solver {res.status}); the rate may be out of reach")
-    return K1, {"norm_bound": math.sqrt(max(float(res.values["k"]), 0.0)),
-                "norm": float(np.linalg.norm(K1, 2)), "abscissa": ab, "status": res.status}
+        raise InfeasibleError(f"{who}: no K1 gives A + B K1 the decay rate {alpha:.6g} ({why}; "
+                              "the shifted LQR design fails too); an uncontrollable mode may "
+                              "be slower than that rate")
+    return K1, {"norm_bound": None, "norm": float(np.linalg.norm(K1, 2)), "abscissa": ab,
+                "status": res.status, "method": "lqr (the LMI failed: " + why + ")"}
 
 
 @dataclass(frozen=True, eq=False)

@@ -46,6 +46,19 @@ def test_agent_gain_reaches_the_rate_and_refuses_an_uncontrollable_slow_mode():
         agent_decay_gain([[-0.5, 0.0], [0.0, 0.0]], [[0.0], [1.0]], 1.0)  # mode -0.5 fixed
 
 
+def test_agent_gain_of_a_badly_scaled_pair_falls_back_to_the_shifted_lqr():
+    """A controllable triple integrator with states in units 1e4 apart: the LMI (Q >= I) is
+    reported infeasible at a reachable rate; the balanced LQR design reaches it and says so."""
+    s = 1e4
+    A = np.array([[0.0, s, 0.0], [0.0, 0.0, s], [0.0, 0.0, 0.0]])
+    B = np.array([[0.0], [0.0], [1.0 / s]])
+    K1, info = agent_decay_gain(A, B, 1.0)
+    assert info["method"].startswith("lqr") and info["norm_bound"] is None
+    assert np.max(np.linalg.eigvals(A + B @ K1).real) < -1.0
+    K1, info = agent_decay_gain(A / s, B * s, 1.0)  # the same pair, well scaled: the LMI
+    assert info["method"] == "lmi"
+
+
 def test_toy_design_rates_gains_and_certificate(toy_design):
     d = toy_design
     net = d.network

@@ -155,9 +155,10 @@ class CorpDelayDesign(ResultProtocol):
     h_range : tuple
     variation : str
     observer_rate : float or None
-        Certified decay rate of the observer error: for *every* constant delay of the range
-        (an interval certificate) when there is one, else the smallest LK point rate; ``None``
-        when no rate is certified (time-varying delays: stability only).
+        Certified decay rate of the observer error: for *every* delay of the range (an
+        interval certificate, or a fast-varying decay certificate, which covers constant
+        delays too; the larger) when there is one, else the smallest LK point rate; ``None``
+        when no rate is certified.
     point_rates : tuple of (h, alpha)
         LK-certified rates at constant delay points (``alpha`` None: not certified).
     agent_rate : float
@@ -217,7 +218,9 @@ class CorpDelayDesign(ResultProtocol):
         """Whether the whole asked range is certified: every constant delay of it (an interval
         certificate) or, time-varying, every delay of ``[h_min, h_max]``."""
         if self.variation == "constant":
-            return self.interval is not None
+            return self.interval is not None or any(
+                e.variation != "constant" and e.h_min <= self.h_range[0]
+                and e.h >= self.h_range[1] for e in self.envelopes)
         return self.observer.meets_range
 
     @property
@@ -378,7 +381,10 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
         envelope; the rate is then the observer's certified rate. ``h_top = h_max`` when
         the stability certificate covers the range, else ``varying_backoff`` x
         ``certified_h`` (the rate at the stability edge is ~0); ``info["varying_decay"]["h"]``
-        says which.
+        says which. Constant delays: a fast-varying decay certificate on ``[h_min, h_max]``
+        is tried first (it covers every constant delay of the range, with an envelope); the
+        interval cover runs only when that rate is below its target, and the larger rate is
+        kept (``info["range_decay"]``).
     synthesize_gains : bool, default False
         Also design the observer gains ``G_i``
         (:func:`~lmicoop.delay.gain_synthesis.synthesize_observer_gains` at the chosen ``mu``,
@@ -480,12 +486,30 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
         observer_rate = obs.bound.decay if obs.bound.decay > 0 else None
     interval, info = None, {"interval_tries": []}
     if var == "constant" and o["interval"] and objective == "decay" and certified_pts:
-        interval = _interval(obs.system, h_min, h_max,
-                             o["interval_fraction"] * min(*certified_pts, obs.exact_decay),
-                             o["max_leaves"],
-                             info["interval_tries"])
+        target = o["interval_fraction"] * min(*certified_pts, obs.exact_decay)
+        # a fast-varying rate on [h_min, h_max] covers every constant delay of the range too,
+        # with an envelope; often cheaper and tighter than the interval cover (a random 12-state
+        # network: 0.0600 in ~30 s, where the cover needed > 60000 boxes at 0.054 and gave
+        # 0.027 after 128 s)
+        tv = _range_decay(obs.system, h_min, h_max, o["varying_rtol"]) \
+            if o["varying_decay"] else None
+        info["range_decay"] = None if tv is None else {
+            "alpha": tv.alpha, "time_s": tv.time_s,
+            "functional": None if tv.certificate is None
+            else tv.certificate.problem.get("functional")}
+        if tv is None or tv.alpha is None or tv.alpha < target:
+            interval = _interval(obs.system, h_min, h_max, target, o["max_leaves"],
+                                 info["interval_tries"])
         if interval is not None:
             observer_rate = interval.decay
+        if tv is not None and tv.alpha is not None and (observer_rate is None or (
+                interval is None or tv.alpha > interval.decay)):
+            from .corp_envelope import decay_envelope
+
+            envelopes.append(decay_envelope(tv.certificate))
+            observer_rate, interval = tv.alpha, None
+            info["range_certificate"] = "fast-varying decay (every delay function, constant "\
+                "ones included)"
     if observer_rate is not None:
         alpha_c = o["agent_factor"] * observer_rate
     else:
@@ -574,6 +598,19 @@ def _with_synthesized_gains(network: DelayNetwork, obs, kw: dict, h_range):
             report["kept"] = "synthesized"
     report["time_s"] = time.perf_counter() - t0
     return network, obs, report
+
+
+def _range_decay(system, h_min: float, h_max: float, rtol: float):
+    """The largest certified rate for every fast-varying delay of ``[h_min, h_max]`` (None
+    when the range cannot be posed, e.g. ``h_max <= h_min``)."""
+    from dataclasses import replace
+
+    from .decay import certify_max_decay
+
+    if not h_max > h_min:
+        return None
+    return certify_max_decay(replace(system, h_min=h_min), h_max, variation="fast",
+                             rtol=rtol, progress=False)
 
 
 def _interval(system, h_min, h_max, alpha, max_leaves, tries):

@@ -209,3 +209,23 @@ def test_synthesized_observer_gains_are_compared_and_the_better_design_kept():
     with pytest.raises(lc.InputValueError, match="equal delays"):
         design_corp_for_delay(uneven, (0.0, 0.5), mu=1.0, thetas=(0.0,),
                               synthesize_gains=True)
+
+
+def test_constant_range_falls_back_to_a_fast_varying_decay_certificate():
+    """Constant delays: when the interval cover fails (here: max_leaves=1), the fast-varying
+    decay certificate on [h_min, h_max] gives the rate for every constant delay of the range,
+    with an envelope that the simulated constant delays (range ends) stay inside."""
+    d = design_corp_for_delay(toy_network(), (0.0, 0.5), mu=1.0, thetas=(0.0,),
+                              max_leaves=1)
+    assert d.interval is None and all(not t["ok"] for t in d.info["interval_tries"])
+    assert d.info["range_decay"]["alpha"] == d.observer_rate and d.covers_range
+    env = d.envelopes[-1]
+    assert env.variation == "fast" and env.h == pytest.approx(0.5)
+    assert d.observer_rate < -spectral_abscissa(d.observer.system, 0.5)
+    assert any(c.name.endswith("_envelope") for c in d.certificate.claims)
+    assert d.verify("fast").ok
+    chk = d.check_envelope(dt=0.02, t_final=30.0)
+    assert all(r["worst_ratio"] is not None for r in chk.runs) and chk.inside
+    off = design_corp_for_delay(toy_network(), (0.0, 0.5), mu=1.0, thetas=(0.0,),
+                                max_leaves=1, varying_decay=False)
+    assert off.interval is None and not off.covers_range and off.info["range_decay"] is None

@@ -478,7 +478,8 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
             if _vertex_count(sys_v, "wirtinger") > MAX_VERTEX_LMIS:
                 dm = "auto"
         varying_decay = certify_max_decay(sys_v, h_top, variation=var, rate=network.rate,
-                                          method=dm, rtol=o["varying_rtol"], progress=False)
+                                          method=dm, rtol=o["varying_rtol"], progress=False,
+                                          tighten=True)
         if varying_decay.certificate is not None:
             envelopes = [decay_envelope(varying_decay.certificate)]
             observer_rate = varying_decay.alpha
@@ -610,7 +611,7 @@ def _range_decay(system, h_min: float, h_max: float, rtol: float):
     if not h_max > h_min:
         return None
     return certify_max_decay(replace(system, h_min=h_min), h_max, variation="fast",
-                             rtol=rtol, progress=False)
+                             rtol=rtol, progress=False, tighten=True)
 
 
 def _interval(system, h_min, h_max, alpha, max_leaves, tries):

@@ -91,6 +91,8 @@ class DecayEnvelope(ResultProtocol):
     transform: bool = True
     #: the constraint whose matrix bounds ``V`` from below (``c`` is its smallest eigenvalue)
     positivity: str = "lk_positivity"
+    #: ``c kappa^2 = sum_X weights[X] betas[X]`` (the coefficient of each bound in kappa)
+    weights: dict = field(default_factory=dict)
 
     def bound(self, t, phi_norm: float, dphi_norm: float = 0.0):
         """The envelope at times ``t`` for ``||phi|| = phi_norm``, ``||phi'|| = dphi_norm``."""
@@ -144,6 +146,7 @@ def decay_envelope(cert) -> DecayEnvelope:
     J = len(taus)
     lo = [0.0] + taus[:-1]
     betas = {"P": _lam(vals["P"], largest=True)}
+    weights = {"P": float(1 + J * order)}
     a = (1 + J * order) * betas["P"]
     b = 0.0
     for j in range(1, J + 1):
@@ -152,9 +155,11 @@ def decay_envelope(cert) -> DecayEnvelope:
         betas[f"R{j}"] = max(_lam(vals[f"R{j}"], largest=True), 0.0)
         a += d * betas[f"S{j}"]
         b += d * d * taus[j - 1] * betas[f"R{j}"]
+        weights[f"S{j}"] = d
+        weights[f"R{j}"] = d * d * taus[j - 1] * alpha**2
     kappa = math.sqrt((a + b * alpha**2) / c)
     return DecayEnvelope(alpha=alpha, h=h, kappa=kappa, a=a, b=b, c=c, order=order,
-                         segments=J, certificate=cert, betas=betas)
+                         segments=J, certificate=cert, betas=betas, weights=weights)
 
 
 def _varying_envelope(cert) -> DecayEnvelope:
@@ -192,10 +197,13 @@ def _varying_envelope(cert) -> DecayEnvelope:
     n = int(np.asarray(cert.matrix("A0")).shape[0])
     betas = {"P": max(_lam(vals["P"], largest=True), 0.0)}
     # Wirtinger: P is over x~ = [x; means of x over the pieces], |x~|^2 <= (rows / n) sup|x|^2
-    a, b = betas["P"] * (vals["P"].shape[0] // n), 0.0
+    weights = {"P": float(vals["P"].shape[0] // n)}
+    bw = alpha**2 if transform else 0.0
+    a, b = betas["P"] * weights["P"], 0.0
 
-    def beta(name):
+    def beta(name, wa, wb=0.0):
         betas[name] = max(_lam(vals[name], largest=True), 0.0)
+        weights[name] = wa + wb * bw
         return betas[name]
 
     for k, r in enumerate(ratios, start=1):
@@ -203,19 +211,19 @@ def _varying_envelope(cert) -> DecayEnvelope:
             continue
         hm, hM = r * h_min, r * h
         # rounding of the products is covered by the 1 % room of the betas
-        a += (hM - hm) * beta(f"Q2_{k}")
+        a += (hM - hm) * beta(f"Q2_{k}", hM - hm)
         if f"Q1_{k}" in vals:
-            a += (hM - hm) * beta(f"Q1_{k}")
+            a += (hM - hm) * beta(f"Q1_{k}", hM - hm)
         if f"U_{k}" in vals:
-            a += hm * beta(f"U_{k}")
+            a += hm * beta(f"U_{k}", hm)
         if f"R1_{k}" in vals:
-            b += hm**3 * beta(f"R1_{k}")
-        b += (hM - hm) ** 2 * hM * beta(f"R2_{k}")
-    kappa = math.sqrt((a + (b * alpha**2 if transform else 0.0)) / c)
+            b += hm**3 * beta(f"R1_{k}", 0.0, hm**3)
+        b += (hM - hm) ** 2 * hM * beta(f"R2_{k}", 0.0, (hM - hm) ** 2 * hM)
+    kappa = math.sqrt((a + b * bw) / c)
     return DecayEnvelope(alpha=alpha, h=h, kappa=kappa, a=a, b=b, c=c, order=0,
                          segments=sum(r > 0 for r in ratios), certificate=cert, betas=betas,
                          variation=str(cert.problem["variation"]), h_min=h_min,
-                         transform=transform, positivity=pos_name)
+                         transform=transform, positivity=pos_name, weights=weights)
 
 
 def _renamed(tree, prefix: str):

@@ -137,6 +137,9 @@ def _substitute(tree, n: int, shifts: dict):
     return E.map_matrices(tree, shifted)
 
 
+#: the tightening solve (Clarabel, one solve) runs up to this many rows of the largest LMI
+TIGHTEN_MAX_ROWS = 80
+
 #: largest number of derivative LMIs (coefficient vertices x delay vertices) of the
 #: vertex functional for time-varying delays; beyond it the weighted Jensen functional is used
 MAX_VERTEX_LMIS = 16
@@ -422,6 +425,29 @@ def _tester(system: DelaySystem, spec: dict, margin: float, log: list, prog=None
     return test
 
 
+def _tightened(system, alpha, h, spec, margin, cert, log, search):
+    """The certificate of the tightened point when its envelope's ``kappa`` is smaller."""
+    from ..errors import LmicoopError
+    from .corp_envelope import decay_envelope
+
+    t0 = time.perf_counter()
+    try:
+        point, why = _tightened_point(system, alpha, h, spec, margin, cert)
+        if point is not None:
+            new = _certificate(system, alpha, h, point, margin, spec, log, search)
+            k0, k1 = decay_envelope(cert).kappa, decay_envelope(new).kappa
+            if k1 < k0 and new.verify(mode="fast").ok:
+                search["tightened"] = {"kappa_search_point": k0, "kappa": k1,
+                                       "time_s": time.perf_counter() - t0}
+                return _certificate(system, alpha, h, point, margin, spec, log, search)
+            why = f"kappa {k1:.4g} not below {k0:.4g}"
+    except LmicoopError as exc:
+        why = str(exc)[:200]
+    search["tightened"] = {"kept": "search point", "why": why,
+                           "time_s": time.perf_counter() - t0}
+    return cert
+
+
 def _check_range(system: DelaySystem, h: float, spec: dict) -> dict:
     """The spec completed with the time-varying functional: ``"vertex"`` (``z = e^{alpha t}
     x``, Wirtinger by default, when the vertex LMIs are at most :data:`MAX_VERTEX_LMIS`) or
@@ -450,6 +476,81 @@ def _check_range(system: DelaySystem, h: float, spec: dict) -> dict:
     return {**spec, "method": method, "functional": functional}
 
 
+def _program_at(system: DelaySystem, alpha: float, h: float, spec: dict):
+    """The LK program the search solves at ``(alpha, h)`` (module docstring)."""
+    from .lk import _program_for
+
+    if spec["variation"] == "constant":
+        return _program_for(decay_system(system, alpha, h), h, spec)
+    if spec.get("functional") == "vertex":
+        return _vertex_program(system, h, spec, float(alpha))
+    return _program_for(system, h, {**spec, "alpha": float(alpha)})
+
+
+def _tightened_point(system: DelaySystem, alpha: float, h: float, spec: dict, margin: float,
+                     cert):
+    """A better-conditioned point at the same ``(alpha, h)``: the envelope's ``kappa``.
+
+    The search's point maximises the LMI margin, which drives the functional to the edge and
+    makes ``kappa = sqrt(a / c)`` large. Here the LMIs are imposed with a fixed small margin,
+    the positivity matrix (``lk_positivity`` / ``P_pos``) is normalised to ``>= I`` (so
+    ``c >= 1``) and the weighted sum of the ``lambda_max`` bounds that ``a`` (and ``b
+    alpha^2``) is made of is minimised (Clarabel; small programs only). The point counts only
+    if the rigorous check passes; returns ``(point, None)`` or ``(None, why)``.
+    """
+    import cvxpy as cp
+
+    from .. import sdp
+    from .corp_envelope import decay_envelope
+    from .solve import _check_point, _Point
+
+    prog = _program_at(system, alpha, h, spec)
+    rows = max(lmi.size for lmi in prog.lmis)
+    if rows > TIGHTEN_MAX_ROWS or len(prog.parts or [0]) > 1:
+        return None, (f"largest LMI {rows} rows > {TIGHTEN_MAX_ROWS} (or decoupled parts): no "
+                      "tightening solve")
+    env0 = decay_envelope(cert)
+    X = {name: (cp.Variable((r, c), symmetric=True) if sym else cp.Variable((r, c)))
+         for name, (r, c, sym) in prog.variables.items()}
+    gf = float(prog.g)
+    cons, pos = [], None
+    eps = 10.0 * margin
+    for lmi in prog.lmis:
+        F = 0
+        for term in lmi.terms:
+            for p_, pairs in term.parts().items():
+                for c_, La, Rb in pairs:
+                    e = La.T @ X[term.var] @ Rb
+                    if term.he:
+                        e = e + e.T
+                    F = F + c_ * gf ** (p_ - lmi.shift) * e
+        F = sdp.sym(F)
+        if lmi.name == env0.positivity:
+            pos = F
+        size = lmi.size
+        cons.append(F << -eps * np.eye(size) if lmi.sense == "<" else F >> eps * np.eye(size))
+    if pos is None:
+        return None, "no positivity LMI"
+    cons.append(pos >> np.eye(pos.shape[0]))
+    # c kappa^2 = sum_X w_X beta_X (DecayEnvelope.weights); c >= 1 by the normalisation
+    obj = 0
+    for name, w in env0.weights.items():
+        if name not in X or not w > 0:
+            continue
+        g = cp.Variable(nonneg=True)
+        cons.append(X[name] << g * np.eye(X[name].shape[0]))
+        obj = obj + w * g
+    # Clarabel (cvxpy's CVXOPT interface was slower still on ch. 7's 4 x 60-row program)
+    res = sdp.solve(cp.Minimize(obj), cons, variables=X)
+    if res.status not in ("optimal", "inaccurate") or not res.values:
+        return None, f"tightening solve: {res.status}"
+    values = {k: np.asarray(v, dtype=float) for k, v in res.values.items()}
+    ok, slack = _check_point(prog, values, margin)
+    if not ok:
+        return None, "the tightened point did not pass the check"
+    return _Point(prog, values, None, slack, res.status), None
+
+
 def _finish(system, alpha: float, h: float, payload, log, spec, margin, search):
     """The certificate of the best point (with the search's steps), verified in auto mode."""
     from ..errors import CertificateError
@@ -458,6 +559,8 @@ def _finish(system, alpha: float, h: float, payload, log, spec, margin, search):
     if payload is not None:
         point, _ = payload
         cert = _certificate(system, alpha, h, point, margin, spec, log, search)
+        if search.get("tighten"):
+            cert = _tightened(system, alpha, h, spec, margin, cert, log, search)
         rep = cert.verify(mode="auto")
         if not rep.ok:
             raise CertificateError(f"the {KIND} certificate of {system.name!r} does not verify "
@@ -504,7 +607,7 @@ def certify_max_decay(system: DelaySystem, h: float, *, method: str | None = Non
                       order: int | None = 2, rtol: float = 1e-2, max_steps: int = 20,
                       alpha_max: float | None = None, margin: float | None = None,
                       progress=None, variation="constant",
-                      rate: float | None = None) -> DecayRate:
+                      rate: float | None = None, tighten: bool = False) -> DecayRate:
     """Largest certified decay rate at delays of scale ``h`` (bisection on ``alpha``).
 
     The search runs over ``(0, alpha_max)``, ``alpha_max`` the exact rate
@@ -529,6 +632,11 @@ def certify_max_decay(system: DelaySystem, h: float, *, method: str | None = Non
     variation : {"constant", "rate", "fast"}, default "constant"
     rate : float, optional
         Rate bound ``tau_k' <= rate < 1`` (``variation="rate"``).
+    tighten : bool, default False
+        Re-solve at the certified rate for a better-conditioned functional (smaller envelope
+        constant ``kappa``, :func:`lmicoop.delay.corp_envelope.decay_envelope`); the new point
+        is kept only when it passes the rigorous check and its ``kappa`` is smaller
+        (``certificate.problem["search"]["tightened"]`` reports both).
     rtol : float, default 1e-2
         Relative width of the final bracket.
     alpha_max : float, optional
@@ -574,7 +682,8 @@ def certify_max_decay(system: DelaySystem, h: float, *, method: str | None = Non
     bis = _search(lambda a: test(a, h, "alpha", a), 1e-3 * top, top, rtol=rtol,
                   max_steps=max_steps, test_hi=alpha_max is not None)
     search = {"h": h, "alpha_lo": 1e-3 * top, "alpha_max": top, "alpha_max_is_exact":
-              alpha_max is None, "rtol": rtol, "variation": spec["variation"]}
+              alpha_max is None, "rtol": rtol, "variation": spec["variation"],
+              "tighten": bool(tighten)}
     cert = _finish(system, bis.best, h, bis.best_payload if bis.best is not None else None,
                    log, spec, m, search)
     prog(f"certified decay rate {bis.best} (exact {exact:.6g}, {len(log)} points)")

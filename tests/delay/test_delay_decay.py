@@ -303,3 +303,29 @@ def test_time_varying_decay_bad_method_is_one_line():
     assert r.method == "jensen" and r.certificate.problem["functional"] == "weighted"
     with pytest.raises(lc.InputValueError, match="rate"):
         certify_max_decay(EX1, 1.0, variation="rate", rate=1.5, progress=False)
+
+
+@pytest.mark.parametrize("variation", ["constant", "fast"])
+def test_tightening_lowers_kappa_and_the_envelope_still_holds(variation):
+    """tighten=True re-solves at the certified rate for a better-conditioned functional: same
+    rate, smaller kappa, a certificate that verifies, and simulations inside the smaller
+    envelope (constant delay 1, and switching delays in [0, 1] for the fast version)."""
+    import math
+
+    from lmicoop.delay import simulate_delay
+    from lmicoop.delay.corp_envelope import decay_envelope
+
+    kw = dict(variation=variation, rtol=2e-2, progress=False)
+    r0 = certify_max_decay(EX1, 1.0, **kw)
+    r1 = certify_max_decay(EX1, 1.0, tighten=True, **kw)
+    assert r1.alpha == r0.alpha
+    info = r1.certificate.problem["search"]["tightened"]
+    env0, env1 = decay_envelope(r0.certificate), decay_envelope(r1.certificate)
+    assert env1.kappa == pytest.approx(info["kappa"]) and env1.kappa < env0.kappa
+    for mode in ("exact", "fast"):
+        assert r1.verify(mode).ok
+    x0 = np.array([1.0, -1.0])
+    taus = [1.0] if variation == "constant" else [lambda t: 1.0 if int(t / 0.7) % 2 else 0.0]
+    tr = simulate_delay(EX1, t_final=20.0, dt=0.005, delays=taus, x0=x0)
+    n = np.linalg.norm(tr.x, axis=1)
+    assert np.all(n <= env1.bound(tr.t, math.sqrt(2.0)))

@@ -390,21 +390,11 @@ def _tester(system: DelaySystem, spec: dict, margin: float, log: list, prog=None
     """``test(alpha, h) -> (verdict, (point, certificate))``: solve, then verify the
     ``delay-decay`` certificate of the point solver-free (fast, then exact mode)."""
     from ..errors import LmicoopError
-    from .lk import _program_for
     from .solve import _test_point
 
     def test(alpha: float, h: float, label: str, x: float):
-        if spec["variation"] == "constant":
-            tsys = decay_system(system, alpha, h)
-            verdict, point = _test_point(lambda: _program_for(tsys, h, spec), margin, log, x,
-                                         label)
-        elif spec.get("functional") == "vertex":  # z = e^{alpha t} x at coefficient vertices
-            verdict, point = _test_point(
-                lambda: _vertex_program(system, h, spec, float(alpha)), margin, log, x, label)
-        else:  # the weighted functional at alpha, on the original system
-            verdict, point = _test_point(
-                lambda: _program_for(system, h, {**spec, "alpha": float(alpha)}), margin, log,
-                x, label)
+        verdict, point = _test_point(lambda: _program_at(system, alpha, h, spec), margin, log,
+                                     x, label)
         cert = None
         if verdict is True:
             try:
@@ -432,10 +422,11 @@ def _tightened(system, alpha, h, spec, margin, cert, log, search):
 
     t0 = time.perf_counter()
     try:
-        point, why = _tightened_point(system, alpha, h, spec, margin, cert)
+        env0 = decay_envelope(cert)
+        point, why = _tightened_point(system, alpha, h, spec, margin, env0)
         if point is not None:
             new = _certificate(system, alpha, h, point, margin, spec, log, search)
-            k0, k1 = decay_envelope(cert).kappa, decay_envelope(new).kappa
+            k0, k1 = env0.kappa, decay_envelope(new).kappa
             if k1 < k0 and new.verify(mode="fast").ok:
                 search["tightened"] = {"kappa_search_point": k0, "kappa": k1,
                                        "time_s": time.perf_counter() - t0}
@@ -488,51 +479,38 @@ def _program_at(system: DelaySystem, alpha: float, h: float, spec: dict):
 
 
 def _tightened_point(system: DelaySystem, alpha: float, h: float, spec: dict, margin: float,
-                     cert):
+                     env0):
     """A better-conditioned point at the same ``(alpha, h)``: the envelope's ``kappa``.
 
     The search's point maximises the LMI margin, which drives the functional to the edge and
     makes ``kappa = sqrt(a / c)`` large. Here the LMIs are imposed with a fixed small margin,
     the positivity matrix (``lk_positivity`` / ``P_pos``) is normalised to ``>= I`` (so
     ``c >= 1``) and the weighted sum of the ``lambda_max`` bounds that ``a`` (and ``b
-    alpha^2``) is made of is minimised (Clarabel; small programs only). The point counts only
-    if the rigorous check passes; returns ``(point, None)`` or ``(None, why)``.
+    alpha^2``) is made of is minimised (the search's LMIs, :class:`~lmicoop.delay.solve.
+    _PartSolver`, under another objective; Clarabel, small programs only). ``env0`` is the
+    search point's envelope (its weights). The point counts only if the rigorous check
+    passes; returns ``(point, None)`` or ``(None, why)``.
     """
     import cvxpy as cp
 
     from .. import sdp
-    from .corp_envelope import decay_envelope
-    from .solve import _check_point, _Point
+    from .solve import _check_point, _PartSolver, _Point
 
     prog = _program_at(system, alpha, h, spec)
     rows = max(lmi.size for lmi in prog.lmis)
     if rows > TIGHTEN_MAX_ROWS or len(prog.parts or [0]) > 1:
         return None, (f"largest LMI {rows} rows > {TIGHTEN_MAX_ROWS} (or decoupled parts): no "
                       "tightening solve")
-    env0 = decay_envelope(cert)
-    X = {name: (cp.Variable((r, c), symmetric=True) if sym else cp.Variable((r, c)))
-         for name, (r, c, sym) in prog.variables.items()}
-    gf = float(prog.g)
-    cons, pos = [], None
-    eps = 10.0 * margin
-    for lmi in prog.lmis:
-        F = 0
-        for term in lmi.terms:
-            for p_, pairs in term.parts().items():
-                for c_, La, Rb in pairs:
-                    e = La.T @ X[term.var] @ Rb
-                    if term.he:
-                        e = e + e.T
-                    F = F + c_ * gf ** (p_ - lmi.shift) * e
-        F = sdp.sym(F)
-        if lmi.name == env0.positivity:
-            pos = F
-        size = lmi.size
-        cons.append(F << -eps * np.eye(size) if lmi.sense == "<" else F >> eps * np.eye(size))
-    if pos is None:
+    names = [lmi.name for lmi in prog.lmis]
+    if env0.positivity not in names:
         return None, "no positivity LMI"
-    cons.append(pos >> np.eye(pos.shape[0]))
-    # c kappa^2 = sum_X w_X beta_X (DecayEnvelope.weights); c >= 1 by the normalisation
+    ps = _PartSolver(prog, parametrized=False)
+    X = ps.X
+    # the LMIs with the margin t fixed (not maximised), c >= 1 instead of the trace bound
+    pos = ps.exprs[names.index(env0.positivity)]
+    cons = ps.cons[:len(prog.lmis)] + [ps.t == 10.0 * margin,
+                                       pos >> np.eye(pos.shape[0])]
+    # c kappa^2 = sum_X w_X beta_X (DecayEnvelope.weights)
     obj = 0
     for name, w in env0.weights.items():
         if name not in X or not w > 0:

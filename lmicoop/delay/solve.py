@@ -88,6 +88,8 @@ class _PartSolver:
         self.params: dict = {}
         self.power = affine_power(prog)
         self.slope_exprs: list = []
+        #: each LMI's symmetric expression (``cons[i]`` is ``exprs[i] +- t I`` against 0)
+        self.exprs: list = []
         gf = float(prog.g)
         cons = []
         for lmi in prog.lmis:
@@ -117,6 +119,7 @@ class _PartSolver:
             Fs = sdp.sym(F)
             eye = np.eye(lmi.size)
             cons.append(Fs + t * eye << 0 if lmi.sense == "<" else Fs - t * eye >> 0)
+            self.exprs.append(Fs)
             self.slope_exprs.append(fk)
         sym_names = [k for k, (_r, _c, symm) in prog.variables.items() if symm]
         cons.append(sum(cp.trace(X[k]) for k in sym_names)

@@ -48,6 +48,7 @@ import numpy as np
 from ..errors import CertificateError, InfeasibleError, InputValueError
 from ..results import ResultProtocol
 from ..validation import Option, parse_options
+from .corp_envelope import decay_envelope
 from .network import DelayNetwork
 from .synthesis import OPTIONS as OBSERVER_OPTIONS
 from .synthesis import DelayDesign, design_delay_observer
@@ -450,37 +451,22 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
     certified_pts = [a for _, a in point_rates if a is not None]
     envelopes = []
     if objective == "decay":
-        from .corp_envelope import decay_envelope
-
         envelopes = [decay_envelope(r.certificate) for r in obs.decay
                      if r.certificate is not None]
     observer_rate = min(certified_pts) if certified_pts and len(certified_pts) == len(
         point_rates) else None
     varying_decay = None
     if var != "constant" and o["varying_decay"] and obs.certified_h:
-        # a certified rate for every time-varying delay of [h_min, h_top] (the weighted Jensen
-        # functional, lmicoop.delay.decay), with its envelope
-        from dataclasses import replace as _replace
-
-        from .corp_envelope import decay_envelope
-        from .decay import certify_max_decay
-
+        # a certified rate for every time-varying delay of [h_min, h_top], with its envelope:
         # the asked range when it is certified; else below the stability edge (a rate at
-        # the edge is ~0: on ch. 7, fast delays, 1.4e-5 at the edge 0.3208)
+        # the edge is ~0: on ch. 7, fast delays, 1.4e-5 at the edge 0.3208). Jensen when the
+        # observer is Jensen; otherwise the rule of lmicoop.delay.decay (Wirtinger at the
+        # coefficient vertices when they are few, else weighted Jensen)
         h_top = h_max if obs.certified_h >= h_max else o["varying_backoff"] * obs.certified_h
-        sys_v = _replace(obs.system, h_min=h_min)
-        # the observer's method (Wirtinger: on z = e^{alpha t} x at the coefficient vertices
-        # when they are few, else the weighted Jensen functional; lmicoop.delay.decay)
-        dm = kw.get("method") if kw.get("method") in ("jensen", "wirtinger") else "auto"
-        if dm == "wirtinger":
-            from .decay import MAX_VERTEX_LMIS, _vertex_count
-
-            if _vertex_count(sys_v, "wirtinger") > MAX_VERTEX_LMIS:
-                dm = "auto"
-        varying_decay = certify_max_decay(sys_v, h_top, variation=var, rate=network.rate,
-                                          method=dm, rtol=o["varying_rtol"], progress=False,
-                                          tighten=True)
-        if varying_decay.certificate is not None:
+        varying_decay = _range_decay(obs.system, h_min, h_top, o["varying_rtol"], var,
+                                     network.rate,
+                                     "jensen" if kw.get("method") == "jensen" else "auto")
+        if varying_decay is not None and varying_decay.certificate is not None:
             envelopes = [decay_envelope(varying_decay.certificate)]
             observer_rate = varying_decay.alpha
     if objective == "delay" and var == "constant" and h_min > 0:
@@ -505,8 +491,6 @@ def design_corp_for_delay(network: DelayNetwork, h_range, **options) -> CorpDela
             observer_rate = interval.decay
         if tv is not None and tv.alpha is not None and (observer_rate is None or (
                 interval is None or tv.alpha > interval.decay)):
-            from .corp_envelope import decay_envelope
-
             envelopes.append(decay_envelope(tv.certificate))
             observer_rate, interval = tv.alpha, None
             info["range_certificate"] = "fast-varying decay (every delay function, constant "\
@@ -601,17 +585,19 @@ def _with_synthesized_gains(network: DelayNetwork, obs, kw: dict, h_range):
     return network, obs, report
 
 
-def _range_decay(system, h_min: float, h_max: float, rtol: float):
-    """The largest certified rate for every fast-varying delay of ``[h_min, h_max]`` (None
-    when the range cannot be posed, e.g. ``h_max <= h_min``)."""
+def _range_decay(system, h_min: float, h_max: float, rtol: float, variation: str = "fast",
+                 rate: float | None = None, method: str = "auto"):
+    """The largest certified rate (tightened envelope) for every time-varying delay of
+    ``[h_min, h_max]`` (None when the range cannot be posed, ``h_max <= h_min``: e.g. the
+    backed-off top of a time-varying design below its lower end)."""
     from dataclasses import replace
 
     from .decay import certify_max_decay
 
     if not h_max > h_min:
         return None
-    return certify_max_decay(replace(system, h_min=h_min), h_max, variation="fast",
-                             rtol=rtol, progress=False, tighten=True)
+    return certify_max_decay(replace(system, h_min=h_min), h_max, variation=variation,
+                             rate=rate, method=method, rtol=rtol, progress=False, tighten=True)
 
 
 def _interval(system, h_min, h_max, alpha, max_leaves, tries):

@@ -416,7 +416,8 @@ def _tester(system: DelaySystem, spec: dict, margin: float, log: list, prog=None
 
 
 def _tightened(system, alpha, h, spec, margin, cert, log, search):
-    """The certificate of the tightened point when its envelope's ``kappa`` is smaller."""
+    """The tightened point when its envelope's ``kappa`` is smaller than that of ``cert`` (the
+    search point's certificate), else None; ``search["tightened"]`` says which and why."""
     from ..errors import LmicoopError
     from .corp_envelope import decay_envelope
 
@@ -430,13 +431,13 @@ def _tightened(system, alpha, h, spec, margin, cert, log, search):
             if k1 < k0 and new.verify(mode="fast").ok:
                 search["tightened"] = {"kappa_search_point": k0, "kappa": k1,
                                        "time_s": time.perf_counter() - t0}
-                return _certificate(system, alpha, h, point, margin, spec, log, search)
+                return point
             why = f"kappa {k1:.4g} not below {k0:.4g}"
     except LmicoopError as exc:
         why = str(exc)[:200]
     search["tightened"] = {"kept": "search point", "why": why,
                            "time_s": time.perf_counter() - t0}
-    return cert
+    return None
 
 
 def _check_range(system: DelaySystem, h: float, spec: dict) -> dict:
@@ -518,8 +519,10 @@ def _tightened_point(system: DelaySystem, alpha: float, h: float, spec: dict, ma
         g = cp.Variable(nonneg=True)
         cons.append(X[name] << g * np.eye(X[name].shape[0]))
         obj = obj + w * g
-    # Clarabel (cvxpy's CVXOPT interface was slower still on ch. 7's 4 x 60-row program)
-    res = sdp.solve(cp.Minimize(obj), cons, variables=X)
+    # Clarabel alone (cvxpy's CVXOPT interface was slower on ch. 7's 4 x 60-row program); an
+    # "inaccurate" stop goes to the rigorous check, not to SCS (on the tests' toy SCS took
+    # 25 s for a point that failed the check, where Clarabel's passes in 0.1 s)
+    res = sdp.solve(cp.Minimize(obj), cons, variables=X, solvers=("CLARABEL",))
     if res.status not in ("optimal", "inaccurate") or not res.values:
         return None, f"tightening solve: {res.status}"
     values = {k: np.asarray(v, dtype=float) for k, v in res.values.items()}
@@ -537,8 +540,9 @@ def _finish(system, alpha: float, h: float, payload, log, spec, margin, search):
     if payload is not None:
         point, _ = payload
         cert = _certificate(system, alpha, h, point, margin, spec, log, search)
-        if search.get("tighten"):
-            cert = _tightened(system, alpha, h, spec, margin, cert, log, search)
+        if search.get("tighten"):  # the certificate records the outcome either way
+            better = _tightened(system, alpha, h, spec, margin, cert, log, search)
+            cert = _certificate(system, alpha, h, better or point, margin, spec, log, search)
         rep = cert.verify(mode="auto")
         if not rep.ok:
             raise CertificateError(f"the {KIND} certificate of {system.name!r} does not verify "

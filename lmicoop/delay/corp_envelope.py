@@ -39,13 +39,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from fractions import Fraction
 
 import numpy as np
 
 from ..errors import InputValueError
 from ..results import ResultProtocol
 from ..verification.expr import map_matrices
+from ..verification.numbers import parse_number
 
 __all__ = ["DecayEnvelope", "EnvelopeCheck", "check_envelope", "decay_envelope", "envelope_claims"]
 
@@ -121,27 +121,13 @@ def decay_envelope(cert) -> DecayEnvelope:
     InputValueError
         Not a ``delay-decay`` certificate, or its positivity matrix is not positive.
     """
-    from .lk import evaluate_expr
-
     if getattr(cert, "kind", None) != "delay-decay":
         raise InputValueError("decay_envelope needs a delay-decay certificate, got "
                               f"{getattr(cert, 'kind', type(cert).__name__)!r}")
     if cert.problem.get("variation", "constant") != "constant":
         return _varying_envelope(cert)
-    claim = cert.claim("delay_decay")
-    pos = next((c for c in claim.constraints if c.name == "lk_positivity"), None)
     order = int(cert.problem.get("order") or 0)
-    if pos is None:
-        raise InputValueError("the delay-decay certificate has no lk_positivity constraint")
-    vals = {name: cert.matrix(name) for name in cert.matrices}
-    M = evaluate_expr(pos.expr, vals)
-    c = _lam(M, largest=False)
-    if not c > 0:
-        raise InputValueError("the certificate's positivity matrix is not positive definite")
-    alpha = float(cert.matrix("alpha")[0, 0])
-    h = float(cert.matrix("h")[0, 0])
-    ratios = [float.fromhex(r) if isinstance(r, str) else float(r)
-              for r in cert.problem["system"].get("ratios", ())]
+    vals, _pos, c, alpha, h, ratios = _read(cert, ("lk_positivity",))
     taus = sorted({r * h for r in ratios if r > 0})
     J = len(taus)
     lo = [0.0] + taus[:-1]
@@ -162,6 +148,27 @@ def decay_envelope(cert) -> DecayEnvelope:
                          segments=J, certificate=cert, betas=betas, weights=weights)
 
 
+def _read(cert, positivity: tuple) -> tuple:
+    """``(matrices, positivity constraint name, c, alpha, h, ratios)`` of a ``delay-decay``
+    certificate: ``c`` bounds the smallest eigenvalue of the first of ``positivity`` that the
+    claim has (:func:`_lam`)."""
+    from .lk import evaluate_expr
+
+    claim = cert.claim("delay_decay")
+    pos = next((k for name in positivity for k in claim.constraints if k.name == name), None)
+    if pos is None:
+        raise InputValueError("the delay-decay certificate has no positivity constraint "
+                              f"({' or '.join(positivity)})")
+    vals = {name: cert.matrix(name) for name in cert.matrices}
+    c = _lam(evaluate_expr(pos.expr, vals), largest=False)
+    if not c > 0:
+        raise InputValueError("the certificate's positivity matrix is not positive definite")
+    ratios = [float.fromhex(r) if isinstance(r, str) else float(r)
+              for r in cert.problem["system"].get("ratios", ())]
+    return (vals, pos.name, c, float(cert.matrix("alpha")[0, 0]),
+            float(cert.matrix("h")[0, 0]), ratios)
+
+
 def _varying_envelope(cert) -> DecayEnvelope:
     """The envelope of a time-varying ``delay-decay`` certificate (weighted Jensen functional,
     :func:`lmicoop.delay.lk._build_varying` with ``alpha``).
@@ -173,27 +180,11 @@ def _varying_envelope(cert) -> DecayEnvelope:
     (beta_Q1_k + beta_Q2_k) + hm_k beta_U_k]``, ``b = sum_k [hm_k^3 beta_R1_k + (hM_k - hm_k)^2
     hM_k beta_R2_k]``; ``V >= x'Px >= c |x|^2``; ``dV/dt + 2 alpha V < 0``.
     """
-    from .lk import evaluate_expr
-
-    claim = cert.claim("delay_decay")
     transform = cert.problem.get("functional", "weighted") == "vertex"
-    names = {c.name for c in claim.constraints}
-    pos_name = "lk_positivity" if "lk_positivity" in names else "P_pos"
-    pos = next((c for c in claim.constraints if c.name == pos_name), None)
-    if pos is None:
-        raise InputValueError("the time-varying delay-decay certificate has no positivity "
-                              "constraint (lk_positivity or P_pos)")
-    vals = {name: cert.matrix(name) for name in cert.matrices}
-    c = _lam(evaluate_expr(pos.expr, vals), largest=False)
-    if not c > 0:
-        raise InputValueError("the certificate's P is not positive definite")
-    alpha = float(cert.matrix("alpha")[0, 0])
-    h = float(cert.matrix("h")[0, 0])
-    sysd = cert.problem["system"]
-    ratios = [float.fromhex(r) if isinstance(r, str) else float(r)
-              for r in sysd.get("ratios", ())]
-    hmin = cert.problem.get("h_min", sysd.get("h_min", 0.0))
-    h_min = float(Fraction(hmin)) if isinstance(hmin, str) else float(hmin)
+    # Wirtinger (vertex): lk_positivity over the augmented state; Jensen: P itself
+    vals, pos_name, c, alpha, h, ratios = _read(cert, ("lk_positivity", "P_pos"))
+    hmin = cert.problem.get("h_min", cert.problem["system"].get("h_min", 0.0))
+    h_min = float(parse_number(hmin)) if isinstance(hmin, str) else float(hmin)
     n = int(np.asarray(cert.matrix("A0")).shape[0])
     betas = {"P": max(_lam(vals["P"], largest=True), 0.0)}
     # Wirtinger: P is over x~ = [x; means of x over the pieces], |x~|^2 <= (rows / n) sup|x|^2
